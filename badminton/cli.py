@@ -13,7 +13,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from badminton.errors import user_error_types
+from badminton_twin.errors import user_error_types
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ("serve", "identify", "plan", "train", "compare", "validate", "study")
@@ -33,9 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         try:
-            module = importlib.import_module(f"badminton.commands.{name}")
+            module = importlib.import_module(f"badminton_twin.commands.{name}")
         except ModuleNotFoundError as exc:
-            if exc.name == f"badminton.commands.{name}":
+            if exc.name == f"badminton_twin.commands.{name}":
                 continue  # not built yet
             raise
         p = module.add_parser(sub)

@@ -156,17 +156,17 @@ def _differences(
 
 def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, Any]:
     """Run the chain and write the report folder; returns the summary (also in summary.json)."""
-    from badminton import figures_compare as figs
-    from badminton.commands.serve import format_score_table
-    from badminton.figures_model import frf_figure
-    from badminton.plan_controller import save_profile, spec_for_task
-    from badminton.policy_controller import policy_controller
-    from badminton.recording import record_serves
-    from control.identify import IdentifyConfig, identify_twin
-    from control.lti import save_model_file
-    from control.planner import plan_time_optimal
-    from learn import load_policy
-    from twin import OpenLoopProfile, ServeRunner, Twin, TwinError, bang_bang_double_integrator
+    from badminton_twin import figures_compare as figs
+    from badminton_twin.commands.serve import format_score_table
+    from badminton_twin.control.identify import IdentifyConfig, identify_twin
+    from badminton_twin.control.lti import save_model_file
+    from badminton_twin.control.planner import plan_time_optimal
+    from badminton_twin.figures_model import frf_figure
+    from badminton_twin.learn import load_policy
+    from badminton_twin.plan_controller import save_profile, spec_for_task
+    from badminton_twin.policy_controller import policy_controller
+    from badminton_twin.recording import record_serves
+    from badminton_twin.twin import OpenLoopProfile, ServeRunner, Twin, TwinError, bang_bang_double_integrator
 
     if config.episodes < 1:
         raise TwinError(f"--episodes must be >= 1, got {config.episodes}")
@@ -199,7 +199,7 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     # 3. mNAC (Algorithm 1; Figure 6) or a given policy
     train_summary: dict[str, Any] | None = None
     if config.policy_file is None:
-        from badminton.cli import build_parser
+        from badminton_twin.cli import build_parser
 
         train_dir = out / "train"
         if train_dir.exists():

@@ -5,22 +5,22 @@ from __future__ import annotations
 
 def user_error_types() -> tuple[type[BaseException], ...]:
     """The error types of every layer that mean "bad input", imported lazily."""
-    from twin.errors import TwinError
+    from badminton_twin.twin.errors import TwinError
 
     types: list[type[BaseException]] = [TwinError]
     try:
-        from control.errors import ControlError
+        from badminton_twin.control.errors import ControlError
 
         types.append(ControlError)
     except ImportError:  # pragma: no cover - the package is always installed
         pass
     try:
-        from learn.errors import LearnError
+        from badminton_twin.learn.errors import LearnError
 
         types.append(LearnError)
     except ImportError:  # pragma: no cover
         pass
-    from badminton.study import StudyError
+    from badminton_twin.study import StudyError
 
     types.append(StudyError)
     return tuple(types)

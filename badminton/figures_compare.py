@@ -11,8 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-
-from twin import ServeTask, ServeTrace
+from badminton_twin.twin import ServeTask, ServeTrace
 
 
 def _motion_window(trace: ServeTrace, after_s: float = 0.03) -> np.ndarray:

@@ -9,9 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-
-from control.lti import LtiModel
-from control.planner import PlanResult
+from badminton_twin.control.lti import LtiModel
+from badminton_twin.control.planner import PlanResult
 
 
 def frf_figure(

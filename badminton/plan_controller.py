@@ -20,14 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from control.errors import ControlError
-from control.identify import IDENTIFY_VERSION, IdentifyConfig, identify_twin
-from control.lti import LtiModel, load_model_file, save_model_file
-from control.planner import PlanResult, PlanSpec, plan_time_optimal
-from twin.controllers import OpenLoopProfile
-from twin.model import Twin
-from twin.rewards import ServeTask
+from badminton_twin.control.errors import ControlError
+from badminton_twin.control.identify import IDENTIFY_VERSION, IdentifyConfig, identify_twin
+from badminton_twin.control.lti import LtiModel, load_model_file, save_model_file
+from badminton_twin.control.planner import PlanResult, PlanSpec, plan_time_optimal
+from badminton_twin.twin.controllers import OpenLoopProfile
+from badminton_twin.twin.model import Twin
+from badminton_twin.twin.rewards import ServeTask
 
 PROFILE_FORMAT = "badminton-twin/voltage-profile"
 CACHE_ENV = "BADMINTON_TWIN_CACHE_DIR"

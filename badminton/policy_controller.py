@@ -11,14 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from learn import GaussianPolicy, LearnError, load_policy
+from badminton_twin.learn import GaussianPolicy, LearnError, load_policy
 
 
 def measure_motion_time(policy: GaussianPolicy, task, control_dt_s: float) -> tuple[float, dict]:
     """Motion time of the deterministic policy on the nominal twin, and the last step's info."""
-    from learn import evaluate_policy
-    from twin import HitEnvConfig, Twin, make_env
+    from badminton_twin.learn import evaluate_policy
+    from badminton_twin.twin import HitEnvConfig, Twin, make_env
 
     env = make_env(HitEnvConfig(task=task, control_dt_s=control_dt_s), Twin())
     ep = evaluate_policy(env, policy, env.spec.max_episode_steps if env.spec else 300)
@@ -40,7 +39,7 @@ def policy_controller(twin, task, *, policy_file: Path):
     the bound is part of the environment), so the motion is the same, and what is sent to
     the drive respects its bound.
     """
-    from twin import StateFeedback
+    from badminton_twin.twin import StateFeedback
 
     pf = load_policy(Path(policy_file))
     policy = pf.policy

@@ -368,8 +368,8 @@ def _preflight(spec: Any, factories: dict[str, Any]) -> None:
     A controller that can never serve (a file that does not load, a motion time longer than
     the drop) is refused up front instead of filling the study with error rows.
     """
-    from badminton.errors import user_error_types
-    from twin import ServeConfig, ServeRunner, Twin
+    from badminton_twin.errors import user_error_types
+    from badminton_twin.twin import ServeConfig, ServeRunner, Twin
 
     twin = Twin(scene_path=spec.scene)
     task = spec.task.build()
@@ -384,13 +384,13 @@ def _preflight(spec: Any, factories: dict[str, Any]) -> None:
 
 
 def build_study_controller(spec: ControllerSpec, twin: Any, task: Any) -> Any:
-    from twin import TwinError
+    from badminton_twin.twin import TwinError
 
     if spec.kind == "exported":
-        from badminton.validation import load_exported
+        from badminton_twin.validation import load_exported
 
         return load_exported(Path(spec.file))
-    from badminton.commands.serve import build_controller
+    from badminton_twin.commands.serve import build_controller
 
     path = None if spec.file is None else Path(spec.file)
     if spec.kind in ("plan", "policy") and path is not None and not path.exists():
@@ -412,7 +412,7 @@ class TaskSpec:
     hit_velocity_rad_s: float | None = None
 
     def build(self) -> Any:
-        from twin import ServeTask
+        from badminton_twin.twin import ServeTask
 
         kw = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
         return ServeTask(**kw)
@@ -746,8 +746,8 @@ class _WorkerState:
     twin and the controllers built on it, and a small cache of mismatched twins."""
 
     def __init__(self, ctx: RunContext, reuse: _WorkerState | None = None) -> None:
-        from twin import Twin
-        from twin.model import load_model
+        from badminton_twin.twin import Twin
+        from badminton_twin.twin.model import load_model
 
         self.ctx = ctx
         self.base_model = load_model(ctx.scene)
@@ -778,7 +778,7 @@ class _WorkerState:
         self._vkey: tuple[float, ...] | None = None
 
     def runner(self, params: dict[str, Any]) -> Any:
-        from twin import EncoderConfig, ModelVariation, ServeConfig, ServeRunner
+        from badminton_twin.twin import EncoderConfig, ModelVariation, ServeConfig, ServeRunner
 
         vkey = tuple(float(params[k]) for k in _VARIATION_KEYS)
         if vkey != self._vkey:
@@ -843,7 +843,7 @@ _SCORE_SKIP = ("controller", "shuttle_velocity_after_hit_m_s", "mujoco_warnings"
 
 
 def score_columns() -> list[str]:
-    from twin import ServeScore
+    from badminton_twin.twin import ServeScore
 
     cols = [f.name for f in fields(ServeScore) if f.name not in _SCORE_SKIP]
     cols += [
@@ -879,7 +879,7 @@ def run_serve(state: _WorkerState, job: ServeJob, keep_result: bool = False) -> 
     row = _blank_row(job)
     result = None
     try:
-        from twin import TwinError
+        from badminton_twin.twin import TwinError
 
         if job.controller in state.controller_errors:
             raise TwinError(f"controller could not be built: {state.controller_errors[job.controller]}")
@@ -888,7 +888,7 @@ def run_serve(state: _WorkerState, job: ServeJob, keep_result: bool = False) -> 
         result = runner.run(controller, scenario_generator(job.seed, job.index, 1))
         score = result.score.to_dict()
     except Exception as exc:
-        from twin import TwinError
+        from badminton_twin.twin import TwinError
 
         row["status"] = "error" if isinstance(exc, TwinError) else "crash"
         row["error"] = _one_line(exc)
@@ -1264,7 +1264,7 @@ def run_study(
         rows = [r for cid in sorted(done) for r in done[cid]]
         write_rows(rows_path, rows)
         if figures:
-            from badminton.figures_study import plot_study
+            from badminton_twin.figures_study import plot_study
 
             figs = plot_study(rows, out, spec)
     return StudyRun(out, rows_path, len(jobs), n_run, n_skipped, elapsed, figs)
@@ -1300,7 +1300,7 @@ def _csv_value(v: Any) -> Any:
 
 
 def _column_kinds() -> dict[str, type]:
-    from twin import ServeScore
+    from badminton_twin.twin import ServeScore
 
     kinds: dict[str, type] = {
         "serve_id": str,

@@ -34,8 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from badminton.study import (
+from badminton_twin.study import (
     ERROR_CHECKS,
     PARAMETERS,
     ControllerSpec,
@@ -586,7 +585,7 @@ def export_controller(
       profile at t_h - T, t_h = drop detection - assumed latency + T_drop), drive limit,
       and the settings and results of the validation it passed.
     """
-    from twin import OpenLoopProfile, StateFeedback
+    from badminton_twin.twin import OpenLoopProfile, StateFeedback
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -646,7 +645,7 @@ def export_controller(
 
 def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
     """The controller of an export directory (or its ``controller.json``)."""
-    from twin import OpenLoopProfile, TwinError
+    from badminton_twin.twin import OpenLoopProfile, TwinError
 
     path = Path(path)
     meta_path = path / "controller.json" if path.is_dir() else path
@@ -671,7 +670,7 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
             u, meta["sample_time_s"], motion_time_s=meta["motion_time_s"], name=meta["name"]
         )
     if meta.get("kind") == "state_feedback_policy":
-        from badminton.policy_controller import policy_controller
+        from badminton_twin.policy_controller import policy_controller
 
         if twin is None:
             raise TwinError("loading an exported policy needs the twin it runs on")

@@ -1,7 +1,7 @@
 """Model-based time-optimal control (Section III): identification on the twin and the planner."""
 
-from control.errors import ControlError
-from control.identify import (
+from badminton_twin.control.errors import ControlError
+from badminton_twin.control.identify import (
     ExcitationConfig,
     ExcitationData,
     FitReport,
@@ -13,14 +13,14 @@ from control.identify import (
     identify_twin,
     run_excitation,
 )
-from control.lti import (
+from badminton_twin.control.lti import (
     LtiModel,
     double_integrator_model,
     load_model_file,
     model_from_json_dict,
     save_model_file,
 )
-from control.planner import (
+from badminton_twin.control.planner import (
     METHODS,
     SMOOTHINGS,
     BisectionStep,

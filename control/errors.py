@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from twin import errors as twin_errors
+from badminton_twin.twin import errors as twin_errors
 
 
 class ControlError(ValueError):

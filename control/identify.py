@@ -42,11 +42,10 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
-
-from control.errors import ControlError, require_positive
-from control.lti import LtiModel
-from twin.model import Twin
-from twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
+from badminton_twin.control.errors import ControlError, require_positive
+from badminton_twin.control.lti import LtiModel
+from badminton_twin.twin.model import Twin
+from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 
 #: Bumped when the experiment or the fit changes (invalidates cached models).
 IDENTIFY_VERSION = 2

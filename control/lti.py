@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from control.errors import ControlError, require_finite_array
+from badminton_twin.control.errors import ControlError, require_finite_array
 
 FORMAT_NAME = "badminton-twin/lti-model"
 FORMAT_VERSION = 1

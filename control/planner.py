@@ -44,9 +44,8 @@ from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
-
-from control.errors import ControlError, require_finite, require_positive
-from control.lti import LtiModel
+from badminton_twin.control.errors import ControlError, require_finite, require_positive
+from badminton_twin.control.lti import LtiModel
 
 Method = Literal["fast", "dpp", "reference"]
 Smoothing = Literal["energy", "tv", "none"]

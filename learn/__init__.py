@@ -3,7 +3,7 @@
 Talks to gymnasium environments only (no MuJoCo, no twin internals).
 """
 
-from learn.common import (
+from badminton_twin.learn.common import (
     Episode,
     TrainState,
     collect_episode,
@@ -11,11 +11,11 @@ from learn.common import (
     evaluate_policy,
     make_env,
 )
-from learn.enac import ENACConfig, train_enac
-from learn.errors import LearnError
-from learn.features import GaussianPolicy, NormalizedRBF
-from learn.mnac import MNACConfig, TrainResult, build_policy, train_mnac
-from learn.policy_io import (
+from badminton_twin.learn.enac import ENACConfig, train_enac
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
+from badminton_twin.learn.mnac import MNACConfig, TrainResult, build_policy, train_mnac
+from badminton_twin.learn.policy_io import (
     PolicyFile,
     load_checkpoint,
     load_policy,

@@ -15,9 +15,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import scipy.linalg
-
-from learn.errors import LearnError
-from learn.features import GaussianPolicy, NormalizedRBF
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 
 #: Observation spaces larger than this get too many grid features (n_centres ** dim).
 MAX_OBS_DIM = 4
@@ -26,7 +25,7 @@ MAX_OBS_DIM = 4
 def make_env(env_id: str) -> gym.Env:
     """``gym.make(env_id)``; ``"module:EnvId-v0"`` imports ``module`` first (it registers the id)."""
     if not isinstance(env_id, str) or not env_id.strip():
-        raise LearnError("--env needs an environment id such as 'twin:BadmintonHit-v0'")
+        raise LearnError("--env needs an environment id such as 'badminton_twin.twin:BadmintonHit-v0'")
     module, sep, name = env_id.rpartition(":")
     if sep:
         if not module or not name:

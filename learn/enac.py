@@ -24,8 +24,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
-from learn.common import (
+from badminton_twin.learn.common import (
     TrainState,
     angle_between,
     collect_episode,
@@ -34,8 +33,8 @@ from learn.common import (
     reject_nonfinite_samples,
     safe_solve,
 )
-from learn.errors import LearnError
-from learn.mnac import SIGMA_RULES, EpisodeCallback, TrainResult, build_policy, finish_episode
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.mnac import SIGMA_RULES, EpisodeCallback, TrainResult, build_policy, finish_episode
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from learn.errors import LearnError
+from badminton_twin.learn.errors import LearnError
 
 
 def _as_float_vector(name: str, value: Any) -> np.ndarray:

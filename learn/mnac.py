@@ -45,8 +45,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
-from learn.common import (
+from badminton_twin.learn.common import (
     Episode,
     TrainState,
     angle_between,
@@ -59,8 +58,8 @@ from learn.common import (
     reject_nonfinite_samples,
     safe_solve,
 )
-from learn.errors import LearnError
-from learn.features import GaussianPolicy, NormalizedRBF
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 
 SIGMA_RULES = ("natural-gradient", "fixed")
 #: Largest RBF grid accepted (features per basis): the critic's A is (n_psi + n_phi)^2.

@@ -3,7 +3,7 @@
 Policy file (JSON, ``policy.json``)::
 
     {"format": "badminton-twin/gaussian-rbf-policy", "version": 1,
-     "algorithm": "mnac", "env_id": "twin:BadmintonHit-v0", "control_dt_s": 0.01,
+     "algorithm": "mnac", "env_id": "badminton_twin.twin:BadmintonHit-v0", "control_dt_s": 0.01,
      "features": {"low": [...], "high": [...], "n_centres": [9, 17], "width_factor": 1.0},
      "theta": [...], "eta": ..., "sigma_min": 0.02, "sigma_max": 0.0667, "learn_sigma": true,
      "sigma": ..., "episodes": 200, "motion_time_s": 0.30, "config": {...}, "seed": 0}
@@ -32,10 +32,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from learn.common import TrainState
-from learn.errors import LearnError
-from learn.features import GaussianPolicy, NormalizedRBF
+from badminton_twin.learn.common import TrainState
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 
 POLICY_FORMAT = "badminton-twin/gaussian-rbf-policy"
 CHECKPOINT_FORMAT = "badminton-twin/checkpoint"

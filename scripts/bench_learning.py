@@ -31,9 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from badminton.policy_controller import policy_controller
-from learn import (
+from badminton_twin.learn import (
     ENACConfig,
     MNACConfig,
     convergence_episode,
@@ -43,8 +41,9 @@ from learn import (
     train_enac,
     train_mnac,
 )
-from learn.blas import single_threaded_blas
-from twin import ServeConfig, ServeRunner, Twin
+from badminton_twin.learn.blas import single_threaded_blas
+from badminton_twin.policy_controller import policy_controller
+from badminton_twin.twin import ServeConfig, ServeRunner, Twin
 
 OVERSHOOT_TOL = 0.05  # relative to the target hit velocity
 
@@ -190,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json-out", type=Path)
     args = ap.parse_args(argv)
     seeds = parse_seeds(args.seeds)
-    env = make_env("twin:BadmintonHit-v0")
+    env = make_env("badminton_twin.twin:BadmintonHit-v0")
     twin = Twin()
     runner = ServeRunner(twin, ServeConfig())
     rows = []

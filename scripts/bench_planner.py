@@ -24,16 +24,22 @@ import time
 
 import cvxpy as cp
 import numpy as np
-
-from control import IdentifyConfig, PlanSpec, discretize_zoh, identify_twin, initial_state, plan_time_optimal
-from control.planner import (
+from badminton_twin.control import (
+    IdentifyConfig,
+    PlanSpec,
+    discretize_zoh,
+    identify_twin,
+    initial_state,
+    plan_time_optimal,
+)
+from badminton_twin.control.planner import (
     DppFeasibility,
     TerminalMap,
     eliminated_problem,
     reference_problem,
     silence_highs_banner,
 )
-from twin import Twin
+from badminton_twin.twin import Twin
 
 
 def _median_ms(fn, reps: int) -> float:

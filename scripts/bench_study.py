@@ -26,7 +26,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from badminton.study import load_study, read_rows, run_study
+from badminton_twin.study import load_study, read_rows, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 

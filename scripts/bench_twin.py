@@ -22,9 +22,8 @@ import time
 import gymnasium as gym
 import mujoco
 import numpy as np
-
-import twin
-from twin import ServeRunner, Twin, nominal_bang_bang
+from badminton_twin import twin
+from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
 
 
 def raw_steps_per_s(env: twin.HitMotionEnv, n_calls: int) -> float:

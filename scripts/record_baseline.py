@@ -61,10 +61,28 @@ def _commands(tmp: Path) -> list[tuple[str, list[str]]]:
         ),
         (
             "validate_policy",
-            ["validate", "--controller", "policy", "--policy", str(policy), "--json", "--no-rrd", "--serves", "60"],
+            [
+                "validate",
+                "--controller",
+                "policy",
+                "--policy",
+                str(policy),
+                "--json",
+                "--no-rrd",
+                "--serves",
+                "60",
+            ],
         ),
-        ("study_smoke", ["study", str(Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"),
-                         "--out", str(tmp / "study"), "--json"]),
+        (
+            "study_smoke",
+            [
+                "study",
+                str(Path(__file__).resolve().parent.parent / "studies" / "smoke.toml"),
+                "--out",
+                str(tmp / "study"),
+                "--json",
+            ],
+        ),
     ]
 
 
@@ -73,9 +91,13 @@ def record(out_dir: Path) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="badminton-baseline-") as tmp_name:
         tmp = Path(tmp_name)
-        env = dict(os.environ, BADMINTON_TWIN_CACHE_DIR=str(tmp / "cache"), RERUN_ANALYTICS="0", MPLBACKEND="Agg")
+        env = dict(
+            os.environ, BADMINTON_TWIN_CACHE_DIR=str(tmp / "cache"), RERUN_ANALYTICS="0", MPLBACKEND="Agg"
+        )
         for name, argv in _commands(tmp):
-            proc = subprocess.run([str(exe), *argv], capture_output=True, text=True, env=env, cwd=tmp, check=False)
+            proc = subprocess.run(
+                [str(exe), *argv], capture_output=True, text=True, env=env, cwd=tmp, check=False
+            )
             entry: dict[str, Any] = {"argv": argv, "exit": proc.returncode}
             try:
                 entry["json"] = json.loads(proc.stdout.replace(str(tmp), "<tmp>"))

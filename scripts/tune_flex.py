@@ -24,8 +24,7 @@ import math
 
 import mujoco
 import numpy as np
-
-from twin import Twin
+from badminton_twin.twin import Twin
 
 
 def main() -> None:

@@ -6,8 +6,7 @@ import os
 
 import numpy as np
 import pytest
-
-from twin import ServeRunner, Twin, nominal_bang_bang
+from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
 
 
 @pytest.fixture(scope="session", autouse=True)

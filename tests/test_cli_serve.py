@@ -10,8 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from badminton.cli import main
+from badminton_twin.cli import main
 
 REQUIRED_KEYS = {
     "intercepted": bool,

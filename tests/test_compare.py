@@ -9,8 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from badminton.cli import main
+from badminton_twin.cli import main
 
 FIGURES = (
     "fig4_frf.png",

@@ -7,10 +7,9 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from badminton_twin import twin
+from badminton_twin.twin import HitEnvConfig, HitMotionEnv, TwinError, bang_bang_controller
 from gymnasium.utils.env_checker import check_env
-
-import twin
-from twin import HitEnvConfig, HitMotionEnv, TwinError, bang_bang_controller
 
 
 def test_env_passes_gymnasiums_checker():
@@ -50,7 +49,7 @@ def test_reset_is_deterministic_and_starts_at_x0():
 
 
 def test_same_seed_same_noisy_episode():
-    from twin import EncoderConfig
+    from badminton_twin.twin import EncoderConfig
 
     cfg = HitEnvConfig(encoder=EncoderConfig(angle_noise_std_rad=1e-3, velocity_noise_std_rad_s=0.05))
 

@@ -8,8 +8,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from control import (
+from badminton_twin.control import (
     ControlError,
     ExcitationConfig,
     IdentifyConfig,
@@ -18,8 +17,8 @@ from control import (
     load_model_file,
     save_model_file,
 )
-from twin import Twin
-from twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
+from badminton_twin.twin import Twin
+from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 
 #: A short experiment (5 s period: 0.2 Hz resolution, 3 periods) keeps the tests fast.
 SHORT = IdentifyConfig(excitation=ExcitationConfig(period_s=5.0, periods=3))

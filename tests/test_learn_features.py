@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from learn import GaussianPolicy, LearnError, NormalizedRBF
+from badminton_twin.learn import GaussianPolicy, LearnError, NormalizedRBF
 
 LOW = np.array([-math.pi / 2, -5 * math.pi])
 HIGH = np.array([math.pi / 4, 5 * math.pi])

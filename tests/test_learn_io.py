@@ -8,9 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
-
-from learn import (
+from badminton_twin.learn import (
     GaussianPolicy,
     LearnError,
     MNACConfig,
@@ -21,7 +19,8 @@ from learn import (
     save_policy,
     train_mnac,
 )
-from learn.blas import single_threaded_blas
+from badminton_twin.learn.blas import single_threaded_blas
+from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
 
 
 @pytest.fixture(scope="module")

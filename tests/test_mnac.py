@@ -10,11 +10,10 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-
-from learn import LearnError, MNACConfig, evaluate_policy, make_env, train_mnac
-from learn.blas import single_threaded_blas
-from learn.common import angle_between, convergence_episode, safe_solve
-from learn.mnac import forget, lstdq_lambda
+from badminton_twin.learn import LearnError, MNACConfig, evaluate_policy, make_env, train_mnac
+from badminton_twin.learn.blas import single_threaded_blas
+from badminton_twin.learn.common import angle_between, convergence_episode, safe_solve
+from badminton_twin.learn.mnac import forget, lstdq_lambda
 
 
 @pytest.fixture(autouse=True)
@@ -230,7 +229,7 @@ def test_unsuitable_environments_are_refused() -> None:
 
 # ---------------------------------------------------------------------- learning
 def test_short_training_run_on_the_twin_improves_the_total_reward() -> None:
-    env = make_env("twin:BadmintonHit-v0")
+    env = make_env("badminton_twin.twin:BadmintonHit-v0")
     res = train_mnac(env, MNACConfig(), 40, seed=0)
     r = np.array(res.state.history["total_reward"])
     assert r[-10:].mean() > 0.2 * r[:10].mean()  # rewards are negative: at least 5x smaller in size

@@ -7,9 +7,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from twin import Twin, TwinError, load_model
-from twin._assets import assets_dir
+from badminton_twin.twin import Twin, TwinError, load_model
+from badminton_twin.twin._assets import assets_dir
 
 
 def test_model_loads_and_serves_without_mujoco_warnings(twin, baseline_serve):

@@ -7,8 +7,7 @@ import math
 import cvxpy as cp
 import numpy as np
 import pytest
-
-from control import (
+from badminton_twin.control import (
     ControlError,
     ExcitationConfig,
     IdentifyConfig,
@@ -22,7 +21,7 @@ from control import (
     minimal_horizon,
     plan_time_optimal,
 )
-from twin import Twin, bang_bang_double_integrator
+from badminton_twin.twin import Twin, bang_bang_double_integrator
 
 ACCEL = 46.96  #: rad/s^2 at 0.2 V, the twin's nominal value
 DI = double_integrator_model(ACCEL / 0.2)
@@ -84,7 +83,7 @@ def test_feasibility_is_monotone_in_n(which, twin_model):
     assert not any(feasible[:first]) and all(feasible[first:])
     # the LP reference agrees around the boundary
     n_star = first + 1
-    from control.planner import reference_problem
+    from badminton_twin.control.planner import reference_problem
 
     for n in range(max(1, n_star - 3), n_star + 4):
         prob, _ = reference_problem(ad, bd, model.c, model.d, x0, spec.y_target, spec.drive_limit_v, n)

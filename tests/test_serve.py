@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 import pytest
-
-from twin import (
+from badminton_twin.twin import (
     EncoderConfig,
     OpenLoopProfile,
     ServeConfig,
@@ -202,7 +201,7 @@ def test_drop_time_is_when_the_shuttle_reaches_the_hit_point(runner):
 
 
 def test_serve_reward_equals_the_environments_for_the_same_motion(runner):
-    from twin import HitMotionEnv, bang_bang_controller
+    from badminton_twin.twin import HitMotionEnv, bang_bang_controller
 
     tw = runner.twin
     prof = bang_bang_controller(tw.nominal_acceleration_rad_s2(), 0.2, -math.pi / 4, 0.0, 0.0, 3.0, 0.01)
@@ -220,7 +219,7 @@ def test_serve_reward_equals_the_environments_for_the_same_motion(runner):
 
 
 def test_reward_stops_at_the_buffer_like_the_environment(runner):
-    from twin import HitMotionEnv
+    from badminton_twin.twin import HitMotionEnv
 
     back = runner.run(OpenLoopProfile(np.full(300, -0.2), 0.01, motion_time_s=0.3)).score
     env = HitMotionEnv()

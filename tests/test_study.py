@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from badminton.cli import main
-from badminton.study import (
+from badminton_twin.cli import main
+from badminton_twin.study import (
     RunContext,
     StudyError,
     load_study,
@@ -180,7 +179,7 @@ class _Counting:
 
 
 def make_counting(twin, task):
-    from badminton.commands.serve import build_controller
+    from badminton_twin.commands.serve import build_controller
 
     return _Counting(build_controller("bangbang", twin, task))
 

@@ -13,10 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
-
-from badminton.cli import main
-from learn import (
+from badminton_twin.cli import main
+from badminton_twin.learn import (
     GaussianPolicy,
     MNACConfig,
     NormalizedRBF,
@@ -26,9 +24,10 @@ from learn import (
     save_policy,
     train_mnac,
 )
-from learn.blas import single_threaded_blas
+from badminton_twin.learn.blas import single_threaded_blas
+from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
 
-CLI = [sys.executable, "-m", "badminton.cli"]
+CLI = [sys.executable, "-m", "badminton_twin.cli"]
 
 
 class Interrupt(Exception):
@@ -208,8 +207,8 @@ def _constant_policy(tmp_path: Path, u_v: float) -> Path:
 
 
 def test_policy_controller_serves_with_the_nominal_motion_time(tmp_path: Path, capsys) -> None:
-    from badminton.policy_controller import policy_controller
-    from twin import ServeTask, Twin
+    from badminton_twin.policy_controller import policy_controller
+    from badminton_twin.twin import ServeTask, Twin
 
     path = _constant_policy(tmp_path, 0.1)  # a constant 0.1 V reaches q = 0 after about 0.26 s
     ctrl = policy_controller(Twin(), ServeTask(), policy_file=path)

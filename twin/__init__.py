@@ -1,6 +1,6 @@
 """badminton-twin: the MuJoCo digital twin of the badminton robot's serve."""
 
-from twin.controllers import (
+from badminton_twin.twin.controllers import (
     BangBangSolution,
     Controller,
     OpenLoopProfile,
@@ -9,12 +9,19 @@ from twin.controllers import (
     bang_bang_double_integrator,
     nominal_bang_bang,
 )
-from twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
-from twin.errors import TwinError
-from twin.model import ModelVariation, Twin, load_model
-from twin.rewards import ServeTask, in_buffer
-from twin.sensors import Encoder, EncoderConfig
-from twin.serve import ServeConfig, ServeResult, ServeRunner, ServeScore, ServeTrace, measure_drop_time
+from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
+from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.model import ModelVariation, Twin, load_model
+from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.sensors import Encoder, EncoderConfig
+from badminton_twin.twin.serve import (
+    ServeConfig,
+    ServeResult,
+    ServeRunner,
+    ServeScore,
+    ServeTrace,
+    measure_drop_time,
+)
 
 register()
 

@@ -49,12 +49,11 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import mujoco
 import numpy as np
+from badminton_twin.twin.errors import TwinError, require_positive
+from badminton_twin.twin.model import Twin
+from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
+from badminton_twin.twin.sensors import Encoder, EncoderConfig
 from gymnasium import spaces
-
-from twin.errors import TwinError, require_positive
-from twin.model import Twin
-from twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
-from twin.sensors import Encoder, EncoderConfig
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
@@ -177,4 +176,4 @@ def make_env(config: HitEnvConfig | None = None, twin: Twin | None = None) -> gy
 def register() -> None:
     """Register ``BadmintonHit-v0`` (3 s TimeLimit) with gymnasium; done on ``import twin``."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="twin.env:HitMotionEnv", max_episode_steps=300)
+        gym.register(id=ENV_ID, entry_point="badminton_twin.twin.env:HitMotionEnv", max_episode_steps=300)

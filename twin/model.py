@@ -12,9 +12,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
-from twin._assets import default_scene_path
-from twin.errors import TwinError, require_finite, require_positive
+from badminton_twin.twin._assets import default_scene_path
+from badminton_twin.twin.errors import TwinError, require_finite, require_positive
 
 #: Names the code relies on; a user's MJCF must define all of them.
 REQUIRED_NAMES: dict[str, tuple[str, ...]] = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from twin.errors import TwinError, require_finite, require_non_negative
+from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative
 
 #: Buffer regions of eq. (8): entering either ends the motion (mechanical safety).
 LOWER_BUFFER_RAD = (-math.pi / 2.0, -3.0 * math.pi / 8.0)

@@ -24,12 +24,11 @@ from typing import Any
 
 import mujoco
 import numpy as np
-
-from twin.controllers import Controller
-from twin.errors import TwinError, require_finite, require_non_negative, require_positive
-from twin.model import Twin
-from twin.rewards import ServeTask, in_buffer
-from twin.sensors import Encoder, EncoderConfig
+from badminton_twin.twin.controllers import Controller
+from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
+from badminton_twin.twin.model import Twin
+from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.sensors import Encoder, EncoderConfig
 
 
 @dataclass(frozen=True)

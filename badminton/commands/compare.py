@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from badminton.cli_types import seed
+from badminton_twin.cli_types import seed
 
 QUICK_EPISODES = 30
 
@@ -39,8 +39,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from badminton.compare import CompareConfig, markdown_table, run_compare
-    from twin import TwinError
+    from badminton_twin.compare import CompareConfig, markdown_table, run_compare
+    from badminton_twin.twin import TwinError
 
     if args.quick and args.episodes is not None:
         raise TwinError("--quick and --episodes are exclusive")

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from badminton.cli_types import seed
+from badminton_twin.cli_types import seed
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -54,12 +54,11 @@ POOR_FIT = 0.1
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-
-    from badminton.plan_controller import cached_model_path
-    from control.errors import ControlError
-    from control.identify import ExcitationConfig, IdentifyConfig, identify_twin
-    from control.lti import save_model_file
-    from twin import Twin
+    from badminton_twin.control.errors import ControlError
+    from badminton_twin.control.identify import ExcitationConfig, IdentifyConfig, identify_twin
+    from badminton_twin.control.lti import save_model_file
+    from badminton_twin.plan_controller import cached_model_path
+    from badminton_twin.twin import Twin
 
     lo, hi = args.band
     excited = (min(0.3, 0.6 * lo), max(60.0, 1.2 * hi))
@@ -87,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.png is not None:
-        from badminton.figures_model import frf_figure
+        from badminton_twin.figures_model import frf_figure
 
         frf_figure(
             result.frf.frequency_hz,

@@ -54,11 +54,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from badminton.plan_controller import save_profile, simulate_profile, twin_model
-    from control.errors import ControlError, require_finite
-    from control.lti import load_model_file
-    from control.planner import METHODS, SMOOTHINGS, PlanSpec, plan_time_optimal
-    from twin import Twin
+    from badminton_twin.control.errors import ControlError, require_finite
+    from badminton_twin.control.lti import load_model_file
+    from badminton_twin.control.planner import METHODS, SMOOTHINGS, PlanSpec, plan_time_optimal
+    from badminton_twin.plan_controller import save_profile, simulate_profile, twin_model
+    from badminton_twin.twin import Twin
 
     if args.method not in METHODS:
         raise ControlError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         save_profile(result, args.out, model_source=source)
     response = None
     if args.png is not None:
-        from badminton.figures_model import plan_figure
+        from badminton_twin.figures_model import plan_figure
 
         if twin is not None and args.model is None:
             try:

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from badminton.cli_types import seed
+from badminton_twin.cli_types import seed
 
 CONTROLLERS = ("bangbang", "plan", "policy")
 
@@ -64,13 +64,13 @@ def build_controller(
     name: str, twin: Any, task: Any, *, plan: Path | None = None, policy: Path | None = None
 ):
     """The controller called ``name`` for ``twin`` and ``task`` (shared by serve, compare, validate)."""
-    from twin import TwinError, nominal_bang_bang
+    from badminton_twin.twin import TwinError, nominal_bang_bang
 
     if name == "bangbang":
         return nominal_bang_bang(twin, task)
     if name == "plan":
         try:
-            from badminton.plan_controller import plan_controller
+            from badminton_twin.plan_controller import plan_controller
         except ModuleNotFoundError:
             raise TwinError("controller 'plan' is not available in this build") from None
         return plan_controller(twin, task, plan_file=plan)
@@ -78,7 +78,7 @@ def build_controller(
         if policy is None:
             raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
         try:
-            from badminton.policy_controller import policy_controller
+            from badminton_twin.policy_controller import policy_controller
         except ModuleNotFoundError:
             raise TwinError("controller 'policy' is not available in this build") from None
         return policy_controller(twin, task, policy_file=policy)
@@ -86,7 +86,7 @@ def build_controller(
 
 
 def task_from_args(args: argparse.Namespace):
-    from twin import ServeTask
+    from badminton_twin.twin import ServeTask
 
     defaults = ServeTask()
     return ServeTask(
@@ -98,9 +98,8 @@ def task_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-
-    from twin import EncoderConfig, ServeConfig, ServeRunner, Twin, TwinError
-    from twin.errors import require_non_negative
+    from badminton_twin.twin import EncoderConfig, ServeConfig, ServeRunner, Twin, TwinError
+    from badminton_twin.twin.errors import require_non_negative
 
     task = task_from_args(args)
     kwargs = {}
@@ -119,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     controller = build_controller(args.controller, twin, task, plan=args.plan, policy=args.policy)
     result = runner.run(controller, np.random.default_rng(args.seed))
     if args.rrd is not None:
-        from badminton.recording import record_serves
+        from badminton_twin.recording import record_serves
 
         record_serves(args.rrd, twin, [(controller.name, result)], task=task)
     score = result.score.to_dict()

@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
-    from badminton.study import StudyError, load_study, read_rows, run_study, wilson_interval
+    from badminton_twin.study import StudyError, load_study, read_rows, run_study, wilson_interval
 
     spec = load_study(args.file)
     if args.backend not in ("local", "dask", "ray"):

@@ -19,9 +19,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-from badminton.cli_types import seed
+from badminton_twin.cli_types import seed
 
-DEFAULT_ENV = "twin:BadmintonHit-v0"
+DEFAULT_ENV = "badminton_twin.twin:BadmintonHit-v0"
+#: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
+ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
+
+
+def canonical_env_id(env_id: str) -> str:
+    """``env_id`` with the ids of earlier releases mapped to today's."""
+    return ENV_ALIASES.get(env_id, env_id)
+
 
 #: (flag, config field, type, help) of the hyperparameter options; None default = the config's.
 HYPER = (
@@ -87,7 +95,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def _parse_value(flag: str, typ: Any, raw: str) -> Any:
-    from learn.errors import LearnError
+    from badminton_twin.learn.errors import LearnError
 
     try:
         if typ == "grid":
@@ -112,7 +120,7 @@ def _parse_value(flag: str, typ: Any, raw: str) -> Any:
 
 def given_hyperparameters(args: argparse.Namespace, algo_fields: set[str]) -> dict[str, Any]:
     """The hyperparameters given on the command line, as config fields."""
-    from learn.errors import LearnError
+    from badminton_twin.learn.errors import LearnError
 
     out = {}
     for flag, dest, typ, _ in HYPER:
@@ -128,7 +136,7 @@ def given_hyperparameters(args: argparse.Namespace, algo_fields: set[str]) -> di
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from learn import (
+    from badminton_twin.learn import (
         ENACConfig,
         LearnError,
         MNACConfig,
@@ -138,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
         train_mnac,
     )
 
+    args.env = canonical_env_id(args.env)
     if args.episodes < 1:
         raise LearnError(f"--episodes must be >= 1, got {args.episodes}")
     if args.rrd is not None and args.rrd.is_dir():
@@ -159,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         state, meta = load_checkpoint(ckpt_path)
         if meta.get("algo") != args.algo:
             raise LearnError(f"{ckpt_path} is an {meta.get('algo')} run, not --algo {args.algo}")
-        if meta.get("env_id") != args.env:
+        if canonical_env_id(str(meta.get("env_id"))) != args.env:
             raise LearnError(f"{ckpt_path} was trained on {meta.get('env_id')!r}, not --env {args.env!r}")
         if not isinstance(meta.get("config"), dict):
             raise LearnError(f"{ckpt_path} has no training configuration")
@@ -173,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         config = cfg_cls(**given)
 
-    from learn.blas import single_threaded_blas
+    from badminton_twin.learn.blas import single_threaded_blas
 
     env = make_env(args.env)
     try:
@@ -187,11 +196,16 @@ def _train(args, env, config, train, state, seed, ckpt_path: Path, out: Path) ->
     import copy
 
     import numpy as np
+    from badminton_twin.learn import (
+        build_policy,
+        convergence_episode,
+        evaluate_policy,
+        save_checkpoint,
+        save_policy,
+    )
+    from badminton_twin.learn.common import control_period_s, episode_step_limit
+    from badminton_twin.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
     from tqdm import tqdm
-
-    from badminton.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
-    from learn import build_policy, convergence_episode, evaluate_policy, save_checkpoint, save_policy
-    from learn.common import control_period_s, episode_step_limit
 
     policy0, _ = build_policy(env, config)
     h = control_period_s(env)
@@ -307,7 +321,7 @@ def _train(args, env, config, train, state, seed, ckpt_path: Path, out: Path) ->
         "learning_curve_png": str(png),
         "rrd": None if args.rrd is None else str(args.rrd),
     }
-    from learn.policy_io import atomic_write_text
+    from badminton_twin.learn.policy_io import atomic_write_text
 
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     if args.json:

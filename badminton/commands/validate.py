@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from badminton.cli_types import seed
+from badminton_twin.cli_types import seed
 
 CONTROLLERS = ("bangbang", "plan", "policy")
 
@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
     # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
     from dataclasses import replace
 
-    from badminton.study import ControllerSpec, StudyError
-    from badminton.validation import (
+    from badminton_twin.study import ControllerSpec, StudyError
+    from badminton_twin.validation import (
         ValidationSettings,
         export_controller,
         format_report,
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     out = report.to_dict()
     notes = []
     if not args.no_rrd:
-        from badminton.recording import record_serves
+        from badminton_twin.recording import record_serves
 
         rrd = args.rrd if args.rrd is not None else Path("runs") / f"validation-{args.controller}.rrd"
         serves = [("nominal", report.nominal_result)]
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         notes.append(f"Rerun recording of the nominal and the worst serve: {rrd}  (open with `rerun {rrd}`)")
     if args.export is not None:
         if report.passed:
-            from badminton.study import RunContext, _local, _WorkerState
+            from badminton_twin.study import RunContext, _local, _WorkerState
 
             ctx = RunContext((spec,), settings.task, settings.tolerances, settings.scene)
             state = _WorkerState(ctx, reuse=getattr(_local, "state", None))  # the validated controller
