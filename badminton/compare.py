@@ -157,7 +157,6 @@ def _differences(
 def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, Any]:
     """Run the chain and write the report folder; returns the summary (also in summary.json)."""
     from badminton_twin import figures_compare as figs
-    from badminton_twin.commands.serve import format_score_table
     from badminton_twin.control.identify import IdentifyConfig, identify_twin
     from badminton_twin.control.lti import save_model_file
     from badminton_twin.control.planner import plan_time_optimal
@@ -166,6 +165,7 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     from badminton_twin.plan_controller import save_profile, spec_for_task
     from badminton_twin.policy_controller import policy_controller
     from badminton_twin.recording import record_serves
+    from badminton_twin.score_table import format_score_table
     from badminton_twin.twin import OpenLoopProfile, ServeRunner, Twin, TwinError, bang_bang_double_integrator
 
     if config.episodes < 1:

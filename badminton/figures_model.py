@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+
 from badminton_twin.control.lti import LtiModel
 from badminton_twin.control.planner import PlanResult
 

@@ -39,6 +39,7 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from badminton_twin.study import PARAMETERS, wilson_interval
 
     out = Path(out_dir)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.identify import IDENTIFY_VERSION, IdentifyConfig, identify_twin
 from badminton_twin.control.lti import LtiModel, load_model_file, save_model_file

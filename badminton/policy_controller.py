@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from badminton_twin.learn import GaussianPolicy, LearnError, load_policy
 
 

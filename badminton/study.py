@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from badminton_twin.controllers import KINDS, ControllerSpec, build_from_spec
+
 
 class StudyError(ValueError):
     """Bad study file or study request: the message names the key and why."""
@@ -348,18 +350,7 @@ def serve_checks(score: dict[str, Any], tol: Tolerances) -> dict[str, tuple[bool
 
 
 # ---------------------------------------------------------------------------- controllers
-CONTROLLER_KINDS = ("bangbang", "plan", "policy", "exported")
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A controller of a study: ``kind`` as in `badminton serve --controller`, or
-    ``exported`` (a directory written by `badminton validate --export`); ``file`` for
-    plan, policy and exported; ``label`` names its rows."""
-
-    label: str
-    kind: str
-    file: str | None = None
+CONTROLLER_KINDS = KINDS
 
 
 def _preflight(spec: Any, factories: dict[str, Any]) -> None:
@@ -378,30 +369,9 @@ def _preflight(spec: Any, factories: dict[str, Any]) -> None:
         if c.label in factories:
             continue
         try:
-            runner.run(build_study_controller(c, twin, task))
+            runner.run(build_from_spec(c, twin, task))
         except user_error_types() as exc:
             raise StudyError(f"controllers.{c.label}: cannot serve on the nominal twin: {exc}") from None
-
-
-def build_study_controller(spec: ControllerSpec, twin: Any, task: Any) -> Any:
-    from badminton_twin.twin import TwinError
-
-    if spec.kind == "exported":
-        from badminton_twin.validation import load_exported
-
-        return load_exported(Path(spec.file))
-    from badminton_twin.commands.serve import build_controller
-
-    path = None if spec.file is None else Path(spec.file)
-    if spec.kind in ("plan", "policy") and path is not None and not path.exists():
-        raise TwinError(f"controller {spec.label}: file not found: {path}")
-    return build_controller(
-        spec.kind,
-        twin,
-        task,
-        plan=path if spec.kind == "plan" else None,
-        policy=path if spec.kind == "policy" else None,
-    )
 
 
 # ---------------------------------------------------------------------------- the study
@@ -766,7 +736,7 @@ class _WorkerState:
                 if c.label in factories:
                     self.controllers[c.label] = factories[c.label](self.nominal, self.task)
                 else:
-                    self.controllers[c.label] = build_study_controller(c, self.nominal, self.task)
+                    self.controllers[c.label] = build_from_spec(c, self.nominal, self.task)
             except Exception as exc:  # recorded in every row of this controller
                 self.controller_errors[c.label] = _one_line(exc)
         # One twin for every mismatch: its model's varied arrays are restored to the base

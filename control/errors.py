@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from badminton_twin.twin import errors as twin_errors
 
 

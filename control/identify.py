@@ -42,6 +42,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
+
 from badminton_twin.control.errors import ControlError, require_positive
 from badminton_twin.control.lti import LtiModel
 from badminton_twin.twin.model import Twin

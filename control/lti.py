@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from badminton_twin.control.errors import ControlError, require_finite_array
 
 FORMAT_NAME = "badminton-twin/lti-model"

@@ -44,6 +44,7 @@ from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
+
 from badminton_twin.control.errors import ControlError, require_finite, require_positive
 from badminton_twin.control.lti import LtiModel
 

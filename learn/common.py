@@ -15,6 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import scipy.linalg
+
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 

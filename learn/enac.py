@@ -24,6 +24,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 from badminton_twin.learn.common import (
     TrainState,
     angle_between,

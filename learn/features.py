@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from badminton_twin.learn.errors import LearnError
 
 

@@ -45,6 +45,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 from badminton_twin.learn.common import (
     Episode,
     TrainState,

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from badminton_twin.learn.common import TrainState
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF

@@ -24,6 +24,7 @@ import time
 
 import cvxpy as cp
 import numpy as np
+
 from badminton_twin.control import (
     IdentifyConfig,
     PlanSpec,

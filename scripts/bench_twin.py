@@ -22,6 +22,7 @@ import time
 import gymnasium as gym
 import mujoco
 import numpy as np
+
 from badminton_twin import twin
 from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
 

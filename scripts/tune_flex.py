@@ -24,6 +24,7 @@ import math
 
 import mujoco
 import numpy as np
+
 from badminton_twin.twin import Twin
 
 

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+
 from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
 
 

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from badminton_twin.twin import bang_bang_controller, bang_bang_double_integrator
 from scipy.integrate import solve_ivp
+
+from badminton_twin.twin import bang_bang_controller, bang_bang_double_integrator
 
 
 def _integrate(profile, accel, limit, q0, v0):

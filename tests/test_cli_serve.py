@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from badminton_twin.cli import main
 
 REQUIRED_KEYS = {

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from badminton_twin.cli import main
 
 FIGURES = (

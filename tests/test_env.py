@@ -7,9 +7,10 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
+
 from badminton_twin import twin
 from badminton_twin.twin import HitEnvConfig, HitMotionEnv, TwinError, bang_bang_controller
-from gymnasium.utils.env_checker import check_env
 
 
 def test_env_passes_gymnasiums_checker():

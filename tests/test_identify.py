@@ -8,6 +8,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+
 from badminton_twin.control import (
     ControlError,
     ExcitationConfig,

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from badminton_twin.learn import GaussianPolicy, LearnError, NormalizedRBF
 
 LOW = np.array([-math.pi / 2, -5 * math.pi])

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
+
 from badminton_twin.learn import (
     GaussianPolicy,
     LearnError,
@@ -20,7 +22,6 @@ from badminton_twin.learn import (
     train_mnac,
 )
 from badminton_twin.learn.blas import single_threaded_blas
-from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
 
 
 @pytest.fixture(scope="module")

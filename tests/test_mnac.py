@@ -10,6 +10,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+
 from badminton_twin.learn import LearnError, MNACConfig, evaluate_policy, make_env, train_mnac
 from badminton_twin.learn.blas import single_threaded_blas
 from badminton_twin.learn.common import angle_between, convergence_episode, safe_solve

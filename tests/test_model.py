@@ -7,6 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+
 from badminton_twin.twin import Twin, TwinError, load_model
 from badminton_twin.twin._assets import assets_dir
 

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from badminton_twin.twin import Twin
 from scipy import signal
+
+from badminton_twin.twin import Twin
 
 RHO = 1.204  # air, kg/m^3
 CD = 0.62  # the shuttle's drag coefficient stated in scene.xml

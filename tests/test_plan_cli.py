@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+
 from badminton_twin.cli import main
 
 SHORT = ["--period", "5", "--periods", "3"]

@@ -7,6 +7,7 @@ import math
 import cvxpy as cp
 import numpy as np
 import pytest
+
 from badminton_twin.control import (
     ControlError,
     ExcitationConfig,

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from badminton_twin.twin import (
     EncoderConfig,
     OpenLoopProfile,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from badminton_twin.cli import main
 from badminton_twin.study import (
     RunContext,
@@ -179,7 +180,7 @@ class _Counting:
 
 
 def make_counting(twin, task):
-    from badminton_twin.commands.serve import build_controller
+    from badminton_twin.controllers import build_controller
 
     return _Counting(build_controller("bangbang", twin, task))
 

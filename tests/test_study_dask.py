@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
 from badminton_twin.study import load_study, read_rows, run_study
 
 distributed = pytest.importorskip("distributed")

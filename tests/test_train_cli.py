@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
+
 from badminton_twin.cli import main
 from badminton_twin.learn import (
     GaussianPolicy,
@@ -25,7 +27,6 @@ from badminton_twin.learn import (
     train_mnac,
 )
 from badminton_twin.learn.blas import single_threaded_blas
-from test_mnac import DoubleIntegratorHit  # tests/ is on sys.path (pytest's prepend import mode)
 
 CLI = [sys.executable, "-m", "badminton_twin.cli"]
 

@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from badminton_twin.cli import main
+from badminton_twin.export import load_exported
 from badminton_twin.study import ControllerSpec, StudyError, wilson_interval
-from badminton_twin.validation import ValidationSettings, load_exported, load_settings, validate_controller
+from badminton_twin.validation import ValidationSettings, load_settings, validate_controller
 
 #: A small validation: three sweeps and 20 combined serves (about 1 s).
 SMALL = """
@@ -135,7 +137,7 @@ def test_cli_exit_codes_and_export_round_trip(tmp_path: Path, capsys: pytest.Cap
     assert meta["kind"] == "open_loop_profile" and meta["validation"]["passed"]
     assert meta["validation"]["settings"]["tolerances"]["max_contact_offset_m"] == 0.1
     prof = load_exported(tmp_path / "e")
-    from badminton_twin.commands.serve import build_controller
+    from badminton_twin.controllers import build_controller
     from badminton_twin.twin import ServeTask, Twin
 
     ref = build_controller("bangbang", Twin(), ServeTask())

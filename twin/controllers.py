@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
 from badminton_twin.twin.errors import TwinError, require_finite, require_positive
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask

@@ -49,11 +49,12 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import mujoco
 import numpy as np
+from gymnasium import spaces
+
 from badminton_twin.twin.errors import TwinError, require_positive
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from gymnasium import spaces
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])

@@ -7,11 +7,13 @@ only finds things in it by name and reads them out in SI units, like dm_control'
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from badminton_twin.twin._assets import default_scene_path
 from badminton_twin.twin.errors import TwinError, require_finite, require_positive
 
@@ -300,6 +302,29 @@ class Twin:
         if self.data.sensordata[adr] > 0.0:
             return self.data.sensordata[adr + 1 : adr + 4].copy()
         return None
+
+    def physics_fingerprint(self) -> str:
+        """A short hash of the physics values a controller is tuned to (masses, inertias, joint
+        damping and friction, stiffness, ranges, the drive, the time step): two twins with the
+        same fingerprint serve alike. Plan, policy and export files record it."""
+        m = self.model
+        h = hashlib.sha256()
+        for arr in (
+            m.opt.timestep,
+            m.body_mass,
+            m.body_inertia,
+            m.body_ipos,
+            m.body_pos,
+            m.dof_armature,
+            m.dof_damping,
+            m.dof_frictionloss,
+            m.jnt_stiffness,
+            m.jnt_range,
+            m.actuator_gear,
+            m.actuator_ctrlrange,
+        ):
+            h.update(np.ascontiguousarray(np.asarray(arr, dtype=float)).tobytes())
+        return h.hexdigest()[:16]
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are non-zero (empty when all is well)."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
 from badminton_twin.twin.errors import TwinError, require_non_negative
 
 VelocityEstimator = Literal["ideal", "backward_difference"]

@@ -24,6 +24,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+
 from badminton_twin.twin.controllers import Controller
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
 from badminton_twin.twin.model import Twin

@@ -54,6 +54,7 @@ POOR_FIT = 0.1
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
+
     from badminton_twin.control.errors import ControlError
     from badminton_twin.control.identify import ExcitationConfig, IdentifyConfig, identify_twin
     from badminton_twin.control.lti import save_model_file

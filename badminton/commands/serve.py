@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
-from typing import Any
 
 from badminton_twin.cli_types import seed
-
-CONTROLLERS = ("bangbang", "plan", "policy")
+from badminton_twin.controllers import COMMAND_KINDS as CONTROLLERS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -60,31 +57,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def build_controller(
-    name: str, twin: Any, task: Any, *, plan: Path | None = None, policy: Path | None = None
-):
-    """The controller called ``name`` for ``twin`` and ``task`` (shared by serve, compare, validate)."""
-    from badminton_twin.twin import TwinError, nominal_bang_bang
-
-    if name == "bangbang":
-        return nominal_bang_bang(twin, task)
-    if name == "plan":
-        try:
-            from badminton_twin.plan_controller import plan_controller
-        except ModuleNotFoundError:
-            raise TwinError("controller 'plan' is not available in this build") from None
-        return plan_controller(twin, task, plan_file=plan)
-    if name == "policy":
-        if policy is None:
-            raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
-        try:
-            from badminton_twin.policy_controller import policy_controller
-        except ModuleNotFoundError:
-            raise TwinError("controller 'policy' is not available in this build") from None
-        return policy_controller(twin, task, policy_file=policy)
-    raise TwinError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}")
-
-
 def task_from_args(args: argparse.Namespace):
     from badminton_twin.twin import ServeTask
 
@@ -98,6 +70,8 @@ def task_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
+
+    from badminton_twin.controllers import build_controller, check_kind
     from badminton_twin.twin import EncoderConfig, ServeConfig, ServeRunner, Twin, TwinError
     from badminton_twin.twin.errors import require_non_negative
 
@@ -113,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
     config = ServeConfig(task=task, encoder=encoder, **kwargs)
     twin = Twin(scene_path=args.scene)
     runner = ServeRunner(twin, config)
-    if args.controller not in CONTROLLERS:
-        raise TwinError(f"unknown controller {args.controller!r}: choose one of {', '.join(CONTROLLERS)}")
-    controller = build_controller(args.controller, twin, task, plan=args.plan, policy=args.policy)
+    check_kind(args.controller, CONTROLLERS)
+    file = {"plan": args.plan, "policy": args.policy}.get(args.controller)
+    if args.controller == "policy" and file is None:
+        raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
+    controller = build_controller(args.controller, twin, task, file=file)
     result = runner.run(controller, np.random.default_rng(args.seed))
     if args.rrd is not None:
         from badminton_twin.recording import record_serves
@@ -125,54 +101,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(score))
     else:
+        from badminton_twin.score_table import format_score_table
+
         print(format_score_table({controller.name: score}))
         if args.rrd is not None:
             print(f"\nRerun recording: {args.rrd}  (open it with `rerun {args.rrd}`)")
     return 0
-
-
-#: (key, label, unit, format) of the rows of the score table.
-TABLE_ROWS: tuple[tuple[str, str, str, str], ...] = (
-    ("intercepted", "intercepted", "", "yn"),
-    ("motion_time_s", "motion time T", "s", ".4f"),
-    ("measured_motion_time_s", "start to hit angle", "s", ".4f"),
-    ("hit_velocity_rad_s", "qdot when q reaches the hit angle", "rad/s", ".3f"),
-    ("hit_velocity_error_rad_s", "  its error", "rad/s", "+.3f"),
-    ("hit_time_error_s", "hit angle reached - t_h", "s", "+.4f"),
-    ("contact_time_error_s", "first contact - t_h", "s", "+.4f"),
-    ("contact_offset_m", "contact offset from sweet spot", "m", ".4f"),
-    ("contact_offset_vertical_m", "  vertical part", "m", "+.4f"),
-    ("racket_speed_at_contact_m_s", "sweet-spot speed at contact", "m/s", ".3f"),
-    ("shuttle_speed_after_hit_m_s", "shuttle speed after the hit", "m/s", ".3f"),
-    ("total_reward", "total reward, eq. (9)", "", ".1f"),
-    ("peak_abs_u_v", "peak |u|", "V", ".3f"),
-    ("time_at_saturation_s", "time at saturation", "s", ".3f"),
-    ("peak_velocity_rad_s", "peak qdot", "rad/s", ".3f"),
-    ("max_flex_angle_rad", "peak racket flex", "rad", ".4f"),
-    ("buffer_entered", "safety buffer (8) entered", "", "yn"),
-    ("drop_time_s", "T_drop (simulated)", "s", ".4f"),
-)
-
-
-def _fmt(value: Any, fmt: str) -> str:
-    if value is None:
-        return "-"
-    if fmt == "yn":
-        return "yes" if value else "no"
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return format(value, fmt)
-
-
-def format_score_table(scores: dict[str, dict[str, Any]]) -> str:
-    """A plain-text table: one row per score, one column per controller."""
-    names = list(scores)
-    label_w = max(len(f"{lab} [{u}]" if u else lab) for _, lab, u, _ in TABLE_ROWS)
-    col_w = max(12, *(len(n) for n in names))
-    lines = [f"{'serve':<{label_w}}  " + "  ".join(f"{n:>{col_w}}" for n in names)]
-    lines.append("-" * len(lines[0]))
-    for key, lab, unit, fmt in TABLE_ROWS:
-        label = f"{lab} [{unit}]" if unit else lab
-        cells = [_fmt(scores[n].get(key), fmt) for n in names]
-        lines.append(f"{label:<{label_w}}  " + "  ".join(f"{c:>{col_w}}" for c in cells))
-    return "\n".join(lines)

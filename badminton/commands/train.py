@@ -196,6 +196,8 @@ def _train(args, env, config, train, state, seed, ckpt_path: Path, out: Path) ->
     import copy
 
     import numpy as np
+    from tqdm import tqdm
+
     from badminton_twin.learn import (
         build_policy,
         convergence_episode,
@@ -205,7 +207,6 @@ def _train(args, env, config, train, state, seed, ckpt_path: Path, out: Path) ->
     )
     from badminton_twin.learn.common import control_period_s, episode_step_limit
     from badminton_twin.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
-    from tqdm import tqdm
 
     policy0, _ = build_policy(env, config)
     h = control_period_s(env)

@@ -11,8 +11,7 @@ import sys
 from pathlib import Path
 
 from badminton_twin.cli_types import seed
-
-CONTROLLERS = ("bangbang", "plan", "policy")
+from badminton_twin.controllers import COMMAND_KINDS as CONTROLLERS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -58,10 +57,11 @@ def run(args: argparse.Namespace) -> int:
     # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
     from dataclasses import replace
 
-    from badminton_twin.study import ControllerSpec, StudyError
+    from badminton_twin.controllers import ControllerSpec
+    from badminton_twin.export import export_controller
+    from badminton_twin.study import StudyError
     from badminton_twin.validation import (
         ValidationSettings,
-        export_controller,
         format_report,
         load_settings,
         validate_controller,

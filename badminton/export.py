@@ -1,0 +1,130 @@
+"""The export folder of a validated controller (format ``badminton-controller/1``): write and read.
+
+``badminton validate --export DIR`` writes it; the controller registry reads it back
+(``kind = "exported"`` in a study).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from badminton_twin.controllers import ControllerSpec
+from badminton_twin.study import StudyError
+from badminton_twin.validation import jsonable
+
+if TYPE_CHECKING:
+    from badminton_twin.validation import ValidationReport
+
+
+EXPORT_FORMAT = "badminton-controller/1"
+
+
+def export_controller(
+    out_dir: str | Path, controller: Any, report: ValidationReport, spec: ControllerSpec
+) -> list[Path]:
+    """Write a validated controller in a hardware-friendly form into ``out_dir``.
+
+    * an open-loop profile: ``profile.csv`` (columns ``k, t_s, u_v`` as ``badminton plan --out``: sample k
+      is held from ``time_s = k * sample_time_s`` after the start for one sample time,
+      0 V after the last sample);
+    * a state-feedback policy: ``policy.json`` (the policy file's parameters);
+    * always ``controller.json``: format, kind, sample time, motion time T (start the
+      profile at t_h - T, t_h = drop detection - assumed latency + T_drop), drive limit,
+      and the settings and results of the validation it passed.
+    """
+    from badminton_twin.twin import OpenLoopProfile, StateFeedback
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta: dict[str, Any] = {
+        "format": EXPORT_FORMAT,
+        "name": controller.name,
+        "motion_time_s": float(controller.motion_time_s),
+        "sample_time_s": float(controller.control_dt_s),
+        "drive_limit_v": report.nominal.get("drive_limit_v"),
+        "start_rule": "start at t_h - motion_time_s, where t_h = release detection - sensor latency + T_drop",
+        "drop_time_s": report.nominal.get("drop_time_s"),
+        "units": {"time": "s", "voltage": "V (drive input, torque mode)", "angle": "rad"},
+    }
+    written = []
+    if isinstance(controller, OpenLoopProfile):
+        import csv
+
+        p = out / "profile.csv"
+        with open(p, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(["k", "t_s", "u_v"])  # the format of `badminton plan --out x.csv`
+            for k, u in enumerate(controller.voltages_v):
+                w.writerow([k, repr(round(k * controller.control_dt_s, 12)), repr(float(u))])
+        meta.update(
+            kind="open_loop_profile",
+            profile_csv=p.name,
+            n_samples=int(controller.voltages_v.size),
+            hold="zero-order hold of each sample for sample_time_s; 0 V after the last sample",
+        )
+        written.append(p)
+    elif isinstance(controller, StateFeedback):
+        if spec.file is None or Path(spec.file).suffix.lower() != ".json":
+            raise StudyError("export: a policy is exported from its JSON policy file; this policy has none")
+        data = json.loads(Path(spec.file).read_text(encoding="utf-8"))
+        p = out / "policy.json"
+        p.write_text(json.dumps(data, indent=1), encoding="utf-8")
+        meta.update(
+            kind="state_feedback_policy",
+            policy_json=p.name,
+            evaluation="u = policy(q, qdot) every sample_time_s from the encoder reading",
+        )
+        written.append(p)
+    else:
+        raise StudyError(f"export: cannot export a controller of type {type(controller).__name__}")
+    meta["validation"] = {
+        "passed": report.passed,
+        "checks": [asdict(c) for c in report.checks],
+        "success_rate": report.success_rate,
+        "success_interval": list(report.success_interval),
+        "settings": report.settings.to_dict(),
+    }
+    p = out / "controller.json"
+    p.write_text(json.dumps(jsonable(meta), indent=1), encoding="utf-8")
+    written.append(p)
+    return written
+
+
+def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
+    """The controller of an export directory (or its ``controller.json``)."""
+    from badminton_twin.twin import OpenLoopProfile, TwinError
+
+    path = Path(path)
+    meta_path = path / "controller.json" if path.is_dir() else path
+    if not meta_path.is_file():
+        raise TwinError(f"exported controller not found: {meta_path}")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise TwinError(f"{meta_path}: not valid JSON: {exc}") from None
+    if meta.get("format") != EXPORT_FORMAT:
+        raise TwinError(f"{meta_path}: not a {EXPORT_FORMAT} file")
+    if meta.get("kind") == "open_loop_profile":
+        import csv
+
+        with open(meta_path.parent / meta["profile_csv"], newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        try:
+            u = np.array([float(r["u_v"]) for r in rows])
+        except (KeyError, ValueError) as exc:
+            raise TwinError(f"{meta['profile_csv']}: malformed profile: {exc}") from None
+        return OpenLoopProfile(
+            u, meta["sample_time_s"], motion_time_s=meta["motion_time_s"], name=meta["name"]
+        )
+    if meta.get("kind") == "state_feedback_policy":
+        from badminton_twin.policy_controller import policy_controller
+
+        if twin is None or task is None:
+            raise TwinError("loading an exported policy needs the twin and task it runs on")
+        return policy_controller(twin, task, policy_file=meta_path.parent / meta["policy_json"])
+    raise TwinError(f"{meta_path}: unknown controller kind {meta.get('kind')!r}")
