@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         p = module.add_parser(sub)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(handler=module.run)
     return parser
 
 
@@ -51,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     errors = user_error_types()
     try:
-        return int(args._run(args) or 0)
+        return int(args.handler(args) or 0)
     except errors as exc:
         print(f"badminton: error: {exc}", file=sys.stderr)
         return 2

@@ -216,7 +216,7 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
         argv += ["--json", "--progress" if progress else "--no-progress"]
         args = build_parser().parse_args(argv)
         with contextlib.redirect_stdout(io.StringIO()) as captured:
-            rc = args._run(args)
+            rc = args.handler(args)
         if rc != 0:
             raise TwinError(f"training failed (exit {rc})")
         train_summary = json.loads(captured.getvalue().strip().splitlines()[-1])

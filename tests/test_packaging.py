@@ -1,0 +1,90 @@
+"""One installed import name: ``badminton_twin``, and nothing generic at the top level.
+
+Run outside the repository (a temporary working directory), since the source folders
+``twin/``, ``control/``, ``learn/`` and ``badminton/`` sit at its top and would shadow
+the installed package from there.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+GENERIC = ("twin", "control", "learn", "badminton")
+
+
+def _run(code: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, check=False)
+
+
+@pytest.mark.parametrize("name", GENERIC)
+def test_generic_names_are_not_importable(name: str, tmp_path: Path) -> None:
+    proc = _run(f"import {name}", tmp_path)
+    assert proc.returncode != 0
+    assert "ModuleNotFoundError" in proc.stderr
+
+
+def test_the_package_and_its_layers_import(tmp_path: Path) -> None:
+    code = (
+        "import badminton_twin, badminton_twin.twin, badminton_twin.control, badminton_twin.learn, "
+        "badminton_twin.cli; print(badminton_twin.twin.ENV_ID)"
+    )
+    proc = _run(code, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "BadmintonHit-v0"
+
+
+def test_learn_does_not_import_mujoco_or_the_twin(tmp_path: Path) -> None:
+    code = (
+        "import sys, json, badminton_twin.learn, badminton_twin.learn.mnac, badminton_twin.learn.enac; "
+        "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] == 'mujoco' "
+        "or m.startswith('badminton_twin.twin'))))"
+    )
+    proc = _run(code, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == []
+
+
+def test_the_root_package_imports_nothing_heavy(tmp_path: Path) -> None:
+    code = "import sys, badminton_twin; print(sorted(m for m in ('mujoco', 'numpy', 'cvxpy', 'rerun') if m in sys.modules))"
+    proc = _run(code, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_the_environment_id_makes_the_env(tmp_path: Path) -> None:
+    code = (
+        "import gymnasium as gym; env = gym.make('badminton_twin.twin:BadmintonHit-v0'); print(env.spec.id)"
+    )
+    proc = _run(code, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "BadmintonHit-v0"
+
+
+def test_the_distribution_installs_one_top_level_name() -> None:
+    dist = metadata.distribution("badminton-twin")
+    files = [str(f) for f in dist.files or []]
+    tops = set()
+    for f in files:
+        top = f.split("/")[0]
+        if (
+            top.endswith((".dist-info", ".egg-info"))
+            or top in ("..", "bin", "Scripts", "__pycache__")
+            or top.startswith("__editable__")
+        ):
+            continue
+        if top.endswith(".pth"):
+            continue
+        tops.add(top.removesuffix(".py"))
+    editable = [f for f in files if f.startswith("__editable__") and f.endswith("_finder.py")]
+    if editable:  # pip install -e: the mapping of setuptools' finder is the installed namespace
+        finder = Path(dist.locate_file(editable[0])).read_text(encoding="utf-8")
+        mapping_line = next(line for line in finder.splitlines() if line.startswith("MAPPING"))
+        names = json.loads(mapping_line.split("=", 1)[1].strip().replace("'", '"'))
+        tops |= {n.split(".")[0] for n in names}
+    assert tops == {"badminton_twin"}, sorted(tops)
