@@ -1,8 +1,10 @@
 """Episodic Natural Actor-Critic (eNAC, Peters & Schaal [9]): the baseline the paper tried first.
 
-Same policy, gate and forgetting as :mod:`learn.mnac`, but the critic is one regression
-per episode instead of LSTD-Q(lambda) over the steps: summing the compatible
-approximation along an episode, the discounted return of episode e is
+Same policy, gate and forgetting as :mod:`badminton_twin.learn.mnac` (both use
+:mod:`~badminton_twin.learn.actor`, :mod:`~badminton_twin.learn.critic` and
+:mod:`~badminton_twin.learn.state`), but the critic is one regression per episode instead of
+LSTD-Q(lambda) over the steps: summing the compatible approximation along an episode, the
+discounted return of episode e is
 
     R_e = sum_k gamma^k r_k  ~  (sum_k gamma^k grad log pi(u_k | x_k))^T w + J
 
@@ -25,17 +27,21 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from badminton_twin.learn.common import (
-    TrainState,
-    angle_between,
-    collect_episode,
-    episode_step_limit,
-    initial_state,
-    reject_nonfinite_samples,
-    safe_solve,
-)
+from badminton_twin.learn.actor import SIGMA_RULES, angle_between, build_policy, update_problem
+from badminton_twin.learn.critic import forget, safe_solve
+from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
-from badminton_twin.learn.mnac import SIGMA_RULES, EpisodeCallback, TrainResult, build_policy, finish_episode
+from badminton_twin.learn.rollout import collect_episode
+from badminton_twin.learn.state import (
+    EpisodeCallback,
+    TrainResult,
+    TrainState,
+    finish_episode,
+    initial_state,
+    log_event,
+    reject_nonfinite_samples,
+    resume_state,
+)
 
 
 @dataclass(frozen=True)
@@ -114,10 +120,7 @@ def train_enac(
     if state is None:
         state = initial_state("enac", policy, n_w + 1, config.delta, rng)
     else:
-        if state.A.shape != (n_w + 1, n_w + 1) or state.theta.shape != policy.theta.shape:
-            raise LearnError("the checkpoint does not match this configuration (feature sizes differ)")
-        policy.theta, policy.eta = state.theta.copy(), state.eta
-        rng.bit_generator.state = state.rng_state
+        resume_state(state, policy, rng, n_w + 1)
     max_steps = episode_step_limit(env, config.max_episode_steps)
 
     for _e in range(state.episode, episodes):
@@ -136,29 +139,20 @@ def train_enac(
         sol = safe_solve(state.A, state.b, config.min_rcond)
         w = None if sol.x is None else sol.x[:n_w]
         if sol.problem is not None:
-            state.events.append({"episode": state.episode + 1, "kind": "critic", "detail": sol.problem})
+            log_event(state, "critic", sol.problem)
         # Actor: theta += alpha w if angle(w_e, w_{e-1}) <= epsilon; then forget.
         angle = angle_between(w, state.w_prev)
         updated = False
         if w is not None and angle <= config.epsilon_rad:
             new_params = policy.params() + config.alpha * w
-            theta = new_params[: policy.features.n_features]
-            if not np.all(np.isfinite(new_params)):
-                problem: str | None = "the actor update is not finite"
-            elif float(np.max(np.abs(theta))) > config.max_abs_theta:
-                problem = (
-                    f"diverging policy: |theta|_inf {np.max(np.abs(theta)):.3g} > {config.max_abs_theta:g}"
-                )
-            else:
-                problem = None
+            problem = update_problem(policy, new_params, config.max_abs_theta)
             if problem is None:
                 policy.set_params(new_params)
                 updated = True
             else:
-                state.events.append({"episode": state.episode + 1, "kind": "actor", "detail": problem})
+                log_event(state, "actor", problem)
                 w = None
-            state.A = config.beta * state.A + (1.0 - config.beta) * A0
-            state.b = config.beta * state.b
+            state.A, state.b, state.z = forget(state.A, state.b, state.z, A0, config.beta)
         state.w_prev = w
         finish_episode(state, policy, rng, ep, sigma_used, angle, updated, callback)
     return TrainResult(state=state, policy=policy)

@@ -39,32 +39,27 @@ Details Algorithm 1 leaves open, and what is done here:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from badminton_twin.learn.common import (
-    Episode,
-    TrainState,
-    angle_between,
-    check_env_spaces,
-    collect_episode,
-    episode_step_limit,
-    initial_state,
-    make_policy,
-    observation_box,
-    reject_nonfinite_samples,
-    safe_solve,
-)
+from badminton_twin.learn.actor import SIGMA_RULES, angle_between, build_policy, update_problem
+from badminton_twin.learn.critic import forget, safe_solve
+from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
-from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
-
-SIGMA_RULES = ("natural-gradient", "fixed")
-#: Largest RBF grid accepted (features per basis): the critic's A is (n_psi + n_phi)^2.
-MAX_FEATURES = 4096
+from badminton_twin.learn.rollout import collect_episode
+from badminton_twin.learn.state import (
+    EpisodeCallback,
+    TrainResult,
+    TrainState,
+    finish_episode,
+    initial_state,
+    log_event,
+    reject_nonfinite_samples,
+    resume_state,
+)
 
 
 @dataclass(frozen=True)
@@ -140,44 +135,6 @@ class MNACConfig:
             raise LearnError(f"bad mNAC configuration: {exc}") from None
 
 
-@dataclass
-class TrainResult:
-    state: TrainState
-    policy: GaussianPolicy  #: the last good policy
-
-
-#: Called after every episode with the state (already advanced) and that episode's record.
-EpisodeCallback = Callable[[TrainState, dict[str, Any]], None]
-
-
-def build_policy(env: gym.Env, config: Any) -> tuple[GaussianPolicy, NormalizedRBF]:
-    """The initial policy pi_theta_0 and the value basis phi for ``env`` (mNAC and eNAC configs)."""
-    check_env_spaces(env)
-    low, high = observation_box(env, config.obs_low, config.obs_high)
-    dim = low.size
-    for name in ("policy_centres", "value_centres"):
-        grid = getattr(config, name, None)
-        if grid is not None and len(grid) != dim:
-            raise LearnError(f"{name} needs {dim} entries (one per observation dimension), got {list(grid)}")
-        if grid is not None and math.prod(grid) > MAX_FEATURES:
-            raise LearnError(
-                f"{name} {'x'.join(map(str, grid))} gives {math.prod(grid)} features; at most {MAX_FEATURES} "
-                "(the critic solves a dense system of twice that size)"
-            )
-    psi = NormalizedRBF(low, high, config.policy_centres, config.width_factor)
-    grid_v = getattr(config, "value_centres", None) or config.policy_centres
-    phi = NormalizedRBF(low, high, grid_v, config.width_factor)
-    policy = make_policy(
-        psi,
-        config.theta_init,
-        config.sigma_init,
-        config.sigma_min,
-        config.sigma_max,
-        config.sigma_rule == "natural-gradient",
-    )
-    return policy, phi
-
-
 def lstdq_lambda(
     A: np.ndarray,
     b: np.ndarray,
@@ -200,24 +157,6 @@ def lstdq_lambda(
         z = lam * z + phi_hat[k]
         Z[k] = z
     return A + Z.T @ (phi_hat - gamma * phi_tilde), b + Z.T @ rewards, z
-
-
-def forget(
-    A: np.ndarray, b: np.ndarray, z: np.ndarray, A0: np.ndarray, beta: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """After an actor update: A <- beta A + (1 - beta) A_0, b <- beta b, z <- beta z."""
-    return beta * A + (1.0 - beta) * A0, beta * b, beta * z
-
-
-def _refuse_update(
-    state: TrainState, policy: GaussianPolicy, new_params: np.ndarray, max_abs: float
-) -> str | None:
-    if not np.all(np.isfinite(new_params)):
-        return "the actor update is not finite"
-    theta = new_params[: policy.features.n_features]
-    if float(np.max(np.abs(theta))) > max_abs:
-        return f"diverging policy: |theta|_inf {np.max(np.abs(theta)):.3g} > {max_abs:g}"
-    return None
 
 
 def train_mnac(
@@ -243,10 +182,7 @@ def train_mnac(
     if state is None:
         state = initial_state("mnac", policy, n_w + n_v, config.delta, rng)
     else:
-        if state.A.shape != (n_w + n_v, n_w + n_v) or state.theta.shape != policy.theta.shape:
-            raise LearnError("the checkpoint does not match this configuration (feature sizes differ)")
-        policy.theta, policy.eta = state.theta.copy(), state.eta
-        rng.bit_generator.state = state.rng_state
+        resume_state(state, policy, rng, n_w + n_v)
     max_steps = episode_step_limit(env, config.max_episode_steps)
     gamma, lam = config.gamma, config.lambda_
 
@@ -276,7 +212,7 @@ def train_mnac(
         sol = safe_solve(state.A, state.b, config.min_rcond)
         w = None if sol.x is None else sol.x[:n_w]
         if sol.problem is not None:
-            state.events.append({"episode": state.episode + 1, "kind": "critic", "detail": sol.problem})
+            log_event(state, "critic", sol.problem)
 
         # ---- Actor update: if angle(w_e, w_{e-1}) <= epsilon ----
         angle = angle_between(w, state.w_prev)
@@ -284,35 +220,15 @@ def train_mnac(
         if w is not None and angle <= config.epsilon_rad:
             # theta_{e+1} = theta_e + alpha w_e
             new_params = policy.params() + config.alpha * w
-            problem = _refuse_update(state, policy, new_params, config.max_abs_theta)
+            problem = update_problem(policy, new_params, config.max_abs_theta)
             if problem is None:
                 policy.set_params(new_params)
                 updated = True
             else:  # keep the last good policy; the gate needs two fresh agreeing estimates
-                state.events.append({"episode": state.episode + 1, "kind": "actor", "detail": problem})
+                log_event(state, "actor", problem)
                 w = None
             # Forget statistics: z = beta z, A = beta A + (1 - beta) A_0, b = beta b
             state.A, state.b, state.z = forget(state.A, state.b, state.z, A0, config.beta)
         state.w_prev = w
         finish_episode(state, policy, rng, ep, sigma_used, angle, updated, callback)
     return TrainResult(state=state, policy=policy)
-
-
-def finish_episode(
-    state: TrainState,
-    policy: GaussianPolicy,
-    rng: np.random.Generator,
-    ep: Episode,
-    sigma: float,
-    angle: float,
-    updated: bool,
-    callback: EpisodeCallback | None,
-) -> None:
-    """Store the policy, advance the episode counter and generator state, record, call back."""
-    state.theta, state.eta = policy.theta.copy(), policy.eta
-    state.episode += 1
-    state.rng_state = rng.bit_generator.state
-    row = state.record(ep, sigma, angle, updated)
-    row["episode"] = state.episode
-    if callback is not None:
-        callback(state, row)

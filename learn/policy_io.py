@@ -3,7 +3,8 @@
 Policy file (JSON, ``policy.json``)::
 
     {"format": "badminton-twin/gaussian-rbf-policy", "version": 1,
-     "algorithm": "mnac", "env_id": "badminton_twin.twin:BadmintonHit-v0", "control_dt_s": 0.01,
+     "algorithm": "mnac", "env_id": "badminton_twin.twin:BadmintonHit-v0",
+     "twin_fingerprint": "0123456789abcdef", "control_dt_s": 0.01,
      "features": {"low": [...], "high": [...], "n_centres": [9, 17], "width_factor": 1.0},
      "theta": [...], "eta": ..., "sigma_min": 0.02, "sigma_max": 0.0667, "learn_sigma": true,
      "sigma": ..., "episodes": 200, "motion_time_s": 0.30, "config": {...}, "seed": 0}
@@ -11,6 +12,9 @@ Policy file (JSON, ``policy.json``)::
 ``theta`` has prod(n_centres) entries; u(x) = psi(x)^T theta is the deterministic action.
 ``motion_time_s`` is the motion time of the deterministic policy measured in the
 training environment (null if it never reached the target).
+
+``twin_fingerprint`` (written by ``badminton train`` when the environment is the twin) is
+the training twin's ``physics_fingerprint()``.
 
 Checkpoint (npz, ``checkpoint.npz``): arrays ``theta``, ``eta``, ``A``, ``b``, ``z``,
 ``w_prev`` (empty if none), ``history_<key>`` per :attr:`TrainState.HISTORY_KEYS`, and
@@ -24,8 +28,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from badminton_twin.learn.common import TrainState
+from badminton_twin.atomic import write_bytes_atomic
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
+from badminton_twin.learn.state import TrainState
 
 POLICY_FORMAT = "badminton-twin/gaussian-rbf-policy"
 CHECKPOINT_FORMAT = "badminton-twin/checkpoint"
@@ -43,25 +46,10 @@ VERSION = 1
 MAX_FILE_BYTES = 200 * 1024 * 1024
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Through :mod:`badminton_twin.atomic` (the umask's mode), creating the folder if needed."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    _atomic_write_bytes(Path(path), text.encode("utf-8"))
+    write_bytes_atomic(path, data)
 
 
 def _read_bytes(path: Path, what: str) -> bytes:
@@ -115,7 +103,7 @@ def policy_to_dict(policy: GaussianPolicy, **meta: Any) -> dict[str, Any]:
 def save_policy(path: Path, policy: GaussianPolicy, **meta: Any) -> Path:
     """Write the policy as JSON (atomically). ``meta``: JSON-able extras (algorithm, motion_time_s, ...)."""
     text = json.dumps(policy_to_dict(policy, **meta), indent=1, allow_nan=False)
-    atomic_write_text(Path(path), text + "\n")
+    _write_atomic(Path(path), (text + "\n").encode("utf-8"))
     return Path(path)
 
 
@@ -215,11 +203,12 @@ def save_checkpoint(path: Path, state: TrainState, **meta: Any) -> Path:
         arrays[f"history_{key}"] = np.asarray(state.history[key], dtype=np.float64)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    _atomic_write_bytes(Path(path), buf.getvalue())
+    _write_atomic(Path(path), buf.getvalue())
     return Path(path)
 
 
-def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[str, Any]]:
+def _read_npz(data: bytes, where: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The arrays and the meta object of a checkpoint, its format checked."""
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
@@ -243,6 +232,11 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
         or meta.get("version") != VERSION
     ):
         raise LearnError(f"checkpoint {where}: not a {CHECKPOINT_FORMAT} v{VERSION} file")
+    return arrays, meta
+
+
+def _check_arrays(arrays: dict[str, np.ndarray], where: str) -> None:
+    """Every array float64 and (but the history) finite; theta, A, b, z and eta consistent."""
     for arr_name, arr in arrays.items():
         if arr_name == "meta":
             continue
@@ -257,6 +251,12 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
             f"checkpoint {where}: inconsistent shapes theta {theta.shape}, A {A.shape}, "
             f"b {b.shape}, z {z.shape}"
         )
+
+
+def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[str, Any]]:
+    arrays, meta = _read_npz(data, where)
+    _check_arrays(arrays, where)
+    theta = arrays["theta"]
     feats = meta.get("features")
     if not isinstance(feats, dict):
         raise LearnError(f"checkpoint {where}: missing feature description")
@@ -280,9 +280,9 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
         episode=episode,
         theta=theta,
         eta=float(arrays["eta"]),
-        A=A,
-        b=b,
-        z=z,
+        A=arrays["A"],
+        b=arrays["b"],
+        z=arrays["z"],
         w_prev=None if w_prev.size == 0 else w_prev,
         rng_state=rng_state,
         history=history,

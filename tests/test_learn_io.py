@@ -130,6 +130,9 @@ def test_learn_does_not_import_mujoco_or_the_twin() -> None:
     import subprocess
     import sys
 
-    code = "import sys, learn, learn.mnac, learn.enac; print('mujoco' in sys.modules, 'twin' in sys.modules)"
+    code = (
+        "import sys, badminton_twin.learn, badminton_twin.learn.mnac, badminton_twin.learn.enac; "
+        "print('mujoco' in sys.modules, 'badminton_twin.twin' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]

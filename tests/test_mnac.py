@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 from badminton_twin.learn import LearnError, MNACConfig, evaluate_policy, make_env, train_mnac
+from badminton_twin.learn.actor import angle_between
 from badminton_twin.learn.blas import single_threaded_blas
-from badminton_twin.learn.common import angle_between, convergence_episode, safe_solve
-from badminton_twin.learn.mnac import forget, lstdq_lambda
+from badminton_twin.learn.convergence import convergence_episode
+from badminton_twin.learn.critic import forget, safe_solve
+from badminton_twin.learn.mnac import lstdq_lambda
 
 
 @pytest.fixture(autouse=True)

@@ -1,11 +1,9 @@
 """``badminton train``: learn the serve with mNAC (Algorithm 1) or eNAC on a gymnasium environment.
 
-Writes to ``--out DIR``: ``policy.json`` (the final policy, for ``badminton serve
---controller policy --policy DIR/policy.json``), ``checkpoint.npz`` (every
-``--checkpoint-every`` episodes, atomically; ``--resume`` continues from it and gives the
-same result as an uninterrupted run), ``learning_curve.png`` (like Figure 6),
-``hit_motion.png`` (the final policy's motion, like Figure 7) and ``summary.json``;
-``--rrd PATH`` also writes the learning curve to Rerun.
+Parses the options into a :class:`badminton_twin.training.TrainingRun`, calls
+:func:`badminton_twin.training.run_training` (which writes ``policy.json``,
+``checkpoint.npz``, ``learning_curve.png``, ``hit_motion.png`` and ``summary.json`` to
+``--out DIR``, and the learning curve to ``--rrd PATH``) and prints its summary.
 """
 
 from __future__ import annotations
@@ -13,23 +11,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 from badminton_twin.cli_types import seed
-
-DEFAULT_ENV = "badminton_twin.twin:BadmintonHit-v0"
-#: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
-ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
-
-
-def canonical_env_id(env_id: str) -> str:
-    """``env_id`` with the ids of earlier releases mapped to today's."""
-    return ENV_ALIASES.get(env_id, env_id)
-
+from badminton_twin.training import DEFAULT_ENV
 
 #: (flag, config field, type, help) of the hyperparameter options; None default = the config's.
 HYPER = (
@@ -134,208 +120,37 @@ def given_hyperparameters(args: argparse.Namespace, algo_fields: set[str]) -> di
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
+    from badminton_twin.training import TrainingRun, hyperparameter_names, run_training
 
-    from badminton_twin.learn import (
-        ENACConfig,
-        LearnError,
-        MNACConfig,
-        load_checkpoint,
-        make_env,
-        train_enac,
-        train_mnac,
-    )
-
-    args.env = canonical_env_id(args.env)
-    if args.episodes < 1:
-        raise LearnError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.rrd is not None and args.rrd.is_dir():
-        raise LearnError(f"--rrd {args.rrd} is a folder; give the file to write")
-    if args.out.exists() and not args.out.is_dir():
-        raise LearnError(f"--out {args.out} is a file; give a folder")
-    if args.checkpoint_every < 1:
-        raise LearnError(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
-    cfg_cls = MNACConfig if args.algo == "mnac" else ENACConfig
-    train = train_mnac if args.algo == "mnac" else train_enac
-    fields = {f.name for f in dataclasses.fields(cfg_cls)}
-    given = given_hyperparameters(args, fields)
-    out: Path = args.out
-    ckpt_path = out / "checkpoint.npz"
-
-    state = None
-    seed = args.seed
-    if args.resume:
-        state, meta = load_checkpoint(ckpt_path)
-        if meta.get("algo") != args.algo:
-            raise LearnError(f"{ckpt_path} is an {meta.get('algo')} run, not --algo {args.algo}")
-        if canonical_env_id(str(meta.get("env_id"))) != args.env:
-            raise LearnError(f"{ckpt_path} was trained on {meta.get('env_id')!r}, not --env {args.env!r}")
-        if not isinstance(meta.get("config"), dict):
-            raise LearnError(f"{ckpt_path} has no training configuration")
-        config = cfg_cls.from_dict(meta["config"])
-        for k, v in given.items():
-            if getattr(config, k) != v:
-                raise LearnError(f"{ckpt_path} was trained with {k}={getattr(config, k)!r}, got {v!r}")
-        seed = int(meta.get("seed", seed))
-        if state.episode > args.episodes:
-            raise LearnError(f"{ckpt_path} already has {state.episode} episodes > --episodes {args.episodes}")
-    else:
-        config = cfg_cls(**given)
-
-    from badminton_twin.learn.blas import single_threaded_blas
-
-    env = make_env(args.env)
-    try:
-        with single_threaded_blas():  # small systems: threads only contend
-            return _train(args, env, config, train, state, seed, ckpt_path, out)
-    finally:
-        env.close()
-
-
-def _train(args, env, config, train, state, seed, ckpt_path: Path, out: Path) -> int:
-    import copy
-
-    import numpy as np
-    from tqdm import tqdm
-
-    from badminton_twin.learn import (
-        build_policy,
-        convergence_episode,
-        evaluate_policy,
-        save_checkpoint,
-        save_policy,
-    )
-    from badminton_twin.learn.common import control_period_s, episode_step_limit
-    from badminton_twin.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
-
-    policy0, _ = build_policy(env, config)
-    h = control_period_s(env)
-    meta = {
-        "config": config.to_dict(),
-        "env_id": args.env,
-        "seed": seed,
-        "features": policy0.features.to_dict(),
-        "control_dt_s": h,
-    }
-    last_complete: dict[str, Any] = {"state": None}
-    bar = tqdm(
-        total=args.episodes,
-        initial=0 if state is None else state.episode,
-        desc=args.algo,
-        unit="ep",
-        file=sys.stderr,
-        disable=(not sys.stderr.isatty()) if args.progress is None else not args.progress,
-        dynamic_ncols=True,
-    )
-    n_events = [0 if state is None else len(state.events)]
-
-    def on_episode(st, row: dict[str, Any]) -> None:
-        snap = copy.deepcopy(st)
-        last_complete["state"] = snap
-        for ev in st.events[n_events[0] :]:
-            tqdm.write(
-                f"badminton train: episode {ev['episode']}: {ev['kind']}: {ev['detail']}", file=sys.stderr
-            )
-        n_events[0] = len(st.events)
-        t = row["motion_time_s"]
-        bar.set_postfix(
-            R=f"{row['total_reward']:.0f}",
-            T="-" if math.isnan(t) else f"{t:.3f}",
-            sigma=f"{row['sigma']:.4f}",
-        )
-        bar.update(1)
-        if st.episode % args.checkpoint_every == 0:
-            save_checkpoint(ckpt_path, snap, **meta)
-
-    def on_term(signum, frame):  # a polite kill is handled like Ctrl-C
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, on_term)
-    t0 = time.perf_counter()
-    try:
-        result = train(env, config, args.episodes, seed=seed, state=state, callback=on_episode)
-    except KeyboardInterrupt:
-        if last_complete["state"] is not None:
-            save_checkpoint(ckpt_path, last_complete["state"], **meta)
-            print(
-                f"badminton train: interrupted; episode {last_complete['state'].episode} saved to "
-                f"{ckpt_path} (continue with --resume)",
-                file=sys.stderr,
-            )
-        raise
-    finally:
-        signal.signal(signal.SIGTERM, old)
-        bar.close()
-    wall = time.perf_counter() - t0
-    st = result.state
-    save_checkpoint(ckpt_path, st, **meta)
-
-    # The final policy, evaluated deterministically (mean action) in the training environment.
-    ev = evaluate_policy(env, result.policy, episode_step_limit(env, config.max_episode_steps))
-    motion_time = ev.info.get("motion_time_s") if ev.terminated else None
-    rewards = np.asarray(st.history["total_reward"])
-    conv = convergence_episode(rewards)
-    policy_path = save_policy(
-        out / "policy.json",
-        result.policy,
-        algorithm=args.algo,
+    run_config = TrainingRun(
+        algo=args.algo,
         env_id=args.env,
-        control_dt_s=h,
-        episodes=st.episode,
-        seed=seed,
-        motion_time_s=None if motion_time is None else float(motion_time),
-        deterministic_total_reward=ev.total_reward,
-        config=config.to_dict(),
+        episodes=args.episodes,
+        seed=args.seed,
+        out_dir=args.out,
+        resume=args.resume,
+        checkpoint_every=args.checkpoint_every,
+        rrd=args.rrd,
+        hyperparameters=given_hyperparameters(args, hyperparameter_names(args.algo)),
     )
-    png = plot_learning_curve(out / "learning_curve.png", st.history, title=args.algo, converged_episode=conv)
-    if ev.obs.shape[1] == 2 and h is not None:  # (q, qdot): the hit motion like Figure 7
-        target = getattr(
-            getattr(getattr(env.unwrapped, "config", None), "task", None), "hit_velocity_rad_s", None
-        )
-        plot_hit_motion(
-            out / "hit_motion.png", ev.obs, ev.actions, h, hit_velocity_rad_s=target, title=args.algo
-        )
-    if args.rrd is not None:
-        write_learning_rrd(args.rrd, st.history, title=args.algo)
-    hv = ev.info.get("hit_velocity_rad_s")
-    summary = {
-        "algo": args.algo,
-        "env": args.env,
-        "seed": seed,
-        "episodes": st.episode,
-        "converged_episode": conv,
-        "convergence_criterion": "first episode from which the 10-episode running mean of the total reward "
-        "stays within 20% of the mean of the last 20 episodes",
-        "final_total_reward": ev.total_reward,
-        "last_episode_total_reward": float(rewards[-1]),
-        "mean_last10_total_reward": float(rewards[-10:].mean()),
-        "motion_time_s": None if motion_time is None else float(motion_time),
-        "hit_velocity_rad_s": None if hv is None else float(hv),
-        "peak_velocity_rad_s": float(ev.obs[:, 1].max()) if ev.obs.shape[1] > 1 else None,
-        "target_reached": bool(ev.info.get("target_reached", False)),
-        "sigma_final": result.policy.sigma,
-        "actor_updates": int(sum(st.history["actor_updated"])),
-        "events": len(st.events),
-        "wall_s": wall,
-        "policy_file": str(policy_path),
-        "checkpoint_file": str(ckpt_path),
-        "learning_curve_png": str(png),
-        "rrd": None if args.rrd is None else str(args.rrd),
-    }
-    from badminton_twin.learn.policy_io import atomic_write_text
-
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    summary = run_training(run_config, progress=args.progress).summary
     if args.json:
         print(json.dumps(summary))
-    else:
-        mt = "-" if motion_time is None else f"{motion_time:.3f} s"
-        hvs = "-" if hv is None else f"{hv:.3f} rad/s"
-        convs = "not converged" if conv is None else f"converged at episode {conv}"
-        serve = f"  (badminton serve --controller policy --policy {policy_path})" if motion_time else ""
-        print(
-            f"{args.algo}: {st.episode} episodes in {wall:.1f} s, {convs}; final policy: "
-            f"total reward {ev.total_reward:.1f}, motion time {mt}, hit velocity {hvs}\n"
-            f"policy: {policy_path}{serve}\n"
-            f"learning curve: {png}" + (f", {args.rrd}" if args.rrd else "")
-        )
+        return 0
+    motion_time, hv, conv = (
+        summary["motion_time_s"],
+        summary["hit_velocity_rad_s"],
+        summary["converged_episode"],
+    )
+    policy_path, rrd = summary["policy_file"], summary["rrd"]
+    mt = "-" if motion_time is None else f"{motion_time:.3f} s"
+    hvs = "-" if hv is None else f"{hv:.3f} rad/s"
+    convs = "not converged" if conv is None else f"converged at episode {conv}"
+    serve = f"  (badminton serve --controller policy --policy {policy_path})" if motion_time else ""
+    print(
+        f"{args.algo}: {summary['episodes']} episodes in {summary['wall_s']:.1f} s, {convs}; final policy: "
+        f"total reward {summary['final_total_reward']:.1f}, motion time {mt}, hit velocity {hvs}\n"
+        f"policy: {policy_path}{serve}\n"
+        f"learning curve: {summary['learning_curve_png']}" + (f", {rrd}" if rrd else "")
+    )
     return 0

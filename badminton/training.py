@@ -1,0 +1,361 @@
+"""A training run as a library call: :func:`run_training` learns the serve with mNAC
+(Algorithm 1) or eNAC on a gymnasium environment and writes the run's folder.
+
+Writes to ``out_dir``: ``policy.json`` (the final policy, for ``badminton serve
+--controller policy --policy DIR/policy.json``; with the training twin's
+``twin_fingerprint`` when the environment is the twin), ``checkpoint.npz`` (every
+``checkpoint_every`` episodes, atomically; ``resume`` continues from it and gives the same
+result as an uninterrupted run), ``learning_curve.png`` (like Figure 6), ``hit_motion.png``
+(the final policy's motion, like Figure 7) and ``summary.json``; ``rrd`` also writes the
+learning curve to Rerun. Ctrl-C or SIGTERM saves the last complete episode to the
+checkpoint and raises ``KeyboardInterrupt``.
+
+``badminton train`` and ``badminton compare`` both call it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from badminton_twin.learn import Episode, TrainResult, TrainState
+
+DEFAULT_ENV = "badminton_twin.twin:BadmintonHit-v0"
+#: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
+ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
+ALGORITHMS = ("mnac", "enac")
+CONVERGENCE_CRITERION = (
+    "first episode from which the 10-episode running mean of the total reward "
+    "stays within 20% of the mean of the last 20 episodes"
+)
+
+
+def canonical_env_id(env_id: str) -> str:
+    """``env_id`` with the ids of earlier releases mapped to today's."""
+    return ENV_ALIASES.get(env_id, env_id)
+
+
+def config_class(algo: str) -> type:
+    """The hyperparameter dataclass of ``algo`` (``MNACConfig`` or ``ENACConfig``)."""
+    from badminton_twin.learn import ENACConfig, LearnError, MNACConfig
+
+    if algo not in ALGORITHMS:
+        raise LearnError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
+    return MNACConfig if algo == "mnac" else ENACConfig
+
+
+def hyperparameter_names(algo: str) -> set[str]:
+    """The hyperparameters ``algo`` takes (the fields of its configuration)."""
+    return {f.name for f in dataclasses.fields(config_class(algo))}
+
+
+@dataclass(frozen=True)
+class TrainingRun:
+    """One training run. ``hyperparameters``: fields of the algorithm's configuration
+    (``MNACConfig`` / ``ENACConfig``) that differ from the paper's defaults."""
+
+    algo: str = "mnac"  #: "mnac" or "enac"
+    env_id: str = DEFAULT_ENV  #: gymnasium id, or module:EnvId (ids of earlier releases accepted)
+    episodes: int = 200  #: total number of episodes (a resumed run continues up to it)
+    seed: int = 0  #: seed of every random draw (a resumed run takes the checkpoint's)
+    out_dir: Path = Path("runs/train")
+    resume: bool = False  #: continue from ``out_dir/checkpoint.npz``
+    checkpoint_every: int = 10  #: episodes between checkpoints
+    rrd: Path | None = None  #: also write the learning curve to this Rerun file
+    hyperparameters: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from badminton_twin.learn import LearnError
+
+        config_class(self.algo)
+        if self.episodes < 1:
+            raise LearnError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.checkpoint_every < 1:
+            raise LearnError(f"--checkpoint-every must be >= 1, got {self.checkpoint_every}")
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return Path(self.out_dir) / "checkpoint.npz"
+
+
+@dataclass(frozen=True)
+class TrainingResult:
+    """What a run wrote and learned."""
+
+    policy_file: Path
+    checkpoint_file: Path
+    learning_curve_png: Path
+    hit_motion_png: Path | None  #: None when the observation is not (q, qdot) or h is unknown
+    rrd: Path | None
+    summary: dict[str, Any]  #: the contents of summary.json
+    train: TrainResult  #: the final training state and the learned policy
+    final_episode: Episode  #: the deterministic episode of the final policy
+
+
+def _check_paths(run: TrainingRun) -> None:
+    from badminton_twin.learn import LearnError
+
+    if run.rrd is not None and Path(run.rrd).is_dir():
+        raise LearnError(f"--rrd {run.rrd} is a folder; give the file to write")
+    out = Path(run.out_dir)
+    if out.exists() and not out.is_dir():
+        raise LearnError(f"--out {out} is a file; give a folder")
+
+
+def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | None, int]:
+    """The algorithm's configuration, the state to continue from (None: a fresh run) and the seed."""
+    from badminton_twin.learn import LearnError, load_checkpoint
+
+    cfg_cls = config_class(run.algo)
+    names = hyperparameter_names(run.algo)
+    for key in run.hyperparameters:
+        if key not in names:
+            raise LearnError(f"{key} does not apply to --algo {run.algo}")
+    given = dict(run.hyperparameters)
+    if not run.resume:
+        return cfg_cls(**given), None, run.seed
+    ckpt = run.checkpoint_path
+    state, meta = load_checkpoint(ckpt)
+    if meta.get("algo") != run.algo:
+        raise LearnError(f"{ckpt} is an {meta.get('algo')} run, not --algo {run.algo}")
+    if canonical_env_id(str(meta.get("env_id"))) != env_id:
+        raise LearnError(f"{ckpt} was trained on {meta.get('env_id')!r}, not --env {env_id!r}")
+    if not isinstance(meta.get("config"), dict):
+        raise LearnError(f"{ckpt} has no training configuration")
+    config = cfg_cls.from_dict(meta["config"])
+    for k, v in given.items():
+        if getattr(config, k) != v:
+            raise LearnError(f"{ckpt} was trained with {k}={getattr(config, k)!r}, got {v!r}")
+    seed = int(meta.get("seed", run.seed))
+    if state.episode > run.episodes:
+        raise LearnError(f"{ckpt} already has {state.episode} episodes > --episodes {run.episodes}")
+    return config, state, seed
+
+
+def twin_fingerprint(env: gym.Env) -> str | None:
+    """The physics fingerprint of the twin behind ``env``, None when it is not the twin."""
+    twin = getattr(env.unwrapped, "twin", None)
+    fingerprint = getattr(twin, "physics_fingerprint", None)
+    return str(fingerprint()) if callable(fingerprint) else None
+
+
+def run_training(run: TrainingRun, *, progress: bool | None = None) -> TrainingResult:
+    """Train, checkpoint, and write the policy, figures and summary (see the module docstring).
+
+    ``progress``: show the progress bar on stderr (None: when stderr is a terminal).
+    Training events (refused updates, ...) and an interruption are reported on stderr.
+    """
+    from badminton_twin.learn import make_env
+    from badminton_twin.learn.blas import single_threaded_blas
+
+    env_id = canonical_env_id(run.env_id)
+    _check_paths(run)
+    config, state, seed = _starting_point(run, env_id)
+    env = make_env(env_id)
+    try:
+        with single_threaded_blas():  # small systems: threads only contend
+            return _train_and_write(run, env, env_id, config, state, seed, progress)
+    finally:
+        env.close()
+
+
+def _train_and_write(
+    run: TrainingRun,
+    env: gym.Env,
+    env_id: str,
+    config: Any,
+    state: TrainState | None,
+    seed: int,
+    progress: bool | None,
+) -> TrainingResult:
+    import time
+
+    from badminton_twin.learn import build_policy, save_checkpoint
+    from badminton_twin.learn.envs import control_period_s
+
+    policy0, _ = build_policy(env, config)
+    meta = {
+        "config": config.to_dict(),
+        "env_id": env_id,
+        "seed": seed,
+        "features": policy0.features.to_dict(),
+        "control_dt_s": control_period_s(env),
+    }
+    t0 = time.perf_counter()
+    result = _train_with_checkpoints(run, env, config, state, seed, meta, progress)
+    wall = time.perf_counter() - t0
+    save_checkpoint(run.checkpoint_path, result.state, **meta)
+    return _write_outputs(run, env, env_id, config, seed, result, wall)
+
+
+def _train_with_checkpoints(
+    run: TrainingRun,
+    env: gym.Env,
+    config: Any,
+    state: TrainState | None,
+    seed: int,
+    meta: dict[str, Any],
+    progress: bool | None,
+) -> TrainResult:
+    """The training loop with a progress bar, periodic checkpoints, and the last complete
+    episode saved on Ctrl-C or SIGTERM."""
+    import copy
+    import signal
+    import threading
+
+    from tqdm import tqdm
+
+    from badminton_twin.learn import save_checkpoint, train_enac, train_mnac
+
+    train = train_mnac if run.algo == "mnac" else train_enac
+    ckpt_path = run.checkpoint_path
+    last_complete: dict[str, Any] = {"state": None}
+    bar = tqdm(
+        total=run.episodes,
+        initial=0 if state is None else state.episode,
+        desc=run.algo,
+        unit="ep",
+        file=sys.stderr,
+        disable=(not sys.stderr.isatty()) if progress is None else not progress,
+        dynamic_ncols=True,
+    )
+    n_events = [0 if state is None else len(state.events)]
+
+    def on_episode(st: TrainState, row: dict[str, Any]) -> None:
+        snap = copy.deepcopy(st)
+        last_complete["state"] = snap
+        for ev in st.events[n_events[0] :]:
+            tqdm.write(
+                f"badminton train: episode {ev['episode']}: {ev['kind']}: {ev['detail']}", file=sys.stderr
+            )
+        n_events[0] = len(st.events)
+        t = row["motion_time_s"]
+        bar.set_postfix(
+            R=f"{row['total_reward']:.0f}",
+            T="-" if math.isnan(t) else f"{t:.3f}",
+            sigma=f"{row['sigma']:.4f}",
+        )
+        bar.update(1)
+        if st.episode % run.checkpoint_every == 0:
+            save_checkpoint(ckpt_path, snap, **meta)
+
+    def on_term(signum, frame):  # a polite kill is handled like Ctrl-C
+        raise KeyboardInterrupt
+
+    main_thread = threading.current_thread() is threading.main_thread()  # signals: main thread only
+    old = signal.signal(signal.SIGTERM, on_term) if main_thread else None
+    try:
+        return train(env, config, run.episodes, seed=seed, state=state, callback=on_episode)
+    except KeyboardInterrupt:
+        if last_complete["state"] is not None:
+            save_checkpoint(ckpt_path, last_complete["state"], **meta)
+            print(
+                f"badminton train: interrupted; episode {last_complete['state'].episode} saved to "
+                f"{ckpt_path} (continue with --resume)",
+                file=sys.stderr,
+            )
+        raise
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
+        bar.close()
+
+
+def _write_outputs(
+    run: TrainingRun,
+    env: gym.Env,
+    env_id: str,
+    config: Any,
+    seed: int,
+    result: TrainResult,
+    wall_s: float,
+) -> TrainingResult:
+    """Evaluate the final policy deterministically in the training environment; write the
+    policy file, the figures, the Rerun file and the summary."""
+    import json
+
+    import numpy as np
+
+    from badminton_twin.atomic import write_text_atomic
+    from badminton_twin.learn import convergence_episode, evaluate_policy, save_policy
+    from badminton_twin.learn.envs import control_period_s, episode_step_limit
+    from badminton_twin.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
+
+    out = Path(run.out_dir)
+    st, h = result.state, control_period_s(env)
+    ev = evaluate_policy(env, result.policy, episode_step_limit(env, config.max_episode_steps))
+    motion_time = ev.info.get("motion_time_s") if ev.terminated else None
+    motion_time = None if motion_time is None else float(motion_time)
+    rewards = np.asarray(st.history["total_reward"])
+    conv = convergence_episode(rewards)
+    fingerprint = twin_fingerprint(env)
+    policy_path = save_policy(
+        out / "policy.json",
+        result.policy,
+        algorithm=run.algo,
+        env_id=env_id,
+        **({} if fingerprint is None else {"twin_fingerprint": fingerprint}),
+        control_dt_s=h,
+        episodes=st.episode,
+        seed=seed,
+        motion_time_s=motion_time,
+        deterministic_total_reward=ev.total_reward,
+        config=config.to_dict(),
+    )
+    png = plot_learning_curve(out / "learning_curve.png", st.history, title=run.algo, converged_episode=conv)
+    motion_png = None
+    if ev.obs.shape[1] == 2 and h is not None:  # (q, qdot): the hit motion like Figure 7
+        task = getattr(getattr(env.unwrapped, "config", None), "task", None)
+        motion_png = plot_hit_motion(
+            out / "hit_motion.png",
+            ev.obs,
+            ev.actions,
+            h,
+            hit_velocity_rad_s=getattr(task, "hit_velocity_rad_s", None),
+            title=run.algo,
+        )
+    if run.rrd is not None:
+        write_learning_rrd(Path(run.rrd), st.history, title=run.algo)
+    hv = ev.info.get("hit_velocity_rad_s")
+    summary = {
+        "algo": run.algo,
+        "env": env_id,
+        "seed": seed,
+        "episodes": st.episode,
+        "converged_episode": conv,
+        "convergence_criterion": CONVERGENCE_CRITERION,
+        "final_total_reward": ev.total_reward,
+        "last_episode_total_reward": float(rewards[-1]),
+        "mean_last10_total_reward": float(rewards[-10:].mean()),
+        "motion_time_s": motion_time,
+        "hit_velocity_rad_s": None if hv is None else float(hv),
+        "peak_velocity_rad_s": float(ev.obs[:, 1].max()) if ev.obs.shape[1] > 1 else None,
+        "target_reached": bool(ev.info.get("target_reached", False)),
+        "sigma_final": result.policy.sigma,
+        "actor_updates": int(sum(st.history["actor_updated"])),
+        "events": len(st.events),
+        "wall_s": wall_s,
+        "policy_file": str(policy_path),
+        "checkpoint_file": str(run.checkpoint_path),
+        "learning_curve_png": str(png),
+        "rrd": None if run.rrd is None else str(run.rrd),
+    }
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return TrainingResult(
+        policy_file=policy_path,
+        checkpoint_file=run.checkpoint_path,
+        learning_curve_png=png,
+        hit_motion_png=motion_png,
+        rrd=None if run.rrd is None else Path(run.rrd),
+        summary=summary,
+        train=result,
+        final_episode=ev,
+    )
