@@ -4,10 +4,15 @@ The controller outputs the policy's mean action u = psi(q, qdot)^T theta every h
 policy's sampling time, 0.01 s), and its motion time T, needed to start it at t_h - T, is
 measured by running that deterministic policy once in the hit-motion environment on the
 nominal twin (the default scene, no model variation) for the serve's task.
+
+A policy file that records the ``twin_fingerprint`` of the twin it was trained on gets a
+one-line warning on stderr when the twin it serves on has other physics; files without it
+load silently.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +37,22 @@ def measure_motion_time(policy: GaussianPolicy, task, control_dt_s: float) -> tu
     return float(ep.info["motion_time_s"]), ep.info
 
 
+def warn_if_other_physics(policy_file: str | Path, trained_on: object, twin) -> bool:
+    """Warn in one line on stderr (and return True) when ``trained_on``, the fingerprint a
+    policy file records, differs from ``twin``'s; silent when the file records none."""
+    if not isinstance(trained_on, str):
+        return False
+    serving_on = twin.physics_fingerprint()
+    if trained_on == serving_on:
+        return False
+    print(
+        f"badminton: warning: {policy_file} was trained on a twin with other physics "
+        f"(fingerprint {trained_on}, this twin {serving_on})",
+        file=sys.stderr,
+    )
+    return True
+
+
 def policy_controller(twin, task, *, policy_file: Path):
     """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz).
 
@@ -43,6 +64,7 @@ def policy_controller(twin, task, *, policy_file: Path):
     from badminton_twin.twin import StateFeedback
 
     pf = load_policy(Path(policy_file))
+    warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), twin)
     policy = pf.policy
     if policy.features.dim != 2:
         raise LearnError(

@@ -136,3 +136,29 @@ def test_learn_does_not_import_mujoco_or_the_twin() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
+
+
+def test_files_get_the_umask_mode(tmp_path: Path, trained) -> None:
+    import os
+
+    cfg, res = trained
+    old = os.umask(0o027)
+    try:
+        p = save_policy(tmp_path / "p.json", res.policy)
+        c = save_checkpoint(tmp_path / "c.npz", res.state, **_meta(cfg, res))
+    finally:
+        os.umask(old)
+    assert p.stat().st_mode & 0o777 == 0o640
+    assert c.stat().st_mode & 0o777 == 0o640
+
+
+def test_enac_does_not_import_mnac() -> None:
+    """eNAC and mNAC share modules (actor, critic, state, ...), not each other's internals."""
+    import ast
+
+    import badminton_twin.learn.enac as enac
+
+    tree = ast.parse(Path(enac.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert "badminton_twin.learn.mnac" not in imported

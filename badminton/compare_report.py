@@ -1,0 +1,225 @@
+"""The report of ``badminton compare``: the table beside the paper's figures, and README.md.
+
+Every number comes from the run (:mod:`badminton_twin.compare`), except the paper's, which
+are labelled.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+#: The paper's own figures (Section V), shown beside the twin's.
+PAPER = {
+    "plan": {"motion_time_s": 0.21, "total_reward": -800.0},
+    "mnac": {"motion_time_s": 0.28, "total_reward": -300.0, "learning_episodes": 200},
+}
+
+#: (key, label, unit, format) of the comparison table, in order.
+ROWS: tuple[tuple[str, str, str, str], ...] = (
+    ("motion_time_s", "motion time T", "s", ".3f"),
+    ("total_reward", "total reward, eq. (9)", "", ".1f"),
+    ("q_at_hit_time_rad", "hit angle error q(t_h) - 0", "rad", "+.4f"),
+    ("hit_velocity_error_rad_s", "hit velocity error (at q = 0)", "rad/s", "+.3f"),
+    ("peak_velocity_rad_s", "peak velocity", "rad/s", ".3f"),
+    ("peak_abs_u_v", "peak abs(u)", "V", ".3f"),
+    ("time_at_saturation_s", "time at saturation", "s", ".3f"),
+    ("intercepted", "intercepted", "", "yn"),
+    ("contact_time_error_s", "contact time error", "s", "+.4f"),
+    ("contact_offset_m", "contact offset from the sweet spot", "m", ".4f"),
+    ("shuttle_speed_after_hit_m_s", "shuttle speed after the hit", "m/s", ".3f"),
+    ("learning_episodes", "learning episodes", "", "d"),
+    ("converged_episode", "converged at episode", "", "d"),
+)
+
+
+def format_cell(value: Any, fmt: str) -> str:
+    if value is None:
+        return "-"
+    if fmt == "yn":
+        return "yes" if value else "no"
+    if fmt == "d":
+        return str(int(value))
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return format(value, fmt)
+
+
+def markdown_table(rows: dict[str, dict[str, Any]]) -> str:
+    """Both controllers side by side, beside the paper's figures."""
+    head = "| | model-based (plan) | paper | model-free (mNAC) | paper |\n|---|---:|---:|---:|---:|"
+    lines = [head]
+    for key, label, unit, fmt in ROWS:
+        name = f"{label} [{unit}]" if unit else label
+        cells = [
+            format_cell(rows["plan"].get(key), fmt),
+            format_cell(PAPER["plan"].get(key), fmt),
+            format_cell(rows["mnac"].get(key), fmt),
+            format_cell(PAPER["mnac"].get(key), fmt),
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def table_row(score: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """The table's entries of a serve's ``score`` (and ``extra`` ones, e.g. the learning episodes)."""
+    keys = {k for k, *_ in ROWS}
+    row = {k: score.get(k) for k in keys if k in score}
+    row.update(extra)
+    return row
+
+
+def differences(
+    rows: dict[str, dict[str, Any]], plan: Any, train: dict[str, Any] | None, rigid_time_s: float
+) -> list[str]:
+    """Where the twin's results differ from the paper's, by how much, and why."""
+    out = []
+    p, m = rows["plan"], rows["mnac"]
+    dp = p["motion_time_s"] - PAPER["plan"]["motion_time_s"]
+    out.append(
+        f"- **Planned motion time** {p['motion_time_s']:.3f} s against the paper's 0.21 s "
+        f"({dp * 1e3:+.0f} ms): the twin's drive gives 47 rad/s^2 like the paper's robot, and the identified "
+        f"model adds the bearing friction and the 10 Hz racket mode, which the planner must overcome "
+        f"(the rigid, frictionless double integrator of the same drive needs {rigid_time_s:.3f} s)."
+    )
+    if p.get("hit_velocity_error_rad_s") is not None:
+        out.append(
+            f"- **Planned serve on the twin** hits at {p['hit_velocity_error_rad_s']:+.2f} rad/s from the "
+            f"target and {p['q_at_hit_time_rad']:+.3f} rad from the hit angle at t_h: the LTI model cannot hold the "
+            "bearing's Coulomb friction, which identification at small amplitude sees as extra viscous "
+            "damping; at serve speeds the twin has less friction than the model, so the open-loop plan "
+            "arrives early and fast. The paper's hardware shows the same kind of model error."
+        )
+    dr = p["total_reward"] - PAPER["plan"]["total_reward"]
+    out.append(
+        f"- **Plan reward** {p['total_reward']:.0f} against the paper's about -800 ({dr:+.0f}): the plan's "
+        f"velocity overshoots to {p['peak_velocity_rad_s']:.2f} rad/s (the paper's Figure 5 shows the same), "
+        "and the quadratic velocity penalty of eq. (9) dominates the sum."
+    )
+    dm = m["motion_time_s"] - PAPER["mnac"]["motion_time_s"]
+    out.append(
+        f"- **mNAC motion time** {m['motion_time_s']:.3f} s against the paper's 0.28 s "
+        f"({dm * 1e3:+.0f} ms) and reward {m['total_reward']:.0f} against about -300: "
+        + (
+            f"after {train['episodes']} episodes the policy is still improving slowly (the actor gate of "
+            "Algorithm 1 lets few updates through at alpha = 0.002; see the learning curve, and "
+            "`scripts/bench_learning.py --episodes 400` for longer runs over several seeds). The paper does "
+            "not give A_0 = delta I or the RBF grids; ours are stated in the settings."
+            if train is not None
+            else "the policy was given (not trained in this run)."
+        )
+    )
+    better = m["total_reward"] > p["total_reward"]
+    faster = p["motion_time_s"] < m["motion_time_s"]
+    out.append(
+        "- **The paper's conclusion** — the plan is faster, mNAC has the better reward — "
+        + ("holds on the twin" if (better and faster) else "does NOT hold on this run")
+        + f": T {p['motion_time_s']:.3f} s vs {m['motion_time_s']:.3f} s, reward "
+        f"{p['total_reward']:.0f} vs {m['total_reward']:.0f}."
+    )
+    if plan is not None and not plan.bang_bang_single_switch:
+        out.append(
+            f"- The plan is not a clean bang-bang: {plan.switches} switch(es), "
+            f"{plan.transition_samples} unsaturated samples."
+        )
+    return out
+
+
+def write_readme(
+    out: Path,
+    config: Any,
+    rows: dict[str, dict[str, Any]],
+    plan: Any,
+    ident: Any,
+    train: dict[str, Any] | None,
+    plan_score: dict[str, Any],
+    mnac_score: dict[str, Any],
+    rigid_time_s: float,
+) -> Path:
+    """Write ``out/README.md``: the table, the differences from the paper, the figures, the
+    settings (``config``: the :class:`~badminton_twin.compare.CompareConfig`) and every score."""
+    from badminton_twin.atomic import write_text_atomic
+    from badminton_twin.score_table import format_score_table
+
+    figures = [
+        (
+            "fig4_frf.png",
+            "Figure 4: FRF from the drive voltage to the hit angle, measured on the twin and fitted",
+        ),
+        (
+            "fig5_motion_plan.png",
+            "Figure 5: the model-based hit motion (planned profile applied to the twin)",
+        ),
+        ("fig6_learning_curve.png", "Figure 6: total reward per episode while mNAC learns"),
+        ("fig7_motion_mnac.png", "Figure 7: the hit motion of the learned policy"),
+        ("fig8_rewards.png", "Figure 8: the immediate rewards of both controllers"),
+        ("fig9_policy_plan.png", "Figure 9: the equivalent policy of the model-based controller"),
+        ("fig10_policy_mnac.png", "Figure 10: the learned policy"),
+    ]
+    repeat = f"badminton compare --out {out} --seed {config.seed}"
+    if config.policy_file is not None:
+        repeat += f" --policy {config.policy_file}"
+    elif config.episodes != 200:
+        repeat += f" --episodes {config.episodes}"
+    text = [
+        "# Model-based versus model-free serve on the twin",
+        "",
+        "Section V of *Model-free and model-based time-optimal control of a badminton robot*, regenerated "
+        "on the MuJoCo twin. Numbers in the columns *plan* and *mNAC* come from this run; the *paper* "
+        "columns are the paper's own figures.",
+        "",
+        markdown_table(rows),
+        "",
+        "## Where the twin differs from the paper",
+        "",
+        *differences(rows, plan, train, rigid_time_s),
+        "",
+        "## Figures",
+        "",
+    ]
+    for name, caption in figures:
+        if (out / name).exists():
+            text += [f"### {caption}", "", f"![{caption}]({name})", ""]
+        else:
+            text += [
+                f"### {caption}",
+                "",
+                "(not produced: the policy was given, not trained in this run)",
+                "",
+            ]
+    text += [
+        "Both serves are in the Rerun recording `serves.rrd` (`rerun serves.rrd`), under `/serves/plan` and "
+        "`/serves/mnac`.",
+        "",
+        "## Settings",
+        "",
+        f"- repeat with: `{repeat}` (the same seed gives the same table)",
+        f"- seed {config.seed} (identification excitation and training)",
+        f"- identification: closed-loop multisine, three-signal FRF, order-{ident.fit.order} fit over "
+        f"{ident.fit.band_hz[0]:g}-{ident.fit.band_hz[1]:g} Hz, "
+        f"relative RMS error {ident.fit.relative_rms_error:.4f}; "
+        f"poles {', '.join(ident.fit.poles_hz)}",
+        f"- plan: Ts = {plan.ts_s:g} s, N* = {plan.n_steps}, T* = {plan.motion_time_s:.3f} s, "
+        f"{plan.switches} switch(es), bang-bang with one switch: {'yes' if plan.bang_bang_single_switch else 'no'}, "
+        f"smoothing {plan.spec.smoothing}",
+    ]
+    if train is not None:
+        text.append(
+            f"- mNAC: {train['episodes']} episodes, the paper's settings (alpha 0.002, gamma 0.95, "
+            f"lambda 0.85, epsilon 0.15, beta 0.65, sigma in [0.02, 0.0667]), {train['actor_updates']} actor updates; "
+            f"converged at episode {train['converged_episode']} ({train['convergence_criterion']}); files in "
+            "`train/`"
+        )
+    else:
+        text.append(f"- mNAC: policy given, `{config.policy_file}`")
+    text += [
+        "",
+        "## Both serves, every score",
+        "",
+        "```",
+        format_score_table({"plan": plan_score, "mnac": mnac_score}),
+        "```",
+        "",
+    ]
+    return write_text_atomic(out / "README.md", "\n".join(text))
