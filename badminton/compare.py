@@ -159,10 +159,11 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     from badminton_twin import figures_compare as figs
     from badminton_twin.control.identify import IdentifyConfig, identify_twin
     from badminton_twin.control.lti import save_model_file
+    from badminton_twin.control.plan_file import save_profile
     from badminton_twin.control.planner import plan_time_optimal
+    from badminton_twin.control.twin_plan import spec_for_task
     from badminton_twin.figures_model import frf_figure
     from badminton_twin.learn import load_policy
-    from badminton_twin.plan_controller import save_profile, spec_for_task
     from badminton_twin.policy_controller import policy_controller
     from badminton_twin.recording import record_serves
     from badminton_twin.score_table import format_score_table

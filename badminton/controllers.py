@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from badminton_twin.twin import Controller, ServeTask, Twin
+    from badminton_twin.twin import Controller, ServeConfig, ServeResult, ServeTask, Twin
 
 #: Every controller kind, in the order help texts list them.
 KINDS = ("bangbang", "plan", "policy", "exported")
@@ -60,7 +60,7 @@ def build_controller(kind: str, twin: Twin, task: ServeTask, *, file: str | Path
     if kind == "bangbang":
         return nominal_bang_bang(twin, task)
     if kind == "plan":
-        from badminton_twin.plan_controller import plan_controller
+        from badminton_twin.control.twin_plan import plan_controller
 
         return plan_controller(twin, task, plan_file=path)
     if kind == "policy":
@@ -84,3 +84,25 @@ def build_from_spec(spec: ControllerSpec, twin: Twin, task: ServeTask) -> Contro
         if spec.label == spec.kind:
             raise
         raise TwinError(f"controller {spec.label}: {exc}") from None
+
+
+def serve_once(
+    kind: str,
+    config: ServeConfig,
+    *,
+    file: str | Path | None = None,
+    scene: str | Path | None = None,
+    seed: int = 0,
+    allowed: tuple[str, ...] = KINDS,
+) -> tuple[Twin, Controller, ServeResult]:
+    """One serve of the controller of ``kind`` (one of ``allowed``) on a fresh twin of ``scene``,
+    sensor noise seeded by ``seed``: the twin, the controller and the serve's result."""
+    import numpy as np
+
+    from badminton_twin.twin import ServeRunner, Twin
+
+    twin = Twin(scene_path=scene)
+    runner = ServeRunner(twin, config)
+    check_kind(kind, allowed)
+    controller = build_controller(kind, twin, config.task, file=file)
+    return twin, controller, runner.run(controller, np.random.default_rng(seed))

@@ -52,15 +52,13 @@ def export_controller(
         "units": {"time": "s", "voltage": "V (drive input, torque mode)", "angle": "rad"},
     }
     written = []
+    twin = getattr(report, "nominal_twin", None)
+    if twin is not None:
+        meta["twin_fingerprint"] = twin.physics_fingerprint()
     if isinstance(controller, OpenLoopProfile):
-        import csv
+        from badminton_twin.control.plan_file import write_profile_csv
 
-        p = out / "profile.csv"
-        with open(p, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(["k", "t_s", "u_v"])  # the format of `badminton plan --out x.csv`
-            for k, u in enumerate(controller.voltages_v):
-                w.writerow([k, repr(round(k * controller.control_dt_s, 12)), repr(float(u))])
+        p = write_profile_csv(out / "profile.csv", controller.voltages_v, controller.control_dt_s)
         meta.update(
             kind="open_loop_profile",
             profile_csv=p.name,
@@ -97,7 +95,7 @@ def export_controller(
 
 def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
     """The controller of an export directory (or its ``controller.json``)."""
-    from badminton_twin.twin import OpenLoopProfile, TwinError
+    from badminton_twin.twin import TwinError
 
     path = Path(path)
     meta_path = path / "controller.json" if path.is_dir() else path
@@ -109,18 +107,12 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
         raise TwinError(f"{meta_path}: not valid JSON: {exc}") from None
     if meta.get("format") != EXPORT_FORMAT:
         raise TwinError(f"{meta_path}: not a {EXPORT_FORMAT} file")
-    if meta.get("kind") == "open_loop_profile":
-        import csv
+    if twin is not None:
+        from badminton_twin.control.plan_file import warn_if_other_physics
 
-        with open(meta_path.parent / meta["profile_csv"], newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-        try:
-            u = np.array([float(r["u_v"]) for r in rows])
-        except (KeyError, ValueError) as exc:
-            raise TwinError(f"{meta['profile_csv']}: malformed profile: {exc}") from None
-        return OpenLoopProfile(
-            u, meta["sample_time_s"], motion_time_s=meta["motion_time_s"], name=meta["name"]
-        )
+        warn_if_other_physics(meta_path, meta.get("twin_fingerprint"), twin)
+    if meta.get("kind") == "open_loop_profile":
+        return _exported_profile(meta_path, meta)
     if meta.get("kind") == "state_feedback_policy":
         from badminton_twin.policy_controller import policy_controller
 
@@ -128,3 +120,20 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
             raise TwinError("loading an exported policy needs the twin and task it runs on")
         return policy_controller(twin, task, policy_file=meta_path.parent / meta["policy_json"])
     raise TwinError(f"{meta_path}: unknown controller kind {meta.get('kind')!r}")
+
+
+def _exported_profile(meta_path: Path, meta: dict[str, Any]) -> Any:
+    """The open-loop profile of an export: ``profile.csv`` read as a plan file, held for the
+    sample time and motion time of ``controller.json`` (the CSV's t_s must agree with them)."""
+    from badminton_twin.control.errors import ControlError
+    from badminton_twin.control.plan_file import load_profile
+    from badminton_twin.twin import OpenLoopProfile, TwinError
+
+    try:
+        prof = load_profile(meta_path.parent / meta["profile_csv"])
+        ts = float(meta["sample_time_s"])
+    except (ControlError, KeyError, TypeError, ValueError) as exc:
+        raise TwinError(f"{meta_path}: malformed exported profile: {exc}") from None
+    if not np.isclose(prof.ts_s, ts, rtol=1e-6, atol=0.0):
+        raise TwinError(f"{meta_path}: profile.csv has t_s steps of {prof.ts_s} s, not sample_time_s {ts} s")
+    return OpenLoopProfile(prof.voltages_v, ts, motion_time_s=meta["motion_time_s"], name=meta["name"])

@@ -20,6 +20,21 @@ from badminton_twin.control.lti import (
     model_from_json_dict,
     save_model_file,
 )
+from badminton_twin.control.model_cache import (
+    cache_dir,
+    cached_model_path,
+    identify_to_file,
+    twin_fingerprint,
+    twin_model,
+)
+from badminton_twin.control.plan_file import (
+    PROFILE_FORMAT,
+    Profile,
+    load_profile,
+    save_profile,
+    warn_if_other_physics,
+    write_profile_csv,
+)
 from badminton_twin.control.planner import (
     METHODS,
     SMOOTHINGS,
@@ -32,9 +47,19 @@ from badminton_twin.control.planner import (
     minimal_horizon,
     plan_time_optimal,
 )
+from badminton_twin.control.twin_plan import (
+    PlanOutcome,
+    PlanRequest,
+    plan_controller,
+    plan_for_twin,
+    plan_request,
+    simulate_profile,
+    spec_for_task,
+)
 
 __all__ = [
     "METHODS",
+    "PROFILE_FORMAT",
     "SMOOTHINGS",
     "BisectionStep",
     "ControlError",
@@ -45,19 +70,36 @@ __all__ = [
     "IdentificationResult",
     "IdentifyConfig",
     "LtiModel",
+    "PlanOutcome",
+    "PlanRequest",
     "PlanResult",
     "PlanSpec",
+    "Profile",
     "TerminalMap",
+    "cache_dir",
+    "cached_model_path",
     "discretize_zoh",
     "double_integrator_model",
     "estimate_frf",
     "fit_model",
+    "identify_to_file",
     "identify_twin",
     "initial_state",
     "load_model_file",
+    "load_profile",
     "minimal_horizon",
     "model_from_json_dict",
+    "plan_controller",
+    "plan_for_twin",
+    "plan_request",
     "plan_time_optimal",
     "run_excitation",
     "save_model_file",
+    "save_profile",
+    "simulate_profile",
+    "spec_for_task",
+    "twin_fingerprint",
+    "twin_model",
+    "warn_if_other_physics",
+    "write_profile_csv",
 ]

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from badminton_twin.atomic import write_text_atomic
 from badminton_twin.control.errors import ControlError, require_finite_array
 
 FORMAT_NAME = "badminton-twin/lti-model"
@@ -180,10 +181,7 @@ def save_model_file(model: LtiModel, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(model.to_json_dict(), indent=1, allow_nan=False)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(text + "\n", encoding="utf-8")
-    tmp.replace(p)
-    return p
+    return write_text_atomic(p, text + "\n")
 
 
 def double_integrator_model(accel_per_volt_rad_s2_v: float) -> LtiModel:

@@ -303,12 +303,14 @@ class Twin:
             return self.data.sensordata[adr + 1 : adr + 4].copy()
         return None
 
-    def physics_fingerprint(self) -> str:
+    def physics_fingerprint(self, salt: str = "") -> str:
         """A short hash of the physics values a controller is tuned to (masses, inertias, joint
         damping and friction, stiffness, ranges, the drive, the time step): two twins with the
-        same fingerprint serve alike. Plan, policy and export files record it."""
+        same fingerprint serve alike. Plan, policy and export files record it. A ``salt`` (a
+        method version, as the identified-model cache uses) is hashed first; ``""`` adds nothing."""
         m = self.model
         h = hashlib.sha256()
+        h.update(salt.encode())
         for arr in (
             m.opt.timestep,
             m.body_mass,

@@ -53,13 +53,9 @@ POOR_FIT = 0.1
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from badminton_twin.control.errors import ControlError
-    from badminton_twin.control.identify import ExcitationConfig, IdentifyConfig, identify_twin
-    from badminton_twin.control.lti import save_model_file
-    from badminton_twin.plan_controller import cached_model_path
-    from badminton_twin.twin import Twin
+    from badminton_twin.control.identify import ExcitationConfig, IdentifyConfig
+    from badminton_twin.control.model_cache import identify_to_file
 
     lo, hi = args.band
     excited = (min(0.3, 0.6 * lo), max(60.0, 1.2 * hi))
@@ -76,10 +72,7 @@ def run(args: argparse.Namespace) -> int:
     for flag, path, suffixes in (("--out", args.out, (".json",)), ("--png", args.png, (".png",))):
         if path is not None and path.suffix.lower() not in suffixes:
             raise ControlError(f"{flag} {path}: expected a {' or '.join(suffixes)} file")
-    twin = Twin(scene_path=args.scene)
-    out = args.out if args.out is not None else cached_model_path(twin)
-    result = identify_twin(twin, config, np.random.default_rng(args.seed))
-    save_model_file(result.model, out)
+    result, out = identify_to_file(config, args.seed, scene=args.scene, out=args.out)
     if result.fit.relative_rms_error > POOR_FIT:
         print(
             f"badminton: warning: the order-{args.order} fit misses the measured FRF by "

@@ -55,10 +55,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from badminton_twin.control.errors import ControlError, require_finite
-    from badminton_twin.control.lti import load_model_file
-    from badminton_twin.control.planner import METHODS, SMOOTHINGS, PlanSpec, plan_time_optimal
-    from badminton_twin.plan_controller import save_profile, simulate_profile, twin_model
-    from badminton_twin.twin import Twin
+    from badminton_twin.control.planner import METHODS, SMOOTHINGS
+    from badminton_twin.control.twin_plan import PlanRequest, plan_request
 
     if args.method not in METHODS:
         raise ControlError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
@@ -71,47 +69,29 @@ def run(args: argparse.Namespace) -> int:
     for flag, path, suffixes in (("--out", args.out, (".json", ".csv")), ("--png", args.png, (".png",))):
         if path is not None and path.suffix.lower() not in suffixes:
             raise ControlError(f"{flag} {path}: expected a {' or '.join(suffixes)} file")
-    twin = None
-    if args.model is not None:
-        model = load_model_file(args.model)
-        source = str(args.model)
-        if args.scene is not None:
-            twin = Twin(scene_path=args.scene)
-    else:
-        twin = Twin(scene_path=args.scene)
-        model, path = twin_model(twin, quiet=args.json)
-        source = str(path)
-    ts = args.ts if args.ts is not None else (twin.timestep_s if twin is not None else 0.001)
-    bound = args.bound if args.bound is not None else (twin.drive_limit_v if twin is not None else 0.2)
-    spec_kw = {}
-    if twin is not None:
-        spec_kw["angle_range_rad"] = twin.hit_range_rad
-    spec = PlanSpec(
-        start_angle_rad=args.start_angle,
-        start_velocity_rad_s=args.start_velocity,
-        target_angle_rad=args.hit_angle,
-        target_velocity_rad_s=args.hit_velocity,
-        drive_limit_v=bound,
-        ts_s=ts,
-        max_motion_time_s=args.max_time,
-        smoothing=args.smoothing,
-        **spec_kw,
+    outcome = plan_request(
+        PlanRequest(
+            start_angle_rad=args.start_angle,
+            start_velocity_rad_s=args.start_velocity,
+            target_angle_rad=args.hit_angle,
+            target_velocity_rad_s=args.hit_velocity,
+            max_motion_time_s=args.max_time,
+            method=args.method,
+            smoothing=args.smoothing,
+            ts_s=args.ts,
+            drive_limit_v=args.bound,
+            model_file=args.model,
+            scene=args.scene,
+            out=args.out,
+            simulate=args.png is not None,
+            quiet=args.json,
+        )
     )
-    result = plan_time_optimal(model, spec, method=args.method)
-    if args.out is not None:
-        save_profile(result, args.out, model_source=source)
-    response = None
+    result, spec, source = outcome.result, outcome.spec, outcome.model_source
     if args.png is not None:
         from badminton_twin.figures_model import plan_figure
 
-        if twin is not None and args.model is None:
-            try:
-                response = simulate_profile(
-                    twin, result.voltages_v, result.ts_s, spec.start_angle_rad, spec.start_velocity_rad_s
-                )
-            except Exception:  # a sample time the twin cannot hold: plot the prediction only
-                response = None
-        plan_figure(result, args.png, twin_response=response)
+        plan_figure(result, args.png, twin_response=outcome.twin_response)
     summary = result.summary()
     summary["model"] = source
     if args.out is not None:

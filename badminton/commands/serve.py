@@ -69,10 +69,8 @@ def task_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from badminton_twin.controllers import build_controller, check_kind
-    from badminton_twin.twin import EncoderConfig, ServeConfig, ServeRunner, Twin, TwinError
+    from badminton_twin.controllers import serve_once
+    from badminton_twin.twin import EncoderConfig, ServeConfig, TwinError
     from badminton_twin.twin.errors import require_non_negative
 
     task = task_from_args(args)
@@ -85,14 +83,12 @@ def run(args: argparse.Namespace) -> int:
         velocity_noise_std_rad_s=args.velocity_noise,
     )
     config = ServeConfig(task=task, encoder=encoder, **kwargs)
-    twin = Twin(scene_path=args.scene)
-    runner = ServeRunner(twin, config)
-    check_kind(args.controller, CONTROLLERS)
     file = {"plan": args.plan, "policy": args.policy}.get(args.controller)
     if args.controller == "policy" and file is None:
         raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
-    controller = build_controller(args.controller, twin, task, file=file)
-    result = runner.run(controller, np.random.default_rng(args.seed))
+    twin, controller, result = serve_once(
+        args.controller, config, file=file, scene=args.scene, seed=args.seed, allowed=CONTROLLERS
+    )
     if args.rrd is not None:
         from badminton_twin.recording import record_serves
 

@@ -1,0 +1,171 @@
+"""Plan files: THE reader and writer of voltage profiles (JSON and the CSV ``k,t_s,u_v``).
+
+* JSON (any suffix but ``.csv``): one object of format ``badminton-twin/voltage-profile``
+  with the profile, its sample time, the start and target it was planned for, the
+  prediction, and ``twin_fingerprint`` (:meth:`Twin.physics_fingerprint` of the twin it was
+  planned on, when it was planned on one).
+* CSV (``.csv``): the header ``k,t_s,u_v`` and one row per sample (sample k is held from
+  ``t_s = k * Ts`` for one sample time, 0 V after the last one). ``badminton plan --out
+  x.csv`` and the ``profile.csv`` of an export folder are both written and read here.
+
+Every file is written atomically (:mod:`badminton_twin.atomic`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from badminton_twin.atomic import atomic_open, write_text_atomic
+from badminton_twin.control.errors import ControlError
+
+if TYPE_CHECKING:
+    from badminton_twin.control.planner import PlanResult
+    from badminton_twin.twin.model import Twin
+
+PROFILE_FORMAT = "badminton-twin/voltage-profile"
+CSV_HEADER = ("k", "t_s", "u_v")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A voltage profile read from a plan file."""
+
+    voltages_v: np.ndarray
+    ts_s: float
+    motion_time_s: float
+    start: tuple[float, float] | None  #: (q, qdot) the plan starts from (JSON files only)
+    target: tuple[float, float] | None
+    twin_fingerprint: str | None = None  #: the physics it was planned on (JSON files that record it)
+
+
+# ---------------------------------------------------------------------------- writing
+def save_profile(
+    result: PlanResult, path: str | Path, model_source: str = "", twin_fingerprint: str | None = None
+) -> Path:
+    """Write the plan: ``.csv`` -> columns k, t_s, u_v; anything else -> JSON (documented keys)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if p.suffix.lower() == ".csv":
+        return write_profile_csv(p, result.voltages_v, result.ts_s)
+    doc = {
+        "format": PROFILE_FORMAT,
+        "version": 1,
+        "ts_s": result.ts_s,
+        "n_steps": result.n_steps,
+        "motion_time_s": result.motion_time_s,
+        "voltages_v": [float(x) for x in result.voltages_v],
+        "start": [result.spec.start_angle_rad, result.spec.start_velocity_rad_s],
+        "target": [result.spec.target_angle_rad, result.spec.target_velocity_rad_s],
+        "drive_limit_v": result.spec.drive_limit_v,
+        "switches": result.switches,
+        "model_source": model_source,
+        "predicted": {"q_rad": result.q_rad.tolist(), "qdot_rad_s": result.qdot_rad_s.tolist()},
+    }
+    if twin_fingerprint is not None:
+        doc["twin_fingerprint"] = twin_fingerprint
+    return write_text_atomic(p, json.dumps(doc, allow_nan=False) + "\n")
+
+
+def write_profile_csv(path: str | Path, voltages_v: np.ndarray, ts_s: float) -> Path:
+    """The one CSV writer of profiles: header ``k,t_s,u_v``, then ``k, repr(k * ts_s), repr(u_k)``."""
+    p = Path(path)
+    with atomic_open(p, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_HEADER)
+        for k, uk in enumerate(np.asarray(voltages_v, dtype=float)):
+            w.writerow([k, repr(k * ts_s), repr(float(uk))])
+    return p
+
+
+# ---------------------------------------------------------------------------- reading
+def load_profile(path: str | Path) -> Profile:
+    """Read a plan file written by :func:`save_profile` (ControlError if malformed)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ControlError(f"plan file not found: {p}")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ControlError(f"cannot read plan file {p}: {exc}") from None
+    if p.suffix.lower() == ".csv":
+        return _profile_from_csv(text, p)
+    try:
+        doc = json.loads(text, parse_constant=lambda c: float("nan"))
+    except json.JSONDecodeError as exc:
+        raise ControlError(f"malformed plan file {p}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(doc, dict) or doc.get("format") != PROFILE_FORMAT:
+        raise ControlError(f"malformed plan file {p}: not a {PROFILE_FORMAT!r} JSON object")
+    try:
+        u = np.asarray(doc["voltages_v"], dtype=float)
+        ts = float(doc["ts_s"])
+        motion = float(doc.get("motion_time_s", u.size * ts))
+        start = tuple(float(x) for x in doc["start"]) if "start" in doc else None
+        target = tuple(float(x) for x in doc["target"]) if "target" in doc else None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ControlError(f"malformed plan file {p}: {exc}") from None
+    fingerprint = doc.get("twin_fingerprint")
+    if fingerprint is not None and not isinstance(fingerprint, str):
+        raise ControlError(f"malformed plan file {p}: twin_fingerprint must be a string")
+    return _checked_profile(u, ts, motion, start, target, p, fingerprint)
+
+
+def _profile_from_csv(text: str, p: Path) -> Profile:
+    rows = list(csv.reader(text.splitlines()))
+    if not rows or [c.strip() for c in rows[0]] != list(CSV_HEADER):
+        raise ControlError(f"malformed plan file {p}: the CSV header must be k,t_s,u_v")
+    try:
+        data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
+    except ValueError as exc:
+        raise ControlError(f"malformed plan file {p}: {exc}") from None
+    if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != 3:
+        raise ControlError(f"malformed plan file {p}: need at least two rows of k,t_s,u_v")
+    dt = np.diff(data[:, 1])
+    # The first interval is exact for a file of this writer (t_1 = repr(Ts), t_0 = 0); the others
+    # must agree with it.
+    ts = float(dt[0])
+    if not (ts > 0 and np.allclose(dt, ts, rtol=1e-6, atol=1e-12)):
+        raise ControlError(f"malformed plan file {p}: t_s must be evenly spaced and increasing")
+    return _checked_profile(data[:, 2], ts, data.shape[0] * ts, None, None, p, None)
+
+
+def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | None) -> Profile:
+    if u.ndim != 1 or u.size == 0:
+        raise ControlError(f"malformed plan file {p}: voltages_v must be a non-empty list of numbers")
+    vals = [ts, motion, *(start or ()), *(target or ())]
+    if not (np.all(np.isfinite(u)) and all(math.isfinite(v) for v in vals)):
+        raise ControlError(f"malformed plan file {p}: non-finite values")
+    if ts <= 0 or motion <= 0:
+        raise ControlError(f"malformed plan file {p}: ts_s and motion_time_s must be > 0")
+    return Profile(u, ts, motion, start, target, fingerprint)
+
+
+# ---------------------------------------------------------------------------- fingerprints
+_warned: set[tuple[str, str, str]] = set()
+
+
+def warn_if_other_physics(path: str | Path, recorded: str | None, twin: Twin) -> bool:
+    """One stderr warning line when a file made on a twin of other physics is loaded (once per
+    file and twin per process). Files without a fingerprint (``recorded`` None) pass silently.
+    Returns whether the fingerprints differ."""
+    if recorded is None:
+        return False
+    mine = twin.physics_fingerprint()
+    if recorded == mine:
+        return False
+    key = (str(path), recorded, mine)
+    if key not in _warned:
+        _warned.add(key)
+        print(
+            f"badminton: warning: {path} was made on a twin with other physics "
+            f"(fingerprint {recorded}, this twin {mine})",
+            file=sys.stderr,
+        )
+    return True
