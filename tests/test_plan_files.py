@@ -166,6 +166,7 @@ def test_serve_prints_the_warning_and_serves(tmp_path, capsys, other_twin):
     assert main(["plan", "--json", "--out", str(plan)]) == 0  # on the default twin's identified model
     capsys.readouterr()
     doc = json.loads(plan.read_text())
+    assert doc["twin_fingerprint"] == Twin().physics_fingerprint()  # planned on the default twin
     doc["twin_fingerprint"] = other_twin.physics_fingerprint()
     plan.write_text(json.dumps(doc))
     assert main(["serve", "--controller", "plan", "--plan", str(plan), "--json"]) == 0
