@@ -48,10 +48,11 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     """Run the chain and write the report folder; returns the summary (also in summary.json)."""
     from badminton_twin.control.identify import IdentifyConfig, identify_twin
     from badminton_twin.control.lti import save_model_file
+    from badminton_twin.control.plan_file import save_profile
     from badminton_twin.control.planner import plan_time_optimal
+    from badminton_twin.control.twin_plan import spec_for_task
     from badminton_twin.controllers import build_controller
     from badminton_twin.figures_model import frf_figure
-    from badminton_twin.plan_controller import save_profile, spec_for_task
     from badminton_twin.recording import record_serves
     from badminton_twin.twin import ServeRunner, Twin, TwinError, bang_bang_double_integrator
 
@@ -79,7 +80,12 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
 
     # 2. the time-optimal plan (problem 3) and its serve (Figure 5), from the plan file
     plan = plan_time_optimal(ident.model, spec_for_task(task, twin, ts_s=config.plan_ts_s))
-    save_profile(plan, out / "plan.json", model_source=str(out / "model.json"))
+    save_profile(
+        plan,
+        out / "plan.json",
+        model_source=str(out / "model.json"),
+        twin_fingerprint=twin.physics_fingerprint(),
+    )
     plan_ctrl = build_controller("plan", twin, task, file=out / "plan.json")
     plan_serve = runner.run(plan_ctrl, np.random.default_rng(config.seed))
 
