@@ -20,7 +20,7 @@ def user_error_types() -> tuple[type[BaseException], ...]:
         types.append(LearnError)
     except ImportError:  # pragma: no cover
         pass
-    from badminton_twin.study import StudyError
+    from badminton_twin.study.errors import StudyError
 
     types.append(StudyError)
     return tuple(types)

@@ -13,21 +13,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from badminton_twin.controllers import ControllerSpec
-from badminton_twin.study import StudyError
-from badminton_twin.validation import jsonable
+from badminton_twin.study.errors import StudyError
+from badminton_twin.validation_report import jsonable
 
 if TYPE_CHECKING:
-    from badminton_twin.validation import ValidationReport
+    from badminton_twin.validation_report import ValidationReport
 
 
 EXPORT_FORMAT = "badminton-controller/1"
 
 
 def export_controller(
-    out_dir: str | Path, controller: Any, report: ValidationReport, spec: ControllerSpec
+    out_dir: str | Path, controller: Any, report: ValidationReport, spec: Any
 ) -> list[Path]:
     """Write a validated controller in a hardware-friendly form into ``out_dir``.
+
+    ``controller`` is ``report.validated_controller``; ``spec`` its
+    :class:`badminton_twin.controllers.ControllerSpec` (not imported here: the registry
+    imports this module to read exports back).
 
     * an open-loop profile: ``profile.csv`` (columns ``k, t_s, u_v`` as ``badminton plan --out``: sample k
       is held from ``time_s = k * sample_time_s`` after the start for one sample time,

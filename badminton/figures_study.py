@@ -9,6 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from badminton_twin.study.criteria import wilson_interval
+from badminton_twin.study.parameters import PARAMETERS
+
 #: Above this many distinct values a parameter axis is binned.
 MAX_DISTINCT = 12
 N_BINS = 8
@@ -39,8 +42,6 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from badminton_twin.study import PARAMETERS, wilson_interval
 
     out = Path(out_dir)
     labels = [c.label for c in spec.controllers]

@@ -114,11 +114,7 @@ def run(args: argparse.Namespace) -> int:
         notes.append(f"Rerun recording of the nominal and the worst serve: {rrd}  (open with `rerun {rrd}`)")
     if args.export is not None:
         if report.passed:
-            from badminton_twin.study import RunContext, _local, _WorkerState
-
-            ctx = RunContext((spec,), settings.task, settings.tolerances, settings.scene)
-            state = _WorkerState(ctx, reuse=getattr(_local, "state", None))  # the validated controller
-            paths = export_controller(args.export, state.controllers[spec.label], report, spec)
+            paths = export_controller(args.export, report.validated_controller, report, spec)
             out["exported"] = [str(p) for p in paths]
             notes.append(f"exported to {args.export}: {', '.join(p.name for p in paths)}")
         else:

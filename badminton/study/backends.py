@@ -1,0 +1,207 @@
+"""Where the serves run: in this process, on a local process pool, or on a dask cluster.
+
+:func:`execute` hands each finished chunk's rows to a callback as it ends (the run loop
+checkpoints them); :func:`run_jobs` collects them in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from badminton_twin.study.columns import blank_row
+from badminton_twin.study.errors import StudyError
+from badminton_twin.study.scenarios import ServeJob, chunks
+from badminton_twin.study.worker import RunContext, run_chunk
+
+#: Called with (chunk id, its rows) as each chunk ends.
+OnChunk = Callable[[int, list[dict[str, Any]]], None]
+#: Called with the number of serves just finished (the progress bar).
+OnProgress = Callable[[int], None]
+
+RAY_UNAVAILABLE = "--backend ray is not available in this build; use --backend dask (or local)"
+DASK_MISSING = "--backend dask needs dask.distributed (pip install 'badminton-twin[dask]')"
+
+
+def _mp_context() -> Any:
+    import multiprocessing as mp
+
+    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context("spawn")
+
+
+def _execute_serial(
+    ctx: RunContext, todo: dict[int, list[ServeJob]], on_chunk: OnChunk, tick: OnProgress
+) -> None:
+    for cid, jobs in todo.items():
+        on_chunk(cid, run_chunk(ctx, jobs))
+        tick(len(jobs))
+
+
+def _execute_pool(
+    ctx: RunContext, todo: dict[int, list[ServeJob]], workers: int, on_chunk: OnChunk, tick: OnProgress
+) -> None:
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    left = dict(todo)
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
+            pending = {pool.submit(run_chunk, ctx, jobs): cid for cid, jobs in todo.items()}
+            try:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        cid = pending.pop(fut)
+                        rows = fut.result()
+                        on_chunk(cid, rows)
+                        left.pop(cid)
+                        tick(len(rows))
+            except BaseException:
+                for fut in pending:
+                    fut.cancel()
+                raise
+    except BrokenProcessPool:
+        # a serve killed its worker process (a crash below Python): run what is left
+        # one chunk at a time, and a chunk that kills its process one serve at a time
+        for cid, jobs in left.items():
+            rows = run_guarded(ctx, jobs)
+            on_chunk(cid, rows)
+            tick(len(rows))
+
+
+def run_guarded(ctx: RunContext, jobs: Sequence[ServeJob]) -> list[dict[str, Any]]:
+    """``jobs`` in a fresh process; if it dies, each serve in its own, recording the killers."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    def one_process(js: Sequence[ServeJob]) -> list[dict[str, Any]]:
+        with ProcessPoolExecutor(max_workers=1, mp_context=_mp_context()) as pool:
+            return pool.submit(run_chunk, ctx, list(js)).result()
+
+    try:
+        return one_process(jobs)
+    except BrokenProcessPool:
+        pass
+    rows = []
+    for j in jobs:
+        try:
+            rows.extend(one_process([j]))
+        except BrokenProcessPool:
+            row = blank_row(j)
+            row.update(
+                status="crash", error="the worker process died during this serve (a crash below Python)"
+            )
+            rows.append(row)
+    return rows
+
+
+def _dask_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+    """(client, the LocalCluster it runs on or None for a scheduler address)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise StudyError(DASK_MISSING) from None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=max(1, workers), threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except OSError as exc:
+        raise StudyError(f"--scheduler: cannot reach the dask scheduler at {scheduler}: {exc}") from None
+
+
+def _execute_dask(
+    ctx: RunContext,
+    todo: dict[int, list[ServeJob]],
+    workers: int,
+    scheduler: str | None,
+    on_chunk: OnChunk,
+    tick: OnProgress,
+) -> None:
+    client, cluster = _dask_client(workers, scheduler)
+    from distributed import KilledWorker, as_completed
+
+    try:
+        futures = {client.submit(run_chunk, ctx, jobs, pure=False): cid for cid, jobs in todo.items()}
+        for fut in as_completed(futures):
+            try:
+                rows = fut.result()
+            except KilledWorker:  # a serve killed the workers it ran on: isolate it here
+                rows = run_guarded(ctx, todo[futures[fut]])
+            on_chunk(futures[fut], rows)
+            tick(len(rows))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def execute(
+    ctx: RunContext,
+    todo: dict[int, list[ServeJob]],
+    *,
+    workers: int = 1,
+    backend: str = "local",
+    scheduler: str | None = None,
+    on_chunk: OnChunk,
+    progress: bool = True,
+    desc: str = "serves",
+    in_process: bool | None = None,
+) -> None:
+    """Run ``todo`` (chunk id -> jobs) on the backend; ``on_chunk(id, rows)`` as each ends.
+
+    local, workers == 1: in this process (``in_process=False``: a one-process pool);
+    local, workers > 1: a process pool;
+    dask: a distributed Client on ``scheduler`` (an address), or a LocalCluster of
+    ``workers`` single-threaded worker processes when no address is given.
+    """
+    from tqdm import tqdm
+
+    total = sum(len(c) for c in todo.values())
+    bar = tqdm(
+        total=total, desc=desc, unit="serve", disable=not progress, dynamic_ncols=True, mininterval=0.5
+    )
+    try:
+        if in_process is None:
+            in_process = workers <= 1
+        if backend == "local" and in_process:
+            _execute_serial(ctx, todo, on_chunk, bar.update)
+        elif backend == "local":
+            _execute_pool(ctx, todo, workers, on_chunk, bar.update)
+        elif backend == "dask":
+            _execute_dask(ctx, todo, workers, scheduler, on_chunk, bar.update)
+        elif backend == "ray":
+            raise StudyError(RAY_UNAVAILABLE)
+        else:
+            raise StudyError(f"--backend: {backend!r} is not one of local, dask")
+    finally:
+        bar.close()
+
+
+def run_jobs(
+    ctx: RunContext,
+    jobs: Sequence[ServeJob],
+    *,
+    workers: int = 1,
+    backend: str = "local",
+    scheduler: str | None = None,
+    chunk_size: int = 25,
+    progress: bool = True,
+    desc: str = "serves",
+) -> list[dict[str, Any]]:
+    """Run ``jobs`` and return their rows in job order (in memory, no checkpoint)."""
+    todo = dict(enumerate(chunks(jobs, chunk_size)))
+    got: dict[int, list[dict[str, Any]]] = {}
+    execute(
+        ctx,
+        todo,
+        workers=workers,
+        backend=backend,
+        scheduler=scheduler,
+        on_chunk=lambda cid, rows: got.__setitem__(cid, rows),
+        progress=progress,
+        desc=desc,
+    )
+    return [r for cid in sorted(got) for r in got[cid]]

@@ -1,0 +1,44 @@
+"""The serve task of a study or a validation (``[task]``): start and hit angle, hit velocity."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from badminton_twin.study.errors import StudyError
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """The task's settings; ``None`` keeps the twin's default :class:`ServeTask` value."""
+
+    start_angle_rad: float | None = None
+    hit_angle_rad: float | None = None
+    hit_velocity_rad_s: float | None = None
+
+    def build(self) -> Any:
+        """The :class:`badminton_twin.twin.ServeTask` (ValueError for an impossible task)."""
+        from badminton_twin.twin import ServeTask
+
+        kw = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+        return ServeTask(**kw)
+
+
+def parse_task(raw: Any) -> TaskSpec:
+    """The ``[task]`` table: known keys, finite numbers, and a task the twin accepts."""
+    if not isinstance(raw, dict):
+        raise StudyError("task: expected a table")
+    names = sorted(f.name for f in fields(TaskSpec))
+    extra = sorted(set(raw) - set(names))
+    if extra:
+        raise StudyError(f"task.{extra[0]}: unknown key (allowed: {', '.join(names)})")
+    for k, v in raw.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise StudyError(f"task.{k}: expected a finite number, got {v!r}")
+    task = TaskSpec(**{k: float(v) for k, v in raw.items()})
+    try:
+        task.build()
+    except ValueError as exc:
+        raise StudyError(f"task: {exc}") from None
+    return task

@@ -1,0 +1,256 @@
+"""What runs one serve, in whichever process it lands: the per-process state and :func:`run_serve`.
+
+Controllers are built once per worker on the *nominal* twin, then run on the twin with the
+scenario's mismatch: a controller designed for the nominal robot meets hardware that differs
+from it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from badminton_twin.controllers import ControllerSpec, build_from_spec
+from badminton_twin.study.columns import SCORE_SKIP, blank_row
+from badminton_twin.study.criteria import ERROR_CHECKS, Tolerances, serve_checks
+from badminton_twin.study.errors import StudyError
+from badminton_twin.study.parameters import NOMINAL_SENSOR_LATENCY_S
+from badminton_twin.study.scenarios import ServeJob, scenario_generator
+from badminton_twin.study.task import TaskSpec
+
+#: A factory for a controller not nameable in a file (tests, scripts): (nominal twin, task) -> Controller.
+ControllerFactory = Callable[[Any, Any], Any]
+
+# The one place the study engine names what ModelVariation scales (to be read from
+# twin.ModelVariation once it owns the list).
+#: The MjModel arrays ModelVariation scales (restored before each new variation).
+VARIED_ARRAYS = (
+    "body_mass",
+    "body_inertia",
+    "dof_armature",
+    "actuator_gear",
+    "dof_damping",
+    "dof_frictionloss",
+    "jnt_stiffness",
+)
+#: The study parameters that are ModelVariation's fields.
+VARIATION_KEYS = (
+    "racket_inertia_scale",
+    "rotor_inertia_scale",
+    "drive_gain_scale",
+    "bearing_friction_scale",
+    "flex_stiffness_scale",
+    "flex_damping_scale",
+)
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a worker needs besides the jobs (picklable, shipped with every chunk)."""
+
+    controllers: tuple[ControllerSpec, ...]
+    task: TaskSpec
+    tolerances: Tolerances
+    scene: str | None = None
+    factories: tuple[tuple[str, ControllerFactory], ...] = ()  #: label -> factory (Python API only)
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception as one short line: ``Type: message``."""
+    msg = " ".join(str(exc).split()) or type(exc).__name__
+    return f"{type(exc).__name__}: {msg}"[:300]
+
+
+def serve_config(task: Any, params: dict[str, Any]) -> Any:
+    """The :class:`ServeConfig` of one scenario: its sensor, timing and release mismatch."""
+    from badminton_twin.twin import EncoderConfig, ServeConfig
+
+    counts = int(params["encoder_counts_per_rev"])
+    return ServeConfig(
+        task=task,
+        release_sensor_latency_s=NOMINAL_SENSOR_LATENCY_S + float(params["sensor_latency_error_s"]),
+        assumed_sensor_latency_s=NOMINAL_SENSOR_LATENCY_S,
+        start_delay_s=float(params["start_delay_s"]),
+        drive_delay_s=float(params["drive_delay_s"]),
+        release_offset_m=(
+            float(params["release_offset_x_m"]),
+            float(params["release_offset_y_m"]),
+            float(params["release_offset_z_m"]),
+        ),
+        encoder=EncoderConfig(
+            counts_per_rev=counts if counts > 0 else None,
+            angle_noise_std_rad=float(params["angle_noise_std_rad"]),
+            velocity_noise_std_rad_s=float(params["velocity_noise_std_rad_s"]),
+            velocity_estimator=str(params["velocity_estimator"]),
+        ),
+    )
+
+
+class WorkerState:
+    """Per process (per thread for threaded dask workers): the base model, the nominal
+    twin and the controllers built on it, and one twin re-scaled for each mismatch."""
+
+    def __init__(self, ctx: RunContext, reuse: WorkerState | None = None) -> None:
+        from badminton_twin.twin import Twin
+        from badminton_twin.twin.model import load_model
+
+        self.ctx = ctx
+        self.base_model = load_model(ctx.scene)
+        self.task = ctx.task.build()
+        self.nominal = Twin(copy.deepcopy(self.base_model))
+        self.controllers: dict[str, Any] = {}
+        self.controller_errors: dict[str, str] = {}
+        if reuse is not None and reuse.ctx == ctx:  # the same controllers, a fresh twin
+            self.controllers = dict(reuse.controllers)
+            self.controller_errors = dict(reuse.controller_errors)
+        self._build_controllers()
+        # One twin for every mismatch: its model's varied arrays are restored to the base
+        # values and scaled again per serve (what Twin(variation=...) does to a fresh copy,
+        # without reloading). T_drop is the nominal one, as the robot's scheduler knows it.
+        self.twin = Twin(copy.deepcopy(self.base_model))
+        self._runner: Any = None
+        self._base = {name: getattr(self.twin.model, name).copy() for name in VARIED_ARRAYS}
+        self._vkey: tuple[float, ...] | None = None
+
+    def _build_controllers(self) -> None:
+        factories = dict(self.ctx.factories)
+        for c in self.ctx.controllers:
+            if c.label in self.controllers or c.label in self.controller_errors:
+                continue
+            try:
+                if c.label in factories:
+                    self.controllers[c.label] = factories[c.label](self.nominal, self.task)
+                else:
+                    self.controllers[c.label] = build_from_spec(c, self.nominal, self.task)
+            except Exception as exc:  # recorded in every row of this controller
+                self.controller_errors[c.label] = one_line(exc)
+
+    def _vary(self, params: dict[str, Any]) -> None:
+        from badminton_twin.twin import ModelVariation
+
+        vkey = tuple(float(params[k]) for k in VARIATION_KEYS)
+        if vkey == self._vkey:
+            return
+        model = self.twin.model
+        for name, base in self._base.items():
+            np.copyto(getattr(model, name), base)
+        self._vkey = None
+        ModelVariation(**dict(zip(VARIATION_KEYS, vkey, strict=True))).apply(model)
+        self._vkey = vkey
+
+    def runner(self, params: dict[str, Any]) -> Any:
+        """The :class:`ServeRunner` on this worker's twin with the mismatch of ``params``."""
+        from badminton_twin.twin import ServeRunner
+
+        self._vary(params)
+        config = serve_config(self.task, params)
+        if self._runner is None:
+            self._runner = ServeRunner(self.twin, config)
+        else:
+            self._runner.config = config
+        return self._runner
+
+
+_local = threading.local()
+
+
+def state_for(ctx: RunContext) -> WorkerState:
+    """This thread's state for ``ctx`` (built on first use, kept for the next chunk)."""
+    st = getattr(_local, "state", None)
+    if st is None or st.ctx != ctx:
+        st = WorkerState(ctx)
+        _local.state = st
+    return st
+
+
+def _fill_score(row: dict[str, Any], score: dict[str, Any]) -> list[str]:
+    """Copy ``score`` into ``row`` (flattened); the names of its non-finite values."""
+    for k, v in score.items():
+        if k not in SCORE_SKIP:
+            row[k] = v
+    sv = score["shuttle_velocity_after_hit_m_s"]
+    if sv is not None:
+        row["shuttle_vx_after_hit_m_s"], row["shuttle_vy_after_hit_m_s"], row["shuttle_vz_after_hit_m_s"] = sv
+    row["mujoco_warnings"] = ";".join(f"{k}={v}" for k, v in sorted(score["mujoco_warnings"].items())) or None
+    return [k for k, v in row.items() if isinstance(v, float) and not math.isfinite(v)]
+
+
+def _judge(row: dict[str, Any], score: dict[str, Any], tol: Tolerances) -> None:
+    """The checks, the smallest margin, success and status of a serve that ran."""
+    checks = serve_checks(score, tol)
+    for name, (ok, _m) in checks.items():
+        row[f"check_{name}"] = ok
+    margins = [checks[name][1] for name, _k, _a in ERROR_CHECKS]
+    row["min_margin"] = float(min(margins)) if all(math.isfinite(m) for m in margins) else None
+    # the drive bound is a safety check of its own (a command beyond the limit is clipped by
+    # the drive, the serve itself may still be good): validation requires it separately
+    row["success"] = all(ok for name, (ok, _m) in checks.items() if name != "drive_bound")
+    row["status"] = "ok"
+    if score["mujoco_warnings"]:
+        row["status"] = "warning"
+        row["error"] = f"MuJoCo warnings: {row['mujoco_warnings']}"
+        row["success"] = False
+
+
+def run_serve(state: WorkerState, job: ServeJob, keep_result: bool = False) -> tuple[dict[str, Any], Any]:
+    """One serve -> (row, ServeResult or None). Never raises for a failing serve: a
+    TwinError (bad value, non-finite voltage) is status "error", any other exception
+    "crash", a score with NaN/inf "nonfinite"; the row still has every parameter."""
+    from badminton_twin.twin import TwinError
+
+    params = dict(job.params)
+    row = blank_row(job)
+    result = None
+    try:
+        if job.controller in state.controller_errors:
+            raise TwinError(f"controller could not be built: {state.controller_errors[job.controller]}")
+        controller = state.controllers[job.controller]
+        runner = state.runner(params)
+        result = runner.run(controller, scenario_generator(job.seed, job.index, 1))
+        score = result.score.to_dict()
+    except Exception as exc:
+        row["status"] = "error" if isinstance(exc, TwinError) else "crash"
+        row["error"] = one_line(exc)
+        return row, None
+    bad = _fill_score(row, score)
+    if bad:
+        row["status"] = "nonfinite"
+        row["error"] = f"non-finite score: {', '.join(bad[:5])}"
+        for k in bad:
+            row[k] = None  # keep the files strict JSON / plain CSV
+        return row, (result if keep_result else None)
+    _judge(row, score, state.ctx.tolerances)
+    return row, (result if keep_result else None)
+
+
+def run_chunk(ctx: RunContext, jobs: Sequence[ServeJob]) -> list[dict[str, Any]]:
+    """Run a chunk of serves in this process (the unit the backends schedule)."""
+    state = state_for(ctx)
+    return [run_serve(state, j)[0] for j in jobs]
+
+
+def preflight(ctx: RunContext) -> WorkerState:
+    """Build the twin and every controller here once, so bad input fails before anything runs.
+
+    The state is kept for this thread: serves run in this process reuse it, and forked
+    pool workers inherit it instead of building the controllers again (a plan without a
+    file is planned once, not once per worker). Its ``controllers`` are the built ones."""
+    state = WorkerState(ctx)
+    for label, msg in state.controller_errors.items():
+        raise StudyError(f"controller {label}: {msg}")
+    _local.state = state
+    return state
+
+
+def rerun_serve(ctx: RunContext, job: ServeJob) -> tuple[dict[str, Any], Any, Any]:
+    """Run one serve again here, keeping its trace: (row, ServeResult, the twin it ran on)."""
+    state = WorkerState(ctx, reuse=getattr(_local, "state", None))
+    row, result = run_serve(state, job, keep_result=True)
+    twin = state.runner(dict(job.params)).twin
+    return row, result, twin
