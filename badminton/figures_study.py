@@ -52,69 +52,11 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     px, py = spec.plot_x, spec.plot_y
     exact = 60 if spec.sampling == "grid" else MAX_DISTINCT  # a grid shows its own values
     if px is not None and py is not None:
-        fig, axes = plt.subplots(1, len(labels), figsize=(5.2 * len(labels) + 1, 4.6), squeeze=False)
-        fig.subplots_adjust(wspace=0.3)
-        for j, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
-            rs = by_ctrl[lab]
-            xs, xi, xt = _axis([r[px] for r in rs], exact)
-            ys, yi, yt = _axis([r[py] for r in rs], exact)
-            succ = np.zeros((len(ys), len(xs)))
-            cnt = np.zeros((len(ys), len(xs)))
-            for r, a, b in zip(rs, xi, yi, strict=True):
-                cnt[b, a] += 1
-                succ[b, a] += bool(r["success"])
-            rate = np.where(cnt > 0, succ / np.maximum(cnt, 1), np.nan)
-            im = ax.imshow(rate, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
-            annotate = len(xs) <= 12 and len(ys) <= 12
-            for b in range(len(ys)):
-                for a in range(len(xs)):
-                    if cnt[b, a] and annotate:
-                        ax.text(a, b, f"{rate[b, a]:.2f}", ha="center", va="center", fontsize=7)
-            ax.set_xticks(range(len(xs)), xt, rotation=45, fontsize=7)
-            ax.set_yticks(range(len(ys)), yt, fontsize=7)
-            ax.set_xlabel(px)
-            if j == 0:
-                ax.set_ylabel(py)
-            ax.set_title(f"{lab}: success rate")
-        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.85, label="success rate")
+        fig = _success_maps(plt, by_ctrl, px, py, exact)
     elif px is not None:
-        fig, ax = plt.subplots(figsize=(7, 4.6))
-        for lab in labels:
-            rs = by_ctrl[lab]
-            xs, xi, _xt = _axis([r[px] for r in rs], exact)
-            rate, lo, hi, xv = [], [], [], []
-            for k in range(len(xs)):
-                sel = [r for r, i in zip(rs, xi, strict=True) if i == k]
-                if not sel:
-                    continue
-                s = sum(bool(r["success"]) for r in sel)
-                a, b = wilson_interval(s, len(sel))
-                rate.append(s / len(sel))
-                lo.append(a)
-                hi.append(b)
-                xv.append(k if isinstance(xs[0], str) else xs[k])
-            ax.plot(xv, rate, "o-", label=lab)
-            ax.fill_between(xv, lo, hi, alpha=0.2)
-        if px in PARAMETERS and PARAMETERS[px].kind is not str:
-            ax.axvline(PARAMETERS[px].nominal, color="0.5", ls=":", lw=1, label="nominal")
-        ax.set_xlabel(px)
-        ax.set_ylabel("success rate (95 % Wilson band)")
-        ax.set_ylim(-0.03, 1.03)
-        ax.grid(alpha=0.3)
-        ax.legend()
-        ax.set_title(f"{spec.name}: success rate over {px}")
+        fig = _success_curves(plt, by_ctrl, px, exact, spec.name)
     else:
-        fig, ax = plt.subplots(figsize=(5, 4))
-        for k, lab in enumerate(labels):
-            rs = by_ctrl[lab]
-            s = sum(bool(r["success"]) for r in rs)
-            a, b = wilson_interval(s, len(rs))
-            p = s / len(rs) if rs else math.nan
-            ax.bar(k, p, yerr=[[p - a], [b - p]], capsize=6)
-        ax.set_xticks(range(len(labels)), labels)
-        ax.set_ylim(0, 1.05)
-        ax.set_ylabel("success rate (95 % Wilson interval)")
-        ax.set_title(spec.name)
+        fig = _success_bars(plt, by_ctrl, spec.name)
     if px is None or py is None:
         fig.tight_layout()
     p = out / "success_rate.png"
@@ -123,10 +65,103 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     paths.append(p)
 
     # ---- distributions
-    tol = spec.tolerances
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for lab in labels:
+    fig = _distributions(plt, by_ctrl, spec.tolerances)
+    fig.suptitle(f"{spec.name}: {len(rows)} serves")
+    fig.tight_layout()
+    p = out / "distributions.png"
+    fig.savefig(p, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def _success_maps(plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], px: str, py: str, exact: int) -> Any:
+    """One success-rate map over (px, py) per controller."""
+    labels = list(by_ctrl)
+    fig, axes = plt.subplots(1, len(labels), figsize=(5.2 * len(labels) + 1, 4.6), squeeze=False)
+    fig.subplots_adjust(wspace=0.3)
+    for j, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
         rs = by_ctrl[lab]
+        xs, xi, xt = _axis([r[px] for r in rs], exact)
+        ys, yi, yt = _axis([r[py] for r in rs], exact)
+        succ = np.zeros((len(ys), len(xs)))
+        cnt = np.zeros((len(ys), len(xs)))
+        for r, a, b in zip(rs, xi, yi, strict=True):
+            cnt[b, a] += 1
+            succ[b, a] += bool(r["success"])
+        rate = np.where(cnt > 0, succ / np.maximum(cnt, 1), np.nan)
+        im = ax.imshow(rate, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
+        if len(xs) <= 12 and len(ys) <= 12:
+            for b, a in zip(*np.nonzero(cnt), strict=True):
+                ax.text(a, b, f"{rate[b, a]:.2f}", ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(xs)), xt, rotation=45, fontsize=7)
+        ax.set_yticks(range(len(ys)), yt, fontsize=7)
+        ax.set_xlabel(px)
+        if j == 0:
+            ax.set_ylabel(py)
+        ax.set_title(f"{lab}: success rate")
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.85, label="success rate")
+    return fig
+
+
+def _rate_by_value(rs: list[dict[str, Any]], px: str, exact: int) -> tuple[list[Any], ...]:
+    """(x positions, success rates, interval lows, interval highs) of ``rs`` over ``px``."""
+    xs, xi, _xt = _axis([r[px] for r in rs], exact)
+    rate, lo, hi, xv = [], [], [], []
+    for k in range(len(xs)):
+        sel = [r for r, i in zip(rs, xi, strict=True) if i == k]
+        if not sel:
+            continue
+        s = sum(bool(r["success"]) for r in sel)
+        a, b = wilson_interval(s, len(sel))
+        rate.append(s / len(sel))
+        lo.append(a)
+        hi.append(b)
+        xv.append(k if isinstance(xs[0], str) else xs[k])
+    return xv, rate, lo, hi
+
+
+def _success_curves(
+    plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], px: str, exact: int, name: str
+) -> Any:
+    """Success rate over ``px`` with its Wilson band, one curve per controller."""
+    fig, ax = plt.subplots(figsize=(7, 4.6))
+    for lab, rs in by_ctrl.items():
+        xv, rate, lo, hi = _rate_by_value(rs, px, exact)
+        ax.plot(xv, rate, "o-", label=lab)
+        ax.fill_between(xv, lo, hi, alpha=0.2)
+    if px in PARAMETERS and PARAMETERS[px].kind is not str:
+        ax.axvline(PARAMETERS[px].nominal, color="0.5", ls=":", lw=1, label="nominal")
+    ax.set_xlabel(px)
+    ax.set_ylabel("success rate (95 % Wilson band)")
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{name}: success rate over {px}")
+    return fig
+
+
+def _success_bars(plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], name: str) -> Any:
+    """One bar per controller: its success rate with the Wilson interval."""
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for k, rs in enumerate(by_ctrl.values()):
+        s = sum(bool(r["success"]) for r in rs)
+        a, b = wilson_interval(s, len(rs))
+        p = s / len(rs) if rs else math.nan
+        # the interval's bounds carry round-off (a lower bound of 1e-17 at 0 successes):
+        # matplotlib refuses a negative error bar
+        ax.bar(k, p, yerr=[[max(p - a, 0.0)], [max(b - p, 0.0)]], capsize=6)
+    ax.set_xticks(range(len(by_ctrl)), list(by_ctrl))
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate (95 % Wilson interval)")
+    ax.set_title(name)
+    return fig
+
+
+def _distributions(plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], tol: Any) -> Any:
+    """Histograms of the contact offset and of the hit velocity error, with the tolerances."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for lab, rs in by_ctrl.items():
         off = np.array(
             [r["contact_offset_m"] for r in rs if r.get("contact_offset_m") is not None], dtype=float
         )
@@ -152,10 +187,4 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     a2.set_ylabel("serves")
     a2.legend(fontsize=8)
     a2.set_title("hit velocity error")
-    fig.suptitle(f"{spec.name}: {len(rows)} serves")
-    fig.tight_layout()
-    p = out / "distributions.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    paths.append(p)
-    return paths
+    return fig

@@ -361,3 +361,28 @@ def test_a_controller_that_cannot_serve_is_refused_before_the_study_runs(tmp_pat
     err = capsys.readouterr().err
     assert "controllers.plan: cannot serve on the nominal twin" in err and "exceeds" in err
     assert not (out / "parts").exists() or not any((out / "parts").iterdir())
+
+
+@pytest.mark.parametrize(
+    ("tolerances", "success"),
+    [
+        ("max_contact_offset_m = 0.0", False),
+        (
+            "max_contact_offset_m = 1.0\nmax_abs_contact_time_error_s = 1.0\nmax_abs_hit_velocity_error_rad_s = 10.0",
+            True,
+        ),
+    ],
+)
+def test_figures_when_no_serve_or_every_serve_succeeds(
+    tmp_path: Path, tolerances: str, success: bool
+) -> None:
+    """A Wilson bound at 0 or n successes carries round-off (1e-17 off 0 or 1): the error bar
+    must still be drawn (3 and 10 serves are such counts)."""
+    for n in (3, 10):
+        text = f'name = "f{n}"\nserves = {n}\ncontrollers = ["bangbang"]\n[tolerances]\n{tolerances}\n'
+        res = run_study(
+            load_study(_write(tmp_path, text, f"f{n}.toml")), tmp_path / f"o{n}", workers=1, progress=False
+        )
+        assert [r["success"] for r in read_rows(res.rows_path)] == [success] * n
+        assert sorted(p.name for p in res.figures) == ["distributions.png", "success_rate.png"]
+        assert all(p.stat().st_size > 1000 for p in res.figures)

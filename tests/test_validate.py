@@ -10,8 +10,8 @@ import pytest
 
 from badminton_twin.cli import main
 from badminton_twin.export import load_exported
-from badminton_twin.study import ControllerSpec, StudyError, wilson_interval
-from badminton_twin.validation import ValidationSettings, load_settings, validate_controller
+from badminton_twin.study import ControllerSpec, StudyError, read_rows, wilson_interval
+from badminton_twin.validation import DEFAULT_SWEEPS, ValidationSettings, load_settings, validate_controller
 
 #: A small validation: three sweeps and 20 combined serves (about 1 s).
 SMALL = """
@@ -180,3 +180,67 @@ def test_bad_settings_file_names_the_key(tmp_path: Path) -> None:
         with pytest.raises(StudyError) as exc:
             _settings(tmp_path, text)
         assert str(exc.value).startswith(key), str(exc.value)
+
+
+def test_report_gives_the_validated_controller(tmp_path: Path) -> None:
+    from badminton_twin.controllers import build_controller
+    from badminton_twin.twin import ServeRunner, ServeTask, Twin
+
+    rep = validate_controller(
+        ControllerSpec("bangbang", "bangbang"), _settings(tmp_path, SMALL), workers=1, keep_worst=False
+    )
+    ctrl = rep.validated_controller
+    ref = build_controller("bangbang", Twin(), ServeTask())
+    assert np.array_equal(ctrl.voltages_v, ref.voltages_v) and ctrl.motion_time_s == ref.motion_time_s
+    # it is the controller the nominal serve ran with: serving it again gives the nominal row
+    again = ServeRunner(Twin()).run(ctrl, np.random.default_rng(0)).score
+    assert again.contact_offset_m == pytest.approx(rep.nominal["contact_offset_m"])
+
+
+#: Only the nominal serve and a few combined ones, tolerances wide: a briefly trained policy passes.
+RELAXED = (
+    "[sweeps]\n"
+    + "".join(f"{name} = false\n" for name in DEFAULT_SWEEPS)
+    + """
+[random]
+serves = 4
+min_success_rate = 0.0
+
+[tolerances]
+max_contact_offset_m = 10.0
+max_abs_hit_velocity_error_rad_s = 100.0
+max_abs_contact_time_error_s = 10.0
+"""
+)
+
+
+def test_exported_policy_serves_in_a_study_as_its_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`validate --export` of a policy, then a study with `kind = "exported"` (it used to exit 2:
+    loading an exported policy needs the twin it runs on)."""
+    assert main(["train", "--episodes", "50", "--seed", "0", "--out", str(tmp_path / "train"), "--json"]) == 0
+    policy = tmp_path / "train" / "policy.json"
+    config = tmp_path / "relaxed.toml"
+    config.write_text(RELAXED)
+    capsys.readouterr()
+    argv = ["validate", "--controller", "policy", "--policy", str(policy), "--config", str(config)]
+    code = main([*argv, "--no-rrd", "--workers", "1", "--json", "--export", str(tmp_path / "ex")])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["passed"], [c for c in out["checks"] if not c["passed"]]
+    assert json.loads((tmp_path / "ex" / "controller.json").read_text())["kind"] == "state_feedback_policy"
+    study = tmp_path / "s.toml"
+    study.write_text(
+        'name = "p"\nserves = 3\ncontrollers = [\n'
+        f'  {{ kind = "policy", file = "{policy}" }},\n'
+        f'  {{ kind = "exported", file = "{tmp_path / "ex"}" }},\n]\n'
+        "[parameters]\nracket_inertia_scale = { min = 0.95, max = 1.05 }\n"
+    )
+    assert main(["study", str(study), "--out", str(tmp_path / "so"), "--workers", "1", "--no-progress"]) == 0
+    rows = read_rows(tmp_path / "so" / "serves.csv")
+    assert [r["status"] for r in rows] == ["ok"] * 6
+    # the exported policy serves every scenario exactly as the policy it was exported from
+    strip = ("serve_id", "controller")
+    pol = [{k: v for k, v in r.items() if k not in strip} for r in rows if r["controller"] == "policy"]
+    exp = [{k: v for k, v in r.items() if k not in strip} for r in rows if r["controller"] == "exported"]
+    assert len(pol) == 3 and pol == exp

@@ -9,9 +9,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from badminton_twin.cli_types import seed
 from badminton_twin.controllers import COMMAND_KINDS as CONTROLLERS
+
+if TYPE_CHECKING:
+    from badminton_twin.validation import ValidationSettings
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -53,19 +57,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def run(args: argparse.Namespace) -> int:
-    # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
-    from dataclasses import replace
-
-    from badminton_twin.controllers import ControllerSpec
-    from badminton_twin.export import export_controller
+def _controller_file(args: argparse.Namespace) -> Path | None:
+    """The file the controller is read from (checked to exist), or None."""
     from badminton_twin.study import StudyError
-    from badminton_twin.validation import (
-        ValidationSettings,
-        format_report,
-        load_settings,
-        validate_controller,
-    )
 
     if args.controller not in CONTROLLERS:
         raise StudyError(f"unknown controller {args.controller!r}: choose one of {', '.join(CONTROLLERS)}")
@@ -78,8 +72,16 @@ def run(args: argparse.Namespace) -> int:
         file = args.policy
     if file is not None and not Path(file).exists():
         raise StudyError(f"file not found: {file}")
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers must be >= 1, got {args.workers}")
+    return file
+
+
+def _settings(args: argparse.Namespace) -> ValidationSettings:
+    """The validation settings: --config, then --scene, --serves and --seed over it."""
+    from dataclasses import replace
+
+    from badminton_twin.study import StudyError
+    from badminton_twin.validation import ValidationSettings, load_settings
+
     settings = load_settings(args.config) if args.config is not None else ValidationSettings()
     if args.scene is not None:
         if not args.scene.is_file():
@@ -91,6 +93,20 @@ def run(args: argparse.Namespace) -> int:
         if args.seed < 0:
             raise StudyError(f"--seed must be >= 0, got {args.seed}")
         settings = replace(settings, seed=args.seed)
+    return settings
+
+
+def run(args: argparse.Namespace) -> int:
+    # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
+    from badminton_twin.controllers import ControllerSpec
+    from badminton_twin.export import export_controller
+    from badminton_twin.study import StudyError
+    from badminton_twin.validation import format_report, validate_controller
+
+    file = _controller_file(args)
+    if args.workers is not None and args.workers < 1:
+        raise StudyError(f"--workers must be >= 1, got {args.workers}")
+    settings = _settings(args)
     spec = ControllerSpec(
         args.controller, args.controller, None if file is None else str(Path(file).resolve())
     )
