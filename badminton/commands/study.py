@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     # an output path that cannot be written is reported by badminton.cli.main (OSError: one line, exit 2)
-    from badminton_twin.study import StudyError, load_study, read_rows, run_study, wilson_interval
+    from badminton_twin.study import StudyError, load_study, run_study, summarize
 
     spec = load_study(args.file)
     if args.backend not in ("local", "dask", "ray"):
@@ -53,33 +53,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         progress=args.progress,
     )
-    rows = read_rows(res.rows_path)
-    summary = {
-        "study": spec.name,
-        "out": str(out),
-        "rows": str(res.rows_path),
-        "n_serves": res.n_serves,
-        "n_run": res.n_run,
-        "n_skipped": res.n_skipped,
-        "elapsed_s": res.elapsed_s,
-        "serves_per_s": res.serves_per_s if res.n_run else None,
-        "figures": [str(p) for p in res.figures],
-        "controllers": {},
-    }
-    for c in spec.controllers:
-        rs = [r for r in rows if r["controller"] == c.label]
-        ok = sum(bool(r["success"]) for r in rs)
-        lo, hi = wilson_interval(ok, len(rs))
-        statuses: dict[str, int] = {}
-        for r in rs:
-            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-        summary["controllers"][c.label] = {
-            "serves": len(rs),
-            "success_rate": ok / len(rs) if rs else None,
-            "success_interval_95": [lo, hi],
-            "intercepted": sum(bool(r["intercepted"]) for r in rs),
-            "status": statuses,
-        }
+    summary = summarize(spec, res)
     if args.json:
         print(json.dumps(summary))
         return 0

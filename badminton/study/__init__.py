@@ -17,7 +17,7 @@ One job per module: :mod:`.parameters` (registry, distributions, draws), :mod:`.
 (tolerances, checks, Wilson interval), :mod:`.task`, :mod:`.schema` (the study file),
 :mod:`.scenarios` (seeding, jobs), :mod:`.columns` (the rows' columns), :mod:`.worker`
 (one serve), :mod:`.backends` (serial, process pool, dask), :mod:`.store` (parts,
-manifest, CSV/Parquet), :mod:`.run` (the study loop), :mod:`.errors`.
+manifest, CSV/Parquet), :mod:`.run` (the study loop), :mod:`.summary`, :mod:`.errors`.
 """
 
 from badminton_twin.controllers import ControllerSpec
@@ -51,6 +51,7 @@ from badminton_twin.study.run import StudyRun, run_study
 from badminton_twin.study.scenarios import ServeJob, make_jobs, scenario_generator, scenarios
 from badminton_twin.study.schema import CONTROLLER_KINDS, StudySpec, load_study, parse_study
 from badminton_twin.study.store import read_parts, read_rows, write_rows
+from badminton_twin.study.summary import summarize
 from badminton_twin.study.task import TaskSpec, parse_task
 from badminton_twin.study.worker import (
     ControllerFactory,
@@ -112,6 +113,7 @@ __all__ = [
     "scenarios",
     "score_columns",
     "serve_checks",
+    "summarize",
     "wilson_interval",
     "write_rows",
 ]
