@@ -193,7 +193,8 @@ def run_excitation(twin: Twin, config: ExcitationConfig, rng: np.random.Generato
     m, d = twin.model, twin.data
     twin.reset(config.centre_angle_rad)
     twin.lock_axes(True)
-    hq, hv, act = twin._hit_qadr, twin._hit_vadr, twin._hit_act
+    a = twin.addresses
+    hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
     qc, kp, kd = config.centre_angle_rad, config.kp_v_rad, config.kd_v_s_rad
     u = np.empty(n)
     q = np.empty(n)

@@ -28,9 +28,10 @@ from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
 
 
 def raw_steps_per_s(env: twin.HitMotionEnv, n_calls: int) -> float:
-    m, d = env._m, env._d
+    tw = env.twin
+    m, d = tw.model, tw.data
     env.reset(seed=0)
-    d.ctrl[env._act] = 0.02
+    d.ctrl[tw.addresses.ctrl_hit] = 0.02
     t0 = time.perf_counter()
     for _ in range(n_calls):
         mujoco.mj_step(m, d, nstep=10)

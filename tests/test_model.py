@@ -78,7 +78,7 @@ def test_drive_saturates_at_0_2_volt(twin):
     twin.reset()
     twin.set_drive_voltage(5.0)
     twin.step()
-    torque = twin.data.qfrc_actuator[twin._hit_vadr]
+    torque = twin.data.qfrc_actuator[twin.addresses.hit_qvel]
     assert torque == pytest.approx(0.2 * twin.torque_per_volt_nm_v)
     assert twin.drive_voltage() == pytest.approx(0.2)
     twin.reset()

@@ -77,8 +77,8 @@ def test_low_frequency_response_deviates_from_a_double_integrator_by_friction():
     tw.reset(-1.1)
     tw.lock_axes(True)
     m = tw.model
-    b = m.dof_damping[tw._hit_vadr]
-    fc = m.dof_frictionloss[tw._hit_vadr]
+    b = m.dof_damping[tw.addresses.hit_qvel]
+    fc = m.dof_frictionloss[tw.addresses.hit_qvel]
     u = 0.005
     tw.set_drive_voltage(u)
     tw.step(1500)

@@ -11,17 +11,12 @@ from badminton_twin.twin.controllers import (
 )
 from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
 from badminton_twin.twin.errors import TwinError
-from badminton_twin.twin.model import ModelVariation, Twin, load_model
+from badminton_twin.twin.model import Twin, TwinAddresses, load_model
 from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from badminton_twin.twin.serve import (
-    ServeConfig,
-    ServeResult,
-    ServeRunner,
-    ServeScore,
-    ServeTrace,
-    measure_drop_time,
-)
+from badminton_twin.twin.serve import ServeConfig, ServeRunner, measure_drop_time
+from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 register()
 
@@ -43,7 +38,9 @@ __all__ = [
     "ServeTrace",
     "StateFeedback",
     "Twin",
+    "TwinAddresses",
     "TwinError",
+    "VariationApplier",
     "bang_bang_controller",
     "bang_bang_double_integrator",
     "in_buffer",

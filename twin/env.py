@@ -92,12 +92,13 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(OBS_LOW.copy(), OBS_HIGH.copy(), dtype=np.float64)
         self.action_space = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float64)
         t = self.config.task
-        self._qw, self._vw, self._rw = t.q_weight, t.qdot_weight, t.u_weight
+        self._reward_terms = t.reward_terms
         self._q_hit, self._v_hit = t.hit_angle_rad, t.hit_velocity_rad_s
         self._buf_lo, self._buf_hi = LOWER_BUFFER_RAD[1], UPPER_BUFFER_RAD[0]
         m = self.twin.model
         self._m, self._d = m, self.twin.data
-        self._hq, self._hv, self._act = self.twin._hit_qadr, self.twin._hit_vadr, self.twin._hit_act
+        a = self.twin.addresses
+        self._hq, self._hv, self._act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
         self._limit = self.twin.drive_limit_v
         self._encoder = Encoder(self.config.encoder, np.random.default_rng(0), self.config.control_dt_s)
         self._obs = np.zeros(2)
@@ -119,7 +120,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         self._encoder.reset()
         t = self.config.task
         self.twin.reset(t.start_angle_rad)
-        self._d.qvel[self._hv] = t.start_velocity_rad_s
+        self.twin.set_hit_state(t.start_angle_rad, t.start_velocity_rad_s)
         self.twin.lock_axes(True)
         mujoco.mj_forward(self._m, self._d)
         self._k = 0
@@ -132,9 +133,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         if not math.isfinite(u):
             raise TwinError(f"action must be finite, got {u}")
         q0, v0 = self._q, self._v
-        eq, ev = self._q_hit - q0, self._v_hit - v0
-        r_state = -(self._qw * eq * eq + self._vw * ev * ev)
-        r_action = -self._rw * u * u
+        r_state, r_action = self._reward_terms(q0, v0, u)
         d = self._d
         d.ctrl[self._act] = u
         mujoco.mj_step(self._m, d, nstep=self._nsub)

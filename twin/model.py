@@ -8,14 +8,15 @@ only finds things in it by name and reads them out in SI units, like dm_control'
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from badminton_twin.twin._assets import default_scene_path
-from badminton_twin.twin.errors import TwinError, require_finite, require_positive
+from badminton_twin.twin.errors import TwinError, require_finite
+from badminton_twin.twin.variation import ModelVariation
 
 #: Names the code relies on; a user's MJCF must define all of them.
 REQUIRED_NAMES: dict[str, tuple[str, ...]] = {
@@ -65,39 +66,55 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
 
 
 @dataclass(frozen=True)
-class ModelVariation:
-    """Multiplicative mismatch of the twin's physical parameters (1.0 = nominal).
+class TwinAddresses:
+    """Where the twin's named things live in MuJoCo's arrays, for loops that must be fast.
 
-    Used to ask how a controller designed on the nominal twin fares on hardware that
-    differs from it. Each factor scales the named MJCF value(s).
+    ``data.qpos[a.hit_qpos]`` is q, ``data.qvel[a.hit_qvel]`` is qdot, ``data.ctrl[a.ctrl_hit]``
+    the hit-motor command; everything else should go through :class:`Twin`'s methods.
     """
 
-    racket_inertia_scale: float = 1.0  #: racket shaft and head mass and inertia
-    rotor_inertia_scale: float = 1.0  #: hit-joint armature (motor rotor)
-    drive_gain_scale: float = 1.0  #: hit_motor gear (torque per volt)
-    bearing_friction_scale: float = 1.0  #: hit-joint damping and frictionloss
-    flex_stiffness_scale: float = 1.0  #: racket_flex stiffness
-    flex_damping_scale: float = 1.0  #: racket_flex damping
+    hit_qpos: int  #: qpos index of the hit joint (q, rad)
+    hit_qvel: int  #: qvel index of the hit joint (qdot, rad/s)
+    flex_qpos: int  #: qpos index of the racket's flex joint (rad)
+    flex_qvel: int  #: qvel index of the racket's flex joint (rad/s)
+    rail_qpos: int  #: qpos index of the linear axis (m)
+    roll_qpos: int  #: qpos index of the rotation axis (rad)
+    shuttle_qpos: int  #: first of the shuttle free joint's 7 qpos (position m, quaternion)
+    shuttle_qvel: int  #: first of its 6 qvel (linear m/s, then angular rad/s)
+    ctrl_hit: int  #: ctrl index of the hit motor (V)
+    contact_sensor: int  #: sensordata index of racket_shuttle_contact: found (> 0), then the point (3)
+    hold_eq: int  #: eq_active index of the drop mechanism's hold
+    lock_eqs: tuple[int, ...]  #: eq_active indices of the axis locks (rail, roll)
+    racket_head_body: int
+    shuttle_body: int
+    sweet_spot_site: int
+    shuttle_centre_site: int
+    shuttle_cork_site: int
+    serve_ready_key: int  #: keyframe of eq. (1)
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            require_positive(f.name, getattr(self, f.name))
-
-    def apply(self, model: mujoco.MjModel) -> mujoco.MjModel:
-        """Scale the parameters of ``model`` in place and return it."""
-        hit = model.joint("hit")
-        flex = model.joint("racket_flex")
-        for name in ("racket_shaft", "racket_head"):
-            b = model.body(name).id
-            model.body_mass[b] *= self.racket_inertia_scale
-            model.body_inertia[b] *= self.racket_inertia_scale
-        model.dof_armature[hit.dofadr[0]] *= self.rotor_inertia_scale
-        model.actuator_gear[model.actuator("hit_motor").id, 0] *= self.drive_gain_scale
-        model.dof_damping[hit.dofadr[0]] *= self.bearing_friction_scale
-        model.dof_frictionloss[hit.dofadr[0]] *= self.bearing_friction_scale
-        model.jnt_stiffness[flex.id] *= self.flex_stiffness_scale
-        model.dof_damping[flex.dofadr[0]] *= self.flex_damping_scale
-        return model
+    @classmethod
+    def of(cls, m: mujoco.MjModel) -> TwinAddresses:
+        """The addresses in ``m`` (which must define :data:`REQUIRED_NAMES`)."""
+        return cls(
+            hit_qpos=int(m.joint("hit").qposadr[0]),
+            hit_qvel=int(m.joint("hit").dofadr[0]),
+            flex_qpos=int(m.joint("racket_flex").qposadr[0]),
+            flex_qvel=int(m.joint("racket_flex").dofadr[0]),
+            rail_qpos=int(m.joint("rail").qposadr[0]),
+            roll_qpos=int(m.joint("roll").qposadr[0]),
+            shuttle_qpos=int(m.joint("shuttle_free").qposadr[0]),
+            shuttle_qvel=int(m.joint("shuttle_free").dofadr[0]),
+            ctrl_hit=int(m.actuator("hit_motor").id),
+            contact_sensor=int(m.sensor("racket_shuttle_contact").adr[0]),
+            hold_eq=int(m.equality("shuttle_hold").id),
+            lock_eqs=(int(m.equality("lock_rail").id), int(m.equality("lock_roll").id)),
+            racket_head_body=int(m.body("racket_head").id),
+            shuttle_body=int(m.body("shuttle").id),
+            sweet_spot_site=int(m.site("sweet_spot").id),
+            shuttle_centre_site=int(m.site("shuttle_centre").id),
+            shuttle_cork_site=int(m.site("shuttle_cork").id),
+            serve_ready_key=int(m.key("serve_ready").id),
+        )
 
 
 class Twin:
@@ -119,26 +136,14 @@ class Twin:
             variation.apply(self.model)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._hit_qadr = int(m.joint("hit").qposadr[0])
-        self._hit_vadr = int(m.joint("hit").dofadr[0])
-        self._flex_qadr = int(m.joint("racket_flex").qposadr[0])
-        self._flex_vadr = int(m.joint("racket_flex").dofadr[0])
-        self._rail_qadr = int(m.joint("rail").qposadr[0])
-        self._roll_qadr = int(m.joint("roll").qposadr[0])
-        self._shuttle_qadr = int(m.joint("shuttle_free").qposadr[0])
-        self._shuttle_vadr = int(m.joint("shuttle_free").dofadr[0])
-        self._hit_act = int(m.actuator("hit_motor").id)
-        self._hold_eq = int(m.equality("shuttle_hold").id)
-        self._lock_eqs = (int(m.equality("lock_rail").id), int(m.equality("lock_roll").id))
-        self._head_body = int(m.body("racket_head").id)
-        self._shuttle_body = int(m.body("shuttle").id)
-        self._sweet_site = int(m.site("sweet_spot").id)
-        self._shuttle_site = int(m.site("shuttle_centre").id)
-        self._cork_site = int(m.site("shuttle_cork").id)
-        sens = m.sensor("racket_shuttle_contact")
-        self._contact_adr = int(sens.adr[0])
-        self._key_ready = int(m.key("serve_ready").id)
-        lo, hi = m.actuator_ctrlrange[self._hit_act]
+        #: MuJoCo array indices of the named joints, actuator, sensor, ... (read only)
+        self.addresses: TwinAddresses = TwinAddresses.of(m)
+        a = self.addresses
+        # Legacy names still read outside twin (badminton/plan_controller.py, scripts/tune_flex.py,
+        # tests/test_identify.py): they should use self.addresses; drop these once they do.
+        self._hit_qadr, self._hit_vadr = a.hit_qpos, a.hit_qvel
+        self._flex_vadr, self._hit_act = a.flex_qvel, a.ctrl_hit
+        lo, hi = m.actuator_ctrlrange[a.ctrl_hit]
         self.drive_limit_v: float = float(min(-lo, hi))
         lo, hi = m.jnt_range[m.joint("hit").id]
         self.hit_range_rad: tuple[float, float] = (float(lo), float(hi))
@@ -149,14 +154,30 @@ class Twin:
     # ------------------------------------------------------------------ state
     def reset(self, hit_angle_rad: float | None = None) -> None:
         """Reset to the ``serve_ready`` keyframe (eq. 1), shuttle held, axes locked."""
-        mujoco.mj_resetDataKeyframe(self.model, self.data, self._key_ready)
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self.addresses.serve_ready_key)
         if hit_angle_rad is not None:
-            q = require_finite("hit_angle_rad", hit_angle_rad)
-            lo, hi = self.hit_range_rad
-            if not lo <= q <= hi:
-                raise TwinError(f"hit angle {q:.4f} rad outside the joint range [{lo:.4f}, {hi:.4f}]")
-            self.data.qpos[self._hit_qadr] = q
+            self.data.qpos[self.addresses.hit_qpos] = self._checked_hit_angle(hit_angle_rad)
         mujoco.mj_forward(self.model, self.data)
+
+    def set_hit_state(
+        self, q_rad: float, qdot_rad_s: float, flex_rad: float = 0.0, flex_rate_rad_s: float = 0.0
+    ) -> None:
+        """Put the racket at hit angle ``q_rad`` moving at ``qdot_rad_s``, its head deflected
+        by ``flex_rad`` at ``flex_rate_rad_s``; the rest of the state is kept. Recomputes the
+        derived quantities (``mj_forward``)."""
+        a, d = self.addresses, self.data
+        d.qpos[a.hit_qpos] = self._checked_hit_angle(q_rad)
+        d.qvel[a.hit_qvel] = require_finite("qdot_rad_s", qdot_rad_s)
+        d.qpos[a.flex_qpos] = require_finite("flex_rad", flex_rad)
+        d.qvel[a.flex_qvel] = require_finite("flex_rate_rad_s", flex_rate_rad_s)
+        mujoco.mj_forward(self.model, d)
+
+    def _checked_hit_angle(self, q_rad: float) -> float:
+        q = require_finite("hit_angle_rad", q_rad)
+        lo, hi = self.hit_range_rad
+        if not lo <= q <= hi:
+            raise TwinError(f"hit angle {q:.4f} rad outside the joint range [{lo:.4f}, {hi:.4f}]")
+        return q
 
     def step(self, nstep: int = 1) -> None:
         mujoco.mj_step(self.model, self.data, nstep=nstep)
@@ -172,27 +193,27 @@ class Twin:
     # ------------------------------------------------------------------ drive
     def set_drive_voltage(self, u_v: float) -> None:
         """Command the hit-motor drive; the drive saturates to +-drive_limit_v."""
-        self.data.ctrl[self._hit_act] = u_v
+        self.data.ctrl[self.addresses.ctrl_hit] = u_v
 
     def drive_voltage(self) -> float:
         """The voltage the drive applies (the command, saturated)."""
-        u = float(self.data.ctrl[self._hit_act])
+        u = float(self.data.ctrl[self.addresses.ctrl_hit])
         return max(-self.drive_limit_v, min(self.drive_limit_v, u))
 
     @property
     def torque_per_volt_nm_v(self) -> float:
-        return float(self.model.actuator_gear[self._hit_act, 0])
+        return float(self.model.actuator_gear[self.addresses.ctrl_hit, 0])
 
     def hit_inertia_kg_m2(self) -> float:
         """Inertia about the hit axis of everything it drives, racket rigid (at q = 0)."""
         d = self._scratch
-        mujoco.mj_resetDataKeyframe(self.model, d, self._key_ready)
-        d.qpos[self._hit_qadr] = 0.0
-        d.qpos[self._flex_qadr] = 0.0
+        mujoco.mj_resetDataKeyframe(self.model, d, self.addresses.serve_ready_key)
+        d.qpos[self.addresses.hit_qpos] = 0.0
+        d.qpos[self.addresses.flex_qpos] = 0.0
         mujoco.mj_forward(self.model, d)
         mass = np.zeros((self.model.nv, self.model.nv))
         mujoco.mj_fullM(self.model, d, mass)
-        return float(mass[self._hit_vadr, self._hit_vadr])
+        return float(mass[self.addresses.hit_qvel, self.addresses.hit_qvel])
 
     def nominal_acceleration_rad_s2(self) -> float:
         """Acceleration at full drive voltage of the rigid, frictionless racket."""
@@ -201,82 +222,90 @@ class Twin:
     # ------------------------------------------------------------------ axes
     def lock_axes(self, locked: bool = True) -> None:
         """Lock (or free) the linear and rotation axes: equality constraints."""
-        for eq in self._lock_eqs:
+        for eq in self.addresses.lock_eqs:
             self.data.eq_active[eq] = 1 if locked else 0
 
     def rail_position(self) -> float:
-        return float(self.data.qpos[self._rail_qadr])
+        return float(self.data.qpos[self.addresses.rail_qpos])
 
     def roll_angle(self) -> float:
-        return float(self.data.qpos[self._roll_qadr])
+        return float(self.data.qpos[self.addresses.roll_qpos])
 
     # ------------------------------------------------------------------ racket
     def hit_angle(self) -> float:
         """q, the hit-joint angle in rad (0 at the hit point)."""
-        return float(self.data.qpos[self._hit_qadr])
+        return float(self.data.qpos[self.addresses.hit_qpos])
 
     def hit_velocity(self) -> float:
         """qdot in rad/s."""
-        return float(self.data.qvel[self._hit_vadr])
+        return float(self.data.qvel[self.addresses.hit_qvel])
 
     def flex_angle(self) -> float:
         """Deflection of the racket head at the throat, rad."""
-        return float(self.data.qpos[self._flex_qadr])
+        return float(self.data.qpos[self.addresses.flex_qpos])
 
     def flex_velocity(self) -> float:
-        return float(self.data.qvel[self._flex_vadr])
+        return float(self.data.qvel[self.addresses.flex_qvel])
 
     def racket_head_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Position (m) and orientation quaternion (w, x, y, z) of the racket head frame."""
-        return self.data.xpos[self._head_body].copy(), self.data.xquat[self._head_body].copy()
+        return self.data.xpos[self.addresses.racket_head_body].copy(), self.data.xquat[
+            self.addresses.racket_head_body
+        ].copy()
 
     def sweet_spot_position(self) -> np.ndarray:
-        return self.data.site_xpos[self._sweet_site].copy()
+        return self.data.site_xpos[self.addresses.sweet_spot_site].copy()
 
     def sweet_spot_velocity(self) -> np.ndarray:
         """Linear velocity of the sweet spot in the world frame, m/s."""
         vel = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._sweet_site, vel, 0)
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.addresses.sweet_spot_site, vel, 0
+        )
         return vel[3:].copy()
 
     def hit_point(self) -> np.ndarray:
         """Where the sweet spot is at the hit pose q = 0 with an undeflected racket."""
         if self._hit_point is None:
             d = self._scratch
-            mujoco.mj_resetDataKeyframe(self.model, d, self._key_ready)
-            d.qpos[self._hit_qadr] = 0.0
-            d.qpos[self._flex_qadr] = 0.0
+            mujoco.mj_resetDataKeyframe(self.model, d, self.addresses.serve_ready_key)
+            d.qpos[self.addresses.hit_qpos] = 0.0
+            d.qpos[self.addresses.flex_qpos] = 0.0
             mujoco.mj_kinematics(self.model, d)
-            self._hit_point = d.site_xpos[self._sweet_site].copy()
+            self._hit_point = d.site_xpos[self.addresses.sweet_spot_site].copy()
         return self._hit_point.copy()
 
     # ------------------------------------------------------------------ shuttle
     def shuttle_position(self) -> np.ndarray:
         """Centre of the shuttle's skirt, m (world)."""
-        return self.data.site_xpos[self._shuttle_site].copy()
+        return self.data.site_xpos[self.addresses.shuttle_centre_site].copy()
 
     def shuttle_cork_position(self) -> np.ndarray:
-        return self.data.site_xpos[self._cork_site].copy()
+        return self.data.site_xpos[self.addresses.shuttle_cork_site].copy()
 
     def shuttle_velocity(self) -> np.ndarray:
         """Linear velocity of the shuttle's skirt centre, m/s (world)."""
         vel = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._shuttle_site, vel, 0)
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.addresses.shuttle_centre_site, vel, 0
+        )
         return vel[3:].copy()
 
     def shuttle_com_velocity(self) -> np.ndarray:
         """Linear velocity of the shuttle's centre of mass, m/s (world)."""
         vel = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self._shuttle_body, vel, 0)
+        mujoco.mj_objectVelocity(
+            self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self.addresses.shuttle_body, vel, 0
+        )
         return vel[3:].copy()
 
     def shuttle_spin_rad_s(self) -> float:
         """Angular speed of the shuttle, rad/s."""
-        w = self.data.qvel[self._shuttle_vadr + 3 : self._shuttle_vadr + 6]
+        w = self.data.qvel[self.addresses.shuttle_qvel + 3 : self.addresses.shuttle_qvel + 6]
         return float(np.linalg.norm(w))
 
     def shuttle_mass_kg(self) -> float:
-        return float(self.model.body_subtreemass[self._shuttle_body])
+        return float(self.model.body_subtreemass[self.addresses.shuttle_body])
 
     def release_shuttle(self, offset_m: np.ndarray | None = None) -> None:
         """Open the drop mechanism: the shuttle falls from rest.
@@ -287,18 +316,18 @@ class Twin:
             off = np.asarray(offset_m, dtype=float)
             if off.shape != (3,) or not np.all(np.isfinite(off)):
                 raise TwinError(f"release offset must be 3 finite numbers in m, got {offset_m!r}")
-            self.data.qpos[self._shuttle_qadr : self._shuttle_qadr + 3] += off
-        self.data.qvel[self._shuttle_vadr : self._shuttle_vadr + 6] = 0.0
-        self.data.eq_active[self._hold_eq] = 0
+            self.data.qpos[self.addresses.shuttle_qpos : self.addresses.shuttle_qpos + 3] += off
+        self.data.qvel[self.addresses.shuttle_qvel : self.addresses.shuttle_qvel + 6] = 0.0
+        self.data.eq_active[self.addresses.hold_eq] = 0
         mujoco.mj_forward(self.model, self.data)
 
     def shuttle_held(self) -> bool:
-        return bool(self.data.eq_active[self._hold_eq])
+        return bool(self.data.eq_active[self.addresses.hold_eq])
 
     # ------------------------------------------------------------------ contact
     def racket_shuttle_contact(self) -> np.ndarray | None:
         """The deepest racket-shuttle contact point (world, m), or None."""
-        adr = self._contact_adr
+        adr = self.addresses.contact_sensor
         if self.data.sensordata[adr] > 0.0:
             return self.data.sensordata[adr + 1 : adr + 4].copy()
         return None

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative
 
 #: Buffer regions of eq. (8): entering either ends the motion (mechanical safety).
@@ -51,6 +53,17 @@ class ServeTask:
         eq = self.hit_angle_rad - q
         ev = self.hit_velocity_rad_s - qdot
         return -(self.q_weight * eq * eq + self.qdot_weight * ev * ev), -self.u_weight * u * u
+
+    def reward_series(self, q: np.ndarray, qdot: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. (9) at many samples at once: (state terms, action terms), arrays like ``q``.
+
+        Equal to :meth:`reward_terms` sample by sample up to rounding: the squares are taken
+        first here (``w * e**2``), the weight first there (``w * e * e``).
+        """
+        eq = self.hit_angle_rad - np.asarray(q, dtype=float)
+        ev = self.hit_velocity_rad_s - np.asarray(qdot, dtype=float)
+        u = np.asarray(u, dtype=float)
+        return -(self.q_weight * eq**2 + self.qdot_weight * ev**2), -(self.u_weight * u**2)
 
     def reward(self, q: float, qdot: float, u: float) -> float:
         """r_k = -(chi - x_k)^T Q (chi - x_k) - R u_k^2, eq. (9)."""

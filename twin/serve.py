@@ -1,4 +1,4 @@
-"""The serve scenario (Section II-B, Figure 3) and its score.
+"""The serve scenario (Section II-B, Figure 3); its score is computed in :mod:`.score`.
 
 Timeline of one serve, in simulation time:
 
@@ -19,8 +19,7 @@ The score comes from MuJoCo's racket-shuttle contact sensor, not from the joint 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -29,7 +28,37 @@ from badminton_twin.twin.controllers import Controller
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.score import (
+    ContactRecord,
+    ServeRecording,
+    ServeResult,
+    ServeScore,
+    ServeTimes,
+    ServeTrace,
+    score_serve,
+)
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
+
+__all__ = [
+    "ServeConfig",
+    "ServeResult",
+    "ServeRunner",
+    "ServeScore",
+    "ServeTrace",
+    "measure_drop_time",
+]
+
+#: The simulation is cut this long after the motion time T at the latest (a hard cap).
+MAX_OVERRUN_S = 3.0
+#: :func:`measure_drop_time` gives up when the shuttle has not reached the hit point by then.
+DROP_TIMEOUT_S = 5.0
+#: The post-hit brake is proportional to qdot, saturating at the drive limit above this speed.
+BRAKE_SATURATION_RAD_S = 0.5
+#: The shuttle's flight is read this long after the first contact (once it is not touching):
+#: a hit can be several impacts while the racket still accelerates.
+SHUTTLE_SETTLE_S = 0.02
+#: Tolerance of "a multiple of the physics step".
+_GRID_TOL_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -64,78 +93,6 @@ class ServeConfig:
             require_finite(f"release_offset_m[{i}]", v)
 
 
-@dataclass(frozen=True)
-class ServeScore:
-    """What a serve achieved. ``None`` where the event did not happen."""
-
-    controller: str
-    intercepted: bool  #: the racket touched the shuttle (MuJoCo contact)
-    motion_time_s: float  #: T of the controller (it was started at t_h - T)
-    measured_motion_time_s: float | None  #: from the start until q crossed the hit angle
-    reached_hit_angle: bool
-    hit_velocity_rad_s: float | None  #: qdot when q crossed the hit angle
-    hit_velocity_error_rad_s: float | None  #: hit_velocity_rad_s - target
-    hit_time_error_s: float | None  #: time q crossed the hit angle - t_h
-    q_at_hit_time_rad: float  #: q(t_h)
-    qdot_at_hit_time_rad_s: float  #: qdot(t_h)
-    contact_time_s: float | None
-    contact_time_error_s: float | None  #: first contact - t_h
-    contact_offset_m: float | None  #: |contact point - sweet spot| at first contact
-    contact_offset_vertical_m: float | None  #: its vertical component (+ above the sweet spot)
-    racket_speed_at_contact_m_s: float | None  #: sweet-spot speed at first contact
-    shuttle_velocity_after_hit_m_s: (
-        list[float] | None
-    )  #: of its centre of mass, 20 ms after the first contact (later if still touching)
-    shuttle_speed_after_hit_m_s: float | None
-    shuttle_spin_after_hit_rad_s: float | None  #: its angular speed then
-    total_reward: float  #: eq. (9) summed every reward_dt_s from the start to the hit
-    reward_steps: int
-    peak_abs_u_v: float  #: largest |commanded voltage| during the motion
-    time_at_saturation_s: float  #: motion time with |command| >= the drive limit
-    drive_limit_v: float
-    buffer_entered: bool  #: q entered a buffer region of eq. (8) during the motion (to the hit)
-    buffer_entered_after_hit: bool  #: the follow-through and brake carried q into one after the hit
-    peak_velocity_rad_s: float
-    max_flex_angle_rad: float
-    rail_max_abs_m: float  #: largest displacement of the locked linear axis
-    roll_max_abs_rad: float  #: largest displacement of the locked rotation axis
-    release_time_s: float
-    drop_time_s: float  #: T_drop
-    hit_time_s: float  #: t_h
-    start_time_s: float  #: t_h - T (as scheduled, on the physics grid)
-    end_time_s: float
-    mujoco_warnings: dict[str, int]
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-@dataclass
-class ServeTrace:
-    """Everything recorded at every physics step (for plots and the Rerun log)."""
-
-    time_s: np.ndarray
-    qpos: np.ndarray  #: (n, nq) full MuJoCo qpos
-    q: np.ndarray
-    qdot: np.ndarray
-    flex: np.ndarray
-    u_cmd: np.ndarray  #: commanded voltage during [t_i, t_i + dt) (what the controller asked for)
-    u_applied: np.ndarray  #: what the drive applied then (saturated, delayed)
-    phase: np.ndarray  #: 0 waiting, 1 motion, 2 after the hit (brake)
-    reward_time_s: np.ndarray  #: the sample instants of eq. (9)
-    reward: np.ndarray
-    contact_point: np.ndarray | None  #: (3,) world, first contact
-    contact_time_s: float | None
-    t_start_s: float
-    t_hit_s: float
-
-
-@dataclass
-class ServeResult:
-    score: ServeScore
-    trace: ServeTrace
-
-
 def measure_drop_time(twin: Twin) -> float:
     """T_drop: time from release until the shuttle's centre falls to the hit point height.
 
@@ -143,17 +100,18 @@ def measure_drop_time(twin: Twin) -> float:
     between physics steps.
     """
     m = twin.model
+    a = twin.addresses
     d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("serve_ready").id)
-    d.eq_active[m.equality("shuttle_hold").id] = 0
+    mujoco.mj_resetDataKeyframe(m, d, a.serve_ready_key)
+    d.eq_active[a.hold_eq] = 0
     mujoco.mj_forward(m, d)
-    site = m.site("shuttle_centre").id
+    site = a.shuttle_centre_site
     z_hit = float(twin.hit_point()[2])
     z_prev = float(d.site_xpos[site, 2])
     if z_prev <= z_hit:
         raise TwinError("the shuttle is released below the hit point: check the drop mechanism")
     t_prev = float(d.time)
-    for _ in range(int(5.0 / m.opt.timestep)):
+    for _ in range(int(DROP_TIMEOUT_S / m.opt.timestep)):
         mujoco.mj_step(m, d)
         mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step (mj_step leaves the one before)
         z = float(d.site_xpos[site, 2])
@@ -161,10 +119,29 @@ def measure_drop_time(twin: Twin) -> float:
             frac = (z_prev - z_hit) / (z_prev - z)
             return t_prev + frac * (float(d.time) - t_prev)
         z_prev, t_prev = z, float(d.time)
-    raise TwinError("the shuttle did not reach the hit point within 5 s of release")
+    raise TwinError(f"the shuttle did not reach the hit point within {DROP_TIMEOUT_S:g} s of release")
 
 
-_WAIT, _MOTION, _AFTER = 0, 1, 2
+@dataclass(frozen=True)
+class _Schedule:
+    """The timeline of one serve on the physics grid (step counts of dt)."""
+
+    times: ServeTimes
+    release_step: int
+    ctrl_every: int  #: physics steps per controller period
+    drive_delay_steps: int
+    brake_delay_steps: int
+    follow_steps: int
+    settle_steps: int
+    hit_step: int  #: round(t_h / dt)
+    max_steps: int  #: hard cap of the simulation
+
+
+def _steps(duration_s: float, dt: float, what: str) -> int:
+    n = round(duration_s / dt)
+    if abs(n * dt - duration_s) > _GRID_TOL_S:
+        raise TwinError(f"{what} {duration_s} s is not a multiple of the physics step {dt} s")
+    return n
 
 
 class ServeRunner:
@@ -183,21 +160,30 @@ class ServeRunner:
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
         cfg = self.config
-        task = cfg.task
-        twin = self.twin
-        m, d = twin.model, twin.data
-        dt = twin.timestep_s
         rng = rng if rng is not None else np.random.default_rng(0)
+        plan = self._schedule(controller)
+        rec = self._start(controller, plan)
+        encoder = Encoder(cfg.encoder, rng, controller.control_dt_s)
+        self._wait(rec, plan)
+        delay_line = [0.0] * plan.drive_delay_steps
+        self._motion(controller, encoder, rec, plan, delay_line)
+        if rec.after_step >= 0:
+            self._after_hit(rec, plan, delay_line)
+        self._finish_contact(rec)
+        return score_serve(self.twin, rec, plan.times, cfg.task, cfg.reward_dt_s, controller.name)
 
+    # ------------------------------------------------------------------ timeline
+    def _schedule(self, controller: Controller) -> _Schedule:
+        """When the shuttle is released, the controller started, the hit due (on the grid)."""
+        cfg = self.config
+        dt = self.twin.timestep_s
         T = require_positive("controller motion time", controller.motion_time_s)
-        n_ctrl = round(controller.control_dt_s / dt)
-        if n_ctrl < 1 or abs(n_ctrl * dt - controller.control_dt_s) > 1e-9:
+        n_ctrl = _steps(controller.control_dt_s, dt, "controller period")
+        if n_ctrl < 1:
             raise TwinError(
                 f"controller period {controller.control_dt_s} s is not a multiple of the physics step {dt} s"
             )
-        n_delay = round(cfg.drive_delay_s / dt)
-        if abs(n_delay * dt - cfg.drive_delay_s) > 1e-9:
-            raise TwinError(f"drive delay {cfg.drive_delay_s} s is not a multiple of the physics step {dt} s")
+        n_delay = _steps(cfg.drive_delay_s, dt, "drive delay")
         latency = cfg.release_sensor_latency_s
         assumed = latency if cfg.assumed_sensor_latency_s is None else cfg.assumed_sensor_latency_s
         t_r = cfg.release_time_s
@@ -211,213 +197,177 @@ class ServeRunner:
             )
         i_release = round(t_r / dt)
         i_start = max(round(t_start_wanted / dt), i_release + 1)
-        t_start = i_start * dt
         n_follow = round(cfg.follow_through_s / dt)
-        n_max = i_start + round((T + 3.0) / dt) + n_follow  # hard cap: 3 s beyond T
+        return _Schedule(
+            times=ServeTimes(T, t_r, self.drop_time_s, t_h, i_start * dt, i_start),
+            release_step=i_release,
+            ctrl_every=n_ctrl,
+            drive_delay_steps=n_delay,
+            brake_delay_steps=round(cfg.brake_delay_s / dt),
+            follow_steps=n_follow,
+            settle_steps=round(SHUTTLE_SETTLE_S / dt),
+            hit_step=round(t_h / dt),
+            max_steps=i_start + round((T + MAX_OVERRUN_S) / dt) + n_follow,
+        )
 
+    # ------------------------------------------------------------------ phases
+    def _start(self, controller: Controller, plan: _Schedule) -> ServeRecording:
+        """The racket at the task's start state (eq. 1), axes locked, the shuttle held."""
+        task = self.config.task
+        twin = self.twin
         twin.reset(task.start_angle_rad)
-        d.qvel[twin._hit_vadr] = task.start_velocity_rad_s
+        twin.set_hit_state(task.start_angle_rad, task.start_velocity_rad_s)
         twin.lock_axes(True)
         controller.reset()
-        encoder = Encoder(cfg.encoder, rng, controller.control_dt_s)
+        d = twin.data
+        rec = ServeRecording.empty(plan.max_steps + 2, twin.model.nq, float(d.time))
+        rec.qpos[0] = d.qpos
+        rec.qdot[0] = d.qvel[twin.addresses.hit_qvel]
+        return rec
 
-        hq, hv, fq, act = twin._hit_qadr, twin._hit_vadr, twin._flex_qadr, twin._hit_act
-        cadr = twin._contact_adr
-        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
-        limit = twin.drive_limit_v
-        q_hit = task.hit_angle_rad
-        brake_gain = limit / 0.5  # saturates above 0.5 rad/s
-        n_brake = round(cfg.brake_delay_s / dt)
-        n_settle = round(0.02 / dt)
-
-        cap = n_max + 2
-        rec_qpos = np.empty((cap, m.nq))
-        rec_qd = np.empty(cap)
-        rec_ucmd = np.zeros(cap)
-        rec_uapp = np.zeros(cap)
-        rec_qpos[0] = qpos
-        rec_qd[0] = qvel[hv]
-        t0 = float(d.time)
-
-        i = 0
-        # ---- waiting: the shuttle is held, then falls; the racket rests at q0
-        ctrl[act] = 0.0
-        while i < i_start:
-            if i == i_release:
-                twin.release_shuttle(np.asarray(cfg.release_offset_m))
+    def _wait(self, rec: ServeRecording, plan: _Schedule) -> None:
+        """The shuttle is held, then falls; the racket rests at q0 until the start."""
+        twin = self.twin
+        m, d = twin.model, twin.data
+        hv = twin.addresses.hit_qvel
+        d.ctrl[twin.addresses.ctrl_hit] = 0.0
+        i = rec.steps
+        while i < plan.times.start_step:
+            if i == plan.release_step:
+                twin.release_shuttle(np.asarray(self.config.release_offset_m))
             mujoco.mj_step(m, d)
             i += 1
-            rec_qpos[i] = qpos
-            rec_qd[i] = qvel[hv]
+            rec.qpos[i] = d.qpos
+            rec.qdot[i] = d.qvel[hv]
+        rec.steps = i
 
-        # ---- motion and after
-        phase = _MOTION
-        delay_line = [0.0] * n_delay
-        u_cmd = 0.0
-        k = 0
-        i_after = i_brake = -1
-        t_cross = None
-        qd_cross = None
-        buffer_entered = False  # during the motion: eq. (8)
-        buffer_after_hit = False  # by the follow-through, after the hit
-        t_buffer = None
-        contact_i = -1
-        contact_pos = None
-        sweet_at_contact = None
-        racket_speed = None
-        shuttle_after = None
-        spin_after = None
-        i_end = n_max
-        q_prev = qpos[hq]
-        qd_prev = qvel[hv]
-        t_prev = d.time
-        while i < i_end:
-            j = i - i_start
-            if phase == _MOTION:
-                if j % n_ctrl == 0:
-                    qm, vm = encoder.read(qpos[hq], qvel[hv])
-                    u_cmd = float(controller.voltage(k, qm, vm))
-                    if not math.isfinite(u_cmd):
-                        raise TwinError(
-                            f"controller {controller.name} returned a non-finite voltage at step {k}"
-                        )
-                    k += 1
-            else:
-                u_cmd = 0.0 if i < i_brake else min(limit, max(-limit, -brake_gain * qvel[hv]))
+    def _command(self, controller: Controller, encoder: Encoder, k: int) -> float:
+        """The controller's k-th voltage from the encoder's reading of the hit joint."""
+        a, d = self.twin.addresses, self.twin.data
+        qm, vm = encoder.read(d.qpos[a.hit_qpos], d.qvel[a.hit_qvel])
+        u = float(controller.voltage(k, qm, vm))
+        if not math.isfinite(u):
+            raise TwinError(f"controller {controller.name} returned a non-finite voltage at step {k}")
+        return u
+
+    def _motion(
+        self,
+        controller: Controller,
+        encoder: Encoder,
+        rec: ServeRecording,
+        plan: _Schedule,
+        delay: list[float],
+    ) -> None:
+        """From the start until q crosses the hit angle or enters a buffer (eq. 8), or the cap."""
+        twin = self.twin
+        m, d, a = twin.model, twin.data, twin.addresses
+        hq, hv, act, cadr = a.hit_qpos, a.hit_qvel, a.ctrl_hit, a.contact_sensor
+        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
+        contact = rec.contact
+        limit = twin.drive_limit_v
+        q_hit = self.config.task.hit_angle_rad
+        i_start, n_ctrl, n_delay = plan.times.start_step, plan.ctrl_every, plan.drive_delay_steps
+        u_cmd, k, i = 0.0, 0, rec.steps
+        q_prev, qd_prev, t_prev = qpos[hq], qvel[hv], d.time
+        while i < plan.max_steps:
+            if (i - i_start) % n_ctrl == 0:
+                u_cmd = self._command(controller, encoder, k)
+                k += 1
             if n_delay:
-                delay_line.append(u_cmd)
-                u_drive = delay_line.pop(0)
+                delay.append(u_cmd)
+                u_drive = delay.pop(0)
             else:
                 u_drive = u_cmd
             ctrl[act] = u_drive
-            rec_ucmd[i] = u_cmd  # applied during [t_i, t_i + dt)
-            rec_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
+            r_ucmd[i] = u_cmd  # applied during [t_i, t_i + dt)
+            r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
             mujoco.mj_step(m, d)
             i += 1
-            rec_qpos[i] = qpos
-            rec_qd[i] = vel = qvel[hv]
+            r_qpos[i] = qpos
+            r_qd[i] = vel = qvel[hv]
             q = qpos[hq]
-            if phase == _MOTION:
-                if q >= q_hit and q_prev < q_hit:
-                    frac = (q_hit - q_prev) / (q - q_prev)
-                    t_cross = t_prev + frac * (d.time - t_prev)
-                    qd_cross = qd_prev + frac * (vel - qd_prev)
-                    i_after, i_brake = i, i + n_brake
-                    phase = _AFTER
-                    i_end = min(n_max, max(i, round(t_h / dt)) + n_follow)
-                elif in_buffer(q):
-                    buffer_entered = True
-                    t_buffer = d.time
-                    i_after, i_brake = i, i  # safety stop: brake at once
-                    phase = _AFTER
-                    i_end = min(n_max, max(i, round(t_h / dt)) + n_follow)
-            elif not buffer_after_hit and in_buffer(q):
-                buffer_after_hit = True
-            # mj_step leaves sensors, site positions and velocities of the state it started
-            # from (index i - 1): the contact is labelled with that state.
-            if sdata[cadr] > 0.0:
-                if contact_i < 0:
-                    contact_i = i - 1
-                    contact_pos = sdata[cadr + 1 : cadr + 4].copy()
-                    sweet_at_contact = twin.sweet_spot_position()
-                    racket_speed = float(np.linalg.norm(twin.sweet_spot_velocity()))
-            elif contact_i >= 0 and shuttle_after is None and i - 1 - contact_i >= n_settle:
-                # 20 ms after the first contact and not touching: a hit can be several
-                # impacts while the racket still accelerates
-                shuttle_after, spin_after = twin.shuttle_com_velocity(), twin.shuttle_spin_rad_s()
+            ended = True
+            if q >= q_hit and q_prev < q_hit:
+                frac = (q_hit - q_prev) / (q - q_prev)
+                rec.cross_time_s = t_prev + frac * (d.time - t_prev)
+                rec.cross_velocity_rad_s = qd_prev + frac * (vel - qd_prev)
+            elif in_buffer(q):
+                rec.buffer_entered = True
+                rec.buffer_time_s = d.time
+            else:
+                ended = False
+            if sdata[cadr] > 0.0 or contact.pending:
+                self._watch_contact(contact, i, plan.settle_steps)
+            if ended:
+                rec.after_step = i
+                break
             q_prev, qd_prev, t_prev = q, vel, d.time
-        if contact_i >= 0 and shuttle_after is None:
-            mujoco.mj_forward(m, d)
-            shuttle_after, spin_after = twin.shuttle_com_velocity(), twin.shuttle_spin_rad_s()
-        n = i + 1
+        rec.steps = i
 
-        t = t0 + dt * np.arange(n)
-        q_arr, qd_arr = rec_qpos[:n, hq], rec_qd[:n]
-        rec_phase = np.full(n, _WAIT, dtype=np.int8)
-        rec_phase[i_start + 1 :] = _MOTION
-        if i_after >= 0:
-            rec_phase[i_after + 1 :] = _AFTER
-        motion = rec_phase == _MOTION
-        # eq. (9) every h from the start up to the hit (the absorbing state)
-        h = cfg.reward_dt_s
-        if t_cross is not None:
-            t_stop = t_cross
-        elif t_buffer is not None:
-            t_stop = t_buffer
-        else:  # never absorbed: the episode's 3 s, as the environment's TimeLimit
-            t_stop = min(float(t[-1]), t_start + 3.0)
-        n_rew = max(1, math.ceil((t_stop - t_start) / h - 1e-9))
-        t_rew = t_start + h * np.arange(n_rew)
-        t_rew = t_rew[t_rew <= t[-1] + 1e-12]
-        idx = np.clip(np.round((t_rew - t[0]) / dt).astype(int), 0, n - 1)
-        u_at = rec_ucmd[idx]  # the command applied during [t_k, t_k + dt)
-        rew_state = -(
-            task.q_weight * (q_hit - q_arr[idx]) ** 2
-            + task.qdot_weight * (task.hit_velocity_rad_s - qd_arr[idx]) ** 2
-        )
-        rew = rew_state - task.u_weight * u_at**2
+    def _after_hit(self, rec: ServeRecording, plan: _Schedule, delay: list[float]) -> None:
+        """After the hit: coast brake_delay_s, then brake (at once after a buffer stop), and
+        follow through until follow_through_s after the later of t_h and the hit."""
+        twin = self.twin
+        m, d, a = twin.model, twin.data, twin.addresses
+        hq, hv, act, cadr = a.hit_qpos, a.hit_qvel, a.ctrl_hit, a.contact_sensor
+        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
+        contact = rec.contact
+        limit = twin.drive_limit_v
+        brake_gain = limit / BRAKE_SATURATION_RAD_S
+        n_delay = plan.drive_delay_steps
+        i = rec.steps
+        i_brake = i if rec.buffer_entered else i + plan.brake_delay_steps
+        i_end = min(plan.max_steps, max(i, plan.hit_step) + plan.follow_steps)
+        while i < i_end:
+            u_cmd = 0.0 if i < i_brake else min(limit, max(-limit, -brake_gain * qvel[hv]))
+            if n_delay:
+                delay.append(u_cmd)
+                u_drive = delay.pop(0)
+            else:
+                u_drive = u_cmd
+            ctrl[act] = u_drive
+            r_ucmd[i] = u_cmd
+            r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
+            mujoco.mj_step(m, d)
+            i += 1
+            r_qpos[i] = qpos
+            r_qd[i] = qvel[hv]
+            if not rec.buffer_entered_after_hit and in_buffer(qpos[hq]):
+                rec.buffer_entered_after_hit = True
+            if sdata[cadr] > 0.0 or contact.pending:
+                self._watch_contact(contact, i, plan.settle_steps)
+        rec.steps = i
 
-        u_motion = rec_ucmd[i_start : (i_after if i_after >= 0 else n)]
-        i_h = min(n - 1, max(0, round((t_h - t[0]) / dt)))
-        cp = contact_pos
-        offset = None if cp is None else float(np.linalg.norm(cp - sweet_at_contact))
-        offset_z = None if cp is None else float(cp[2] - sweet_at_contact[2])
-        contact_t = None if contact_i < 0 else float(t[contact_i])
-        score = ServeScore(
-            controller=controller.name,
-            intercepted=contact_i >= 0,
-            motion_time_s=float(T),
-            measured_motion_time_s=None if t_cross is None else float(t_cross - t_start),
-            reached_hit_angle=t_cross is not None,
-            hit_velocity_rad_s=None if qd_cross is None else float(qd_cross),
-            hit_velocity_error_rad_s=None if qd_cross is None else float(qd_cross - task.hit_velocity_rad_s),
-            hit_time_error_s=None if t_cross is None else float(t_cross - t_h),
-            q_at_hit_time_rad=float(q_arr[i_h]),
-            qdot_at_hit_time_rad_s=float(qd_arr[i_h]),
-            contact_time_s=contact_t,
-            contact_time_error_s=None if contact_t is None else contact_t - t_h,
-            contact_offset_m=offset,
-            contact_offset_vertical_m=offset_z,
-            racket_speed_at_contact_m_s=racket_speed,
-            shuttle_velocity_after_hit_m_s=None
-            if shuttle_after is None
-            else [float(x) for x in shuttle_after],
-            shuttle_speed_after_hit_m_s=None
-            if shuttle_after is None
-            else float(np.linalg.norm(shuttle_after)),
-            shuttle_spin_after_hit_rad_s=spin_after,
-            total_reward=float(rew.sum()),
-            reward_steps=int(rew.size),
-            peak_abs_u_v=float(np.max(np.abs(u_motion))) if u_motion.size else 0.0,
-            time_at_saturation_s=float(np.count_nonzero(np.abs(u_motion) >= limit * (1 - 1e-9)) * dt),
-            drive_limit_v=limit,
-            buffer_entered=buffer_entered,
-            buffer_entered_after_hit=buffer_after_hit,
-            peak_velocity_rad_s=float(np.max(qd_arr[motion])) if motion.any() else 0.0,
-            max_flex_angle_rad=float(np.max(np.abs(rec_qpos[:n, fq]))),
-            rail_max_abs_m=float(np.max(np.abs(rec_qpos[:n, twin._rail_qadr]))),
-            roll_max_abs_rad=float(np.max(np.abs(rec_qpos[:n, twin._roll_qadr]))),
-            release_time_s=t_r,
-            drop_time_s=self.drop_time_s,
-            hit_time_s=t_h,
-            start_time_s=t_start,
-            end_time_s=float(t[-1]),
-            mujoco_warnings=twin.warnings(),
-        )
-        trace = ServeTrace(
-            time_s=t.copy(),
-            qpos=rec_qpos[:n].copy(),
-            q=rec_qpos[:n, hq].copy(),
-            qdot=qd_arr.copy(),
-            flex=rec_qpos[:n, fq].copy(),
-            u_cmd=rec_ucmd[:n].copy(),
-            u_applied=rec_uapp[:n].copy(),
-            phase=rec_phase,
-            reward_time_s=t_rew,
-            reward=rew,
-            contact_point=contact_pos,
-            contact_time_s=contact_t,
-            t_start_s=t_start,
-            t_hit_s=t_h,
-        )
-        return ServeResult(score, trace)
+    # ------------------------------------------------------------------ contact
+    def _watch_contact(self, c: ContactRecord, i: int, settle_steps: int) -> None:
+        """After physics step i: note the first racket-shuttle contact, and the shuttle's
+        flight ``settle_steps`` after it once it no longer touches.
+
+        mj_step leaves sensors, site positions and velocities of the state it started from
+        (index i - 1): the contact is labelled with that state.
+        """
+        twin = self.twin
+        adr = twin.addresses.contact_sensor
+        if twin.data.sensordata[adr] > 0.0:
+            if c.first_step < 0:
+                c.first_step = i - 1
+                c.point_m = twin.data.sensordata[adr + 1 : adr + 4].copy()
+                c.sweet_spot_m = twin.sweet_spot_position()
+                c.racket_speed_m_s = float(np.linalg.norm(twin.sweet_spot_velocity()))
+        elif c.pending and i - 1 - c.first_step >= settle_steps:
+            c.shuttle_velocity_m_s, c.shuttle_spin_rad_s = (
+                twin.shuttle_com_velocity(),
+                twin.shuttle_spin_rad_s(),
+            )
+
+    def _finish_contact(self, rec: ServeRecording) -> None:
+        """A shuttle still touching at the end: its flight is read from the last state."""
+        c = rec.contact
+        if c.pending:
+            mujoco.mj_forward(self.twin.model, self.twin.data)
+            c.shuttle_velocity_m_s, c.shuttle_spin_rad_s = (
+                self.twin.shuttle_com_velocity(),
+                self.twin.shuttle_spin_rad_s(),
+            )

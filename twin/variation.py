@@ -1,0 +1,115 @@
+"""Model mismatch: multiplicative variations of the twin's physical parameters.
+
+:class:`ModelVariation` says which MJCF values it scales (:attr:`ModelVariation.VARIED_ARRAYS`)
+and by what; :class:`VariationApplier` keeps one model's base values so that variation after
+variation can be applied to the same model without reloading it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.errors import require_positive
+
+
+@dataclass(frozen=True)
+class ModelVariation:
+    """Multiplicative mismatch of the twin's physical parameters (1.0 = nominal).
+
+    Used to ask how a controller designed on the nominal twin fares on hardware that
+    differs from it. Each factor scales the named MJCF value(s).
+    """
+
+    racket_inertia_scale: float = 1.0  #: racket shaft and head mass and inertia
+    rotor_inertia_scale: float = 1.0  #: hit-joint armature (motor rotor)
+    drive_gain_scale: float = 1.0  #: hit_motor gear (torque per volt)
+    bearing_friction_scale: float = 1.0  #: hit-joint damping and frictionloss
+    flex_stiffness_scale: float = 1.0  #: racket_flex stiffness
+    flex_damping_scale: float = 1.0  #: racket_flex damping
+
+    #: The MjModel arrays :meth:`apply` scales (and :class:`VariationApplier` restores).
+    VARIED_ARRAYS: ClassVar[tuple[str, ...]] = (
+        "body_mass",
+        "body_inertia",
+        "dof_armature",
+        "actuator_gear",
+        "dof_damping",
+        "dof_frictionloss",
+        "jnt_stiffness",
+    )
+    #: The names of the factors, in field order (set below the class).
+    KEYS: ClassVar[tuple[str, ...]]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            require_positive(f.name, getattr(self, f.name))
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, object]) -> ModelVariation:
+        """The variation whose factors are ``values[key]`` for every key in :attr:`KEYS`
+        (other entries are ignored)."""
+        return cls(**{key: float(values[key]) for key in cls.KEYS})  # type: ignore[arg-type]
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """The factors in the order of :attr:`KEYS`."""
+        return tuple(getattr(self, key) for key in self.KEYS)
+
+    def apply(self, model: mujoco.MjModel) -> mujoco.MjModel:
+        """Scale the parameters of ``model`` in place and return it."""
+        hit = model.joint("hit")
+        flex = model.joint("racket_flex")
+        for name in ("racket_shaft", "racket_head"):
+            b = model.body(name).id
+            model.body_mass[b] *= self.racket_inertia_scale
+            model.body_inertia[b] *= self.racket_inertia_scale
+        model.dof_armature[hit.dofadr[0]] *= self.rotor_inertia_scale
+        model.actuator_gear[model.actuator("hit_motor").id, 0] *= self.drive_gain_scale
+        model.dof_damping[hit.dofadr[0]] *= self.bearing_friction_scale
+        model.dof_frictionloss[hit.dofadr[0]] *= self.bearing_friction_scale
+        model.jnt_stiffness[flex.id] *= self.flex_stiffness_scale
+        model.dof_damping[flex.dofadr[0]] *= self.flex_damping_scale
+        return model
+
+
+ModelVariation.KEYS = tuple(f.name for f in fields(ModelVariation))
+
+
+class VariationApplier:
+    """Applies variations, one after another, to one model.
+
+    The model's values of :attr:`ModelVariation.VARIED_ARRAYS` are copied when the applier
+    is made (the base); :meth:`apply` restores them and then scales, so the model ends up
+    as ``variation.apply`` would leave a fresh copy of the base model.
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._base = {name: getattr(model, name).copy() for name in ModelVariation.VARIED_ARRAYS}
+        self._current: ModelVariation | None = ModelVariation()
+
+    @property
+    def current(self) -> ModelVariation | None:
+        """The variation the model has now (None after a failed :meth:`apply`)."""
+        return self._current
+
+    def restore(self) -> None:
+        """Put the base values back."""
+        for name, base in self._base.items():
+            np.copyto(getattr(self.model, name), base)
+        self._current = ModelVariation()
+
+    def apply(self, variation: ModelVariation) -> mujoco.MjModel:
+        """Restore the base values, scale them by ``variation``; a no-op when the model has
+        it already. Returns the model."""
+        if variation == self._current:
+            return self.model
+        self.restore()
+        self._current = None  # unknown until the scaling has gone through
+        variation.apply(self.model)
+        self._current = variation
+        return self.model
