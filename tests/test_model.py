@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from badminton_twin.twin import Twin, TwinError, load_model
+from badminton_twin.twin import ModelVariation, Twin, TwinError, VariationApplier, load_model
 from badminton_twin.twin._assets import assets_dir
 
 
@@ -113,3 +113,110 @@ def test_sweet_spot_site_lies_on_the_string_bed(twin):
     assert site.bodyid[0] == bed.bodyid[0]
     rel = np.abs(site.pos - bed.pos)
     assert np.all(rel <= bed.size + 1e-9)
+
+
+# ---------------------------------------------------------------------------- public internals
+def test_addresses_index_the_state_the_named_accessors_read():
+    tw = Twin()
+    a = tw.addresses
+    tw.data.qpos[a.hit_qpos] = -0.3
+    tw.data.qvel[a.hit_qvel] = 1.5
+    tw.data.qpos[a.flex_qpos] = 0.01
+    tw.data.qvel[a.flex_qvel] = -0.2
+    assert (tw.hit_angle(), tw.hit_velocity()) == (-0.3, 1.5)
+    assert (tw.flex_angle(), tw.flex_velocity()) == (0.01, -0.2)
+    tw.set_drive_voltage(0.1)
+    assert tw.data.ctrl[a.ctrl_hit] == 0.1
+    with pytest.raises(AttributeError):
+        a.hit_qpos = 0  # read only
+
+
+def test_set_hit_state_equals_writing_the_joint_state_then_forward():
+    a, b = Twin(), Twin()
+    a.reset(-0.5)
+    a.set_hit_state(-0.5, 2.0, 0.002, -0.1)
+    b.reset(-0.5)
+    ad = b.addresses
+    b.data.qvel[ad.hit_qvel] = 2.0
+    b.data.qpos[ad.flex_qpos] = 0.002
+    b.data.qvel[ad.flex_qvel] = -0.1
+    mujoco.mj_forward(b.model, b.data)
+    assert np.array_equal(a.sweet_spot_velocity(), b.sweet_spot_velocity())
+    for tw in (a, b):
+        tw.set_drive_voltage(0.2)
+        tw.step(50)
+    assert np.array_equal(a.data.qpos, b.data.qpos)
+    assert np.array_equal(a.data.qvel, b.data.qvel)
+
+
+def test_set_hit_state_refuses_angles_outside_the_joint_and_non_finite_values(twin):
+    hi = twin.hit_range_rad[1]
+    with pytest.raises(TwinError, match="outside the joint range"):
+        twin.set_hit_state(hi + 0.1, 0.0)
+    with pytest.raises(TwinError, match="finite"):
+        twin.set_hit_state(0.0, math.nan)
+    twin.reset()
+
+
+# ---------------------------------------------------------------------------- variations
+def _arrays(m: mujoco.MjModel) -> dict[str, np.ndarray]:
+    out = {}
+    for name in dir(m):
+        if name.startswith("_"):
+            continue
+        v = getattr(m, name, None)
+        if isinstance(v, np.ndarray):
+            out[name] = v.copy()
+    return out
+
+
+def test_varied_arrays_are_exactly_those_a_variation_changes():
+    base = load_model()
+    keys = ModelVariation.KEYS
+    varied = ModelVariation(**dict.fromkeys(keys, 2.0)).apply(load_model())
+    a, b = _arrays(base), _arrays(varied)
+    changed = {name for name in a if not np.array_equal(a[name], b[name])}
+    # derived values MuJoCo compiled from the masses are not recomputed by apply
+    assert changed == set(ModelVariation.VARIED_ARRAYS)
+
+
+def test_variation_keys_are_its_fields_and_round_trip_through_a_mapping():
+    v = ModelVariation(1.1, 0.9, 1.2, 0.8, 1.3, 0.7)
+    assert dict(zip(ModelVariation.KEYS, v.as_tuple(), strict=True)) == {
+        "racket_inertia_scale": 1.1,
+        "rotor_inertia_scale": 0.9,
+        "drive_gain_scale": 1.2,
+        "bearing_friction_scale": 0.8,
+        "flex_stiffness_scale": 1.3,
+        "flex_damping_scale": 0.7,
+    }
+    values = dict(zip(ModelVariation.KEYS, v.as_tuple(), strict=True))
+    assert ModelVariation.from_mapping({**values, "other": "x"}) == v
+
+
+def test_applier_gives_the_model_a_fresh_copy_with_the_variation_would_have():
+    tw = Twin()
+    applier = VariationApplier(tw.model)
+    nominal = tw.physics_fingerprint()
+    first = ModelVariation(racket_inertia_scale=1.3, drive_gain_scale=0.7)
+    second = ModelVariation(rotor_inertia_scale=1.2, bearing_friction_scale=2.0, flex_damping_scale=0.5)
+    applier.apply(first)
+    applier.apply(second)
+    assert applier.current == second
+    fresh = Twin(variation=second)
+    assert tw.physics_fingerprint() == fresh.physics_fingerprint() != nominal
+    for name in ModelVariation.VARIED_ARRAYS:
+        assert np.array_equal(getattr(tw.model, name), getattr(fresh.model, name)), name
+    applier.apply(ModelVariation())
+    assert tw.physics_fingerprint() == nominal
+
+
+def test_applier_serves_like_a_twin_built_with_the_variation(runner, baseline):
+    from badminton_twin.twin import ServeRunner
+
+    v = ModelVariation(racket_inertia_scale=1.2, drive_gain_scale=0.9)
+    tw = Twin()
+    VariationApplier(tw.model).apply(v)
+    a = ServeRunner(tw).run(baseline)
+    b = ServeRunner(Twin(variation=v)).run(baseline)
+    assert a.score == b.score

@@ -231,3 +231,34 @@ def test_reward_stops_at_the_buffer_like_the_environment(runner):
         k += 1
     assert info["buffer_entered"] and back.buffer_entered
     assert back.reward_steps == k
+
+
+def test_serve_reward_samples_are_the_tasks_eq_9_at_the_recorded_states(baseline_serve):
+    tr = baseline_serve.trace
+    task = ServeTask()
+    idx = np.round((tr.reward_time_s - tr.time_s[0]) / (tr.time_s[1] - tr.time_s[0])).astype(int)
+    want = [task.reward(tr.q[i], tr.qdot[i], tr.u_cmd[i]) for i in idx]
+    assert np.allclose(tr.reward, want, rtol=1e-14, atol=0.0)
+
+
+def test_reward_series_is_reward_terms_sample_by_sample():
+    task = ServeTask()
+    rng = np.random.default_rng(3)
+    q, qd, u = rng.uniform(-1.0, 0.3, 50), rng.uniform(-2.0, 9.0, 50), rng.uniform(-0.5, 0.5, 50)
+    s, a = task.reward_series(q, qd, u)
+    for k in range(50):
+        sk, ak = task.reward_terms(float(q[k]), float(qd[k]), float(u[k]))
+        assert s[k] == pytest.approx(sk, rel=1e-15) and a[k] == pytest.approx(ak, rel=1e-15)
+
+
+def test_brake_saturates_above_its_speed_and_is_proportional_below(baseline_serve):
+    from badminton_twin.twin.serve import BRAKE_SATURATION_RAD_S
+
+    tr, s = baseline_serve.trace, baseline_serve.score
+    braking = (tr.phase == 2) & (tr.u_cmd != 0.0)
+    assert braking.any()
+    fast = braking & (tr.qdot > BRAKE_SATURATION_RAD_S)
+    slow = braking & (np.abs(tr.qdot) < BRAKE_SATURATION_RAD_S)
+    assert fast.any() and slow.any()
+    assert np.all(tr.u_cmd[fast] == -s.drive_limit_v)
+    assert np.all(np.abs(tr.u_cmd[slow]) < s.drive_limit_v)
