@@ -230,25 +230,18 @@ class ServeRunner:
         twin = self.twin
         m, d = twin.model, twin.data
         hv = twin.addresses.hit_qvel
+        qpos, qvel = d.qpos, d.qvel
+        r_qpos, r_qd = rec.qpos, rec.qdot
         d.ctrl[twin.addresses.ctrl_hit] = 0.0
-        i = rec.steps
-        while i < plan.times.start_step:
-            if i == plan.release_step:
+        i, i_start, i_release = rec.steps, plan.times.start_step, plan.release_step
+        while i < i_start:
+            if i == i_release:
                 twin.release_shuttle(np.asarray(self.config.release_offset_m))
             mujoco.mj_step(m, d)
             i += 1
-            rec.qpos[i] = d.qpos
-            rec.qdot[i] = d.qvel[hv]
+            r_qpos[i] = qpos
+            r_qd[i] = qvel[hv]
         rec.steps = i
-
-    def _command(self, controller: Controller, encoder: Encoder, k: int) -> float:
-        """The controller's k-th voltage from the encoder's reading of the hit joint."""
-        a, d = self.twin.addresses, self.twin.data
-        qm, vm = encoder.read(d.qpos[a.hit_qpos], d.qvel[a.hit_qvel])
-        u = float(controller.voltage(k, qm, vm))
-        if not math.isfinite(u):
-            raise TwinError(f"controller {controller.name} returned a non-finite voltage at step {k}")
-        return u
 
     def _motion(
         self,
@@ -268,11 +261,15 @@ class ServeRunner:
         limit = twin.drive_limit_v
         q_hit = self.config.task.hit_angle_rad
         i_start, n_ctrl, n_delay = plan.times.start_step, plan.ctrl_every, plan.drive_delay_steps
-        u_cmd, k, i = 0.0, 0, rec.steps
+        u_cmd, k, i, n_max = 0.0, 0, rec.steps, plan.max_steps
         q_prev, qd_prev, t_prev = qpos[hq], qvel[hv], d.time
-        while i < plan.max_steps:
+        watching = contact.pending
+        while i < n_max:
             if (i - i_start) % n_ctrl == 0:
-                u_cmd = self._command(controller, encoder, k)
+                qm, vm = encoder.read(qpos[hq], qvel[hv])
+                u_cmd = float(controller.voltage(k, qm, vm))
+                if not math.isfinite(u_cmd):
+                    raise TwinError(f"controller {controller.name} returned a non-finite voltage at step {k}")
                 k += 1
             if n_delay:
                 delay.append(u_cmd)
@@ -297,8 +294,8 @@ class ServeRunner:
                 rec.buffer_time_s = d.time
             else:
                 ended = False
-            if sdata[cadr] > 0.0 or contact.pending:
-                self._watch_contact(contact, i, plan.settle_steps)
+            if sdata[cadr] > 0.0 or watching:
+                watching = self._watch_contact(contact, i, plan.settle_steps)
             if ended:
                 rec.after_step = i
                 break
@@ -320,6 +317,7 @@ class ServeRunner:
         i = rec.steps
         i_brake = i if rec.buffer_entered else i + plan.brake_delay_steps
         i_end = min(plan.max_steps, max(i, plan.hit_step) + plan.follow_steps)
+        watching, in_buffer_after = contact.pending, False
         while i < i_end:
             u_cmd = 0.0 if i < i_brake else min(limit, max(-limit, -brake_gain * qvel[hv]))
             if n_delay:
@@ -334,19 +332,21 @@ class ServeRunner:
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = qvel[hv]
-            if not rec.buffer_entered_after_hit and in_buffer(qpos[hq]):
-                rec.buffer_entered_after_hit = True
-            if sdata[cadr] > 0.0 or contact.pending:
-                self._watch_contact(contact, i, plan.settle_steps)
+            if not in_buffer_after and in_buffer(qpos[hq]):
+                in_buffer_after = True
+            if sdata[cadr] > 0.0 or watching:
+                watching = self._watch_contact(contact, i, plan.settle_steps)
         rec.steps = i
+        rec.buffer_entered_after_hit = in_buffer_after
 
     # ------------------------------------------------------------------ contact
-    def _watch_contact(self, c: ContactRecord, i: int, settle_steps: int) -> None:
+    def _watch_contact(self, c: ContactRecord, i: int, settle_steps: int) -> bool:
         """After physics step i: note the first racket-shuttle contact, and the shuttle's
         flight ``settle_steps`` after it once it no longer touches.
 
         mj_step leaves sensors, site positions and velocities of the state it started from
-        (index i - 1): the contact is labelled with that state.
+        (index i - 1): the contact is labelled with that state. Returns whether to go on
+        watching through steps without contact (:attr:`ContactRecord.pending`).
         """
         twin = self.twin
         adr = twin.addresses.contact_sensor
@@ -361,6 +361,7 @@ class ServeRunner:
                 twin.shuttle_com_velocity(),
                 twin.shuttle_spin_rad_s(),
             )
+        return c.pending
 
     def _finish_contact(self, rec: ServeRecording) -> None:
         """A shuttle still touching at the end: its flight is read from the last state."""
