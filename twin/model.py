@@ -121,7 +121,8 @@ class Twin:
     """The MuJoCo twin with named accessors in SI units.
 
     ``twin.model`` and ``twin.data`` are the plain MuJoCo objects; everything a
-    controller, scenario or report needs is read through the methods below.
+    controller, scenario or report needs is read through the methods below. Loops that
+    must be fast index ``twin.data`` with the public, read-only ``twin.addresses``.
     """
 
     def __init__(
@@ -139,8 +140,9 @@ class Twin:
         #: MuJoCo array indices of the named joints, actuator, sensor, ... (read only)
         self.addresses: TwinAddresses = TwinAddresses.of(m)
         a = self.addresses
-        # Legacy names still read outside twin (badminton/plan_controller.py, scripts/tune_flex.py,
-        # tests/test_identify.py): they should use self.addresses; drop these once they do.
+        # Deprecated: the old private names, still read outside twin (simulate_profile in
+        # badminton/plan_controller.py, scripts/tune_flex.py, tests/test_identify.py). They
+        # should use self.addresses / set_hit_state; drop these four once they do.
         self._hit_qadr, self._hit_vadr = a.hit_qpos, a.hit_qvel
         self._flex_vadr, self._hit_act = a.flex_qvel, a.ctrl_hit
         lo, hi = m.actuator_ctrlrange[a.ctrl_hit]
