@@ -84,7 +84,7 @@ def simulate_profile(
     if n_sub < 1 or abs(n_sub * dt - ts_s) > 1e-9:
         raise ControlError(f"plan sample time {ts_s} s is not a multiple of the physics step {dt} s")
     twin.reset(q0)
-    twin.data.qvel[twin._hit_vadr] = v0
+    twin.set_hit_state(q0, v0)
     twin.lock_axes(True)
     n = len(voltages_v)
     q = np.empty(n + 1)

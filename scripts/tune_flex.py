@@ -40,7 +40,7 @@ def main() -> None:
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
-    i, j = tw._hit_vadr, tw._flex_vadr
+    i, j = tw.addresses.hit_qvel, tw.addresses.flex_qvel
     mass = full[np.ix_([i, j], [i, j])]
     det = float(np.linalg.det(mass))
     wp = 2 * math.pi * args.resonance_hz

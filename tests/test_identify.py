@@ -40,7 +40,8 @@ def _sine_dwell(twin: Twin, f_hz: float, amp_v: float, cfg: ExcitationConfig) ->
     twin.reset(cfg.centre_angle_rad)
     twin.lock_axes(True)
     m, d = twin.model, twin.data
-    hq, hv, act = twin._hit_qadr, twin._hit_vadr, twin._hit_act
+    a = twin.addresses
+    hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
     q = np.empty(n_settle + n_meas)
     u = np.empty_like(q)
     for k in range(q.size):

@@ -140,11 +140,6 @@ class Twin:
         #: MuJoCo array indices of the named joints, actuator, sensor, ... (read only)
         self.addresses: TwinAddresses = TwinAddresses.of(m)
         a = self.addresses
-        # Deprecated: the old private names, still read outside twin (simulate_profile in
-        # badminton/plan_controller.py, scripts/tune_flex.py, tests/test_identify.py). They
-        # should use self.addresses / set_hit_state; drop these four once they do.
-        self._hit_qadr, self._hit_vadr = a.hit_qpos, a.hit_qvel
-        self._flex_vadr, self._hit_act = a.flex_qvel, a.ctrl_hit
         lo, hi = m.actuator_ctrlrange[a.ctrl_hit]
         self.drive_limit_v: float = float(min(-lo, hi))
         lo, hi = m.jnt_range[m.joint("hit").id]

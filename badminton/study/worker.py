@@ -14,8 +14,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from badminton_twin.controllers import ControllerSpec, build_from_spec
 from badminton_twin.study.columns import SCORE_SKIP, blank_row
 from badminton_twin.study.criteria import ERROR_CHECKS, Tolerances, serve_checks
@@ -26,28 +24,6 @@ from badminton_twin.study.task import TaskSpec
 
 #: A factory for a controller not nameable in a file (tests, scripts): (nominal twin, task) -> Controller.
 ControllerFactory = Callable[[Any, Any], Any]
-
-# The one place the study engine names what ModelVariation scales (to be read from
-# twin.ModelVariation once it owns the list).
-#: The MjModel arrays ModelVariation scales (restored before each new variation).
-VARIED_ARRAYS = (
-    "body_mass",
-    "body_inertia",
-    "dof_armature",
-    "actuator_gear",
-    "dof_damping",
-    "dof_frictionloss",
-    "jnt_stiffness",
-)
-#: The study parameters that are ModelVariation's fields.
-VARIATION_KEYS = (
-    "racket_inertia_scale",
-    "rotor_inertia_scale",
-    "drive_gain_scale",
-    "bearing_friction_scale",
-    "flex_stiffness_scale",
-    "flex_damping_scale",
-)
 
 
 @dataclass(frozen=True)
@@ -97,7 +73,7 @@ class WorkerState:
     twin and the controllers built on it, and one twin re-scaled for each mismatch."""
 
     def __init__(self, ctx: RunContext, reuse: WorkerState | None = None) -> None:
-        from badminton_twin.twin import Twin
+        from badminton_twin.twin import Twin, VariationApplier
         from badminton_twin.twin.model import load_model
 
         self.ctx = ctx
@@ -115,8 +91,7 @@ class WorkerState:
         # without reloading). T_drop is the nominal one, as the robot's scheduler knows it.
         self.twin = Twin(copy.deepcopy(self.base_model))
         self._runner: Any = None
-        self._base = {name: getattr(self.twin.model, name).copy() for name in VARIED_ARRAYS}
-        self._vkey: tuple[float, ...] | None = None
+        self._variations = VariationApplier(self.twin.model)
 
     def _build_controllers(self) -> None:
         factories = dict(self.ctx.factories)
@@ -134,15 +109,7 @@ class WorkerState:
     def _vary(self, params: dict[str, Any]) -> None:
         from badminton_twin.twin import ModelVariation
 
-        vkey = tuple(float(params[k]) for k in VARIATION_KEYS)
-        if vkey == self._vkey:
-            return
-        model = self.twin.model
-        for name, base in self._base.items():
-            np.copyto(getattr(model, name), base)
-        self._vkey = None
-        ModelVariation(**dict(zip(VARIATION_KEYS, vkey, strict=True))).apply(model)
-        self._vkey = vkey
+        self._variations.apply(ModelVariation.from_mapping(params))
 
     def runner(self, params: dict[str, Any]) -> Any:
         """The :class:`ServeRunner` on this worker's twin with the mismatch of ``params``."""
