@@ -28,6 +28,9 @@
    (scipy.optimize.least_squares). Unstable fitted poles are reflected into the left
    half plane. The state-space realization (controllable form, balanced) has outputs
    q = C_q x and qdot = C_q A x (C_q B = 0 at relative degree 2), D = 0.
+4. **Friction** (on by default, ``control/friction.py``): constant-velocity runs give the
+   Coulomb and viscous terms in volts; the fitted friction pole is replaced by the viscous
+   one and the model file gains the ``"friction"`` block (the fit as fitted kept in it).
 """
 
 from __future__ import annotations
@@ -44,12 +47,13 @@ import scipy.optimize
 import scipy.signal
 
 from badminton_twin.control.errors import ControlError, require_positive
+from badminton_twin.control.friction import FrictionConfig, correct_friction_pole, identify_friction
 from badminton_twin.control.lti import LtiModel
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 
 #: Bumped when the experiment or the fit changes (invalidates cached models).
-IDENTIFY_VERSION = 2
+IDENTIFY_VERSION = 3
 
 
 #: Longest excitation experiment accepted (simulated seconds; 40 s take about 0.3 s).
@@ -93,6 +97,7 @@ class IdentifyConfig:
     fit_band_hz: tuple[float, float] = (0.5, 50.0)
     order: int = 4  #: states: integrator + bearing-friction pole + the flex resonance/antiresonance pair
     sk_iterations: int = 30
+    friction: FrictionConfig | None = field(default_factory=FrictionConfig)  #: None: no friction step
 
     def __post_init__(self) -> None:
         if not isinstance(self.order, int) or not 2 <= self.order <= 12:
@@ -420,4 +425,6 @@ def identify_twin(
         },
     }
     model = LtiModel(model.a, model.b, model.c, model.d, metadata=meta)
+    if cfg.friction is not None:
+        model = correct_friction_pole(model, identify_friction(twin, cfg.friction).terms())
     return IdentificationResult(model, frf, fit, data, time.perf_counter() - t0)

@@ -29,6 +29,45 @@ MAX_STATES = 64
 
 
 @dataclass(frozen=True)
+class FrictionTerms:
+    """The optional ``"friction"`` block: bearing friction in drive volts.
+
+    Holding the axis at constant velocity v takes ``u = coulomb_v sign(v) + viscous_v_s_rad v``.
+    ``frf_model`` is (A, B, C, D) as the FRF fit gave them, before the friction pole was
+    replaced by the viscous one (``None`` when the file does not record it).
+    """
+
+    coulomb_v: float
+    viscous_v_s_rad: float | None = None
+    coulomb_std_v: float | None = None
+    viscous_std_v_s_rad: float | None = None
+    details: dict[str, Any] = field(default_factory=dict)  #: method, data, pole correction
+    frf_model: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.coulomb_v, (int, float)) and math.isfinite(self.coulomb_v)):
+            raise ControlError("friction coulomb_v must be a finite number (V)")
+        if self.coulomb_v < 0.0:
+            raise ControlError(f"friction coulomb_v must be >= 0 V, got {self.coulomb_v}")
+        for name in ("viscous_v_s_rad", "coulomb_std_v", "viscous_std_v_s_rad"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ControlError(f"friction {name} must be a finite number >= 0, got {v!r}")
+        if self.frf_model is not None:
+            check_matrices(*self.frf_model)
+
+    def to_json_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = {"coulomb_v": self.coulomb_v}
+        for name in ("viscous_v_s_rad", "coulomb_std_v", "viscous_std_v_s_rad"):
+            if getattr(self, name) is not None:
+                doc[name] = getattr(self, name)
+        doc.update(self.details)
+        if self.frf_model is not None:
+            doc["frf_model"] = dict(zip("ABCD", (m.tolist() for m in self.frf_model), strict=True))
+        return doc
+
+
+@dataclass(frozen=True)
 class LtiModel:
     """Continuous-time state-space model with input u (V) and outputs (q, qdot)."""
 
@@ -39,9 +78,19 @@ class LtiModel:
     input_name: str = "u"
     input_unit: str = "V"
     metadata: dict[str, Any] = field(default_factory=dict)  #: fit, experiment, frf, source
+    friction: FrictionTerms | None = None  #: the optional "friction" block
 
     def __post_init__(self) -> None:
         check_matrices(self.a, self.b, self.c, self.d)
+        if self.friction is not None and self.friction.frf_model is not None:
+            if self.friction.frf_model[0].shape != self.a.shape:
+                raise ControlError("friction frf_model must have as many states as the model")
+
+    def as_fitted(self) -> LtiModel:
+        """The model as the FRF fit gave it, without the friction block (the paper's model)."""
+        fm = self.friction.frf_model if self.friction is not None else None
+        a, b, c, d = fm if fm is not None else (self.a, self.b, self.c, self.d)
+        return LtiModel(a, b, c, d, self.input_name, self.input_unit, dict(self.metadata))
 
     @property
     def n_states(self) -> int:
@@ -75,6 +124,8 @@ class LtiModel:
             "D": self.d.tolist(),
         }
         doc.update(self.metadata)
+        if self.friction is not None:
+            doc["friction"] = self.friction.to_json_dict()
         return doc
 
 
@@ -137,6 +188,7 @@ def model_from_json_dict(doc: Any, source: str = "model") -> LtiModel:
             raise ControlError(f"{source}: 'outputs' must be q then qdot, got {outputs!r}")
     meta = {k: v for k, v in doc.items() if k not in _CORE_KEYS}
     try:
+        friction = friction_from_json(doc["friction"]) if "friction" in doc else None
         return LtiModel(
             mats["A"],
             mats["B"],
@@ -145,12 +197,48 @@ def model_from_json_dict(doc: Any, source: str = "model") -> LtiModel:
             input_name=str(inp.get("name", "u")),
             input_unit=str(inp.get("unit", "V")),
             metadata=meta,
+            friction=friction,
         )
     except ControlError as exc:
         raise ControlError(f"{source}: {exc}") from None
 
 
-_CORE_KEYS = ("format", "version", "time_unit", "input", "outputs", "A", "B", "C", "D")
+_CORE_KEYS = ("format", "version", "time_unit", "input", "outputs", "A", "B", "C", "D", "friction")
+_FRICTION_NUMBERS = ("coulomb_v", "viscous_v_s_rad", "coulomb_std_v", "viscous_std_v_s_rad")
+
+
+def friction_from_json(block: Any) -> FrictionTerms:
+    """Validate the ``"friction"`` block (ControlError on any defect)."""
+    if not isinstance(block, dict):
+        raise ControlError("'friction' must be an object with at least 'coulomb_v'")
+    if "coulomb_v" not in block:
+        raise ControlError("'friction' must give 'coulomb_v' (V)")
+    nums: dict[str, float | None] = {}
+    for k in _FRICTION_NUMBERS:
+        v = block.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ControlError(f"friction {k} must be a number, got {v!r}")
+        nums[k] = None if v is None else float(v)
+    frf = block.get("frf_model")
+    mats = None
+    if frf is not None:
+        if not isinstance(frf, dict) or any(k not in frf for k in "ABCD"):
+            raise ControlError("friction frf_model must be an object with A, B, C, D")
+        try:
+            mats = tuple(require_finite_array(f"friction frf_model {k}", frf[k], ndim=2) for k in "ABCD")
+        except ControlError:
+            raise
+        except Exception:
+            raise ControlError("friction frf_model matrices must be lists of equal-length rows") from None
+    details = {k: v for k, v in block.items() if k not in _FRICTION_NUMBERS and k != "frf_model"}
+    return FrictionTerms(
+        coulomb_v=nums["coulomb_v"],  # type: ignore[arg-type]
+        viscous_v_s_rad=nums["viscous_v_s_rad"],
+        coulomb_std_v=nums["coulomb_std_v"],
+        viscous_std_v_s_rad=nums["viscous_std_v_s_rad"],
+        details=details,
+        frf_model=mats,  # type: ignore[arg-type]
+    )
 
 
 def load_model_file(path: str | Path) -> LtiModel:
