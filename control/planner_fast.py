@@ -1,0 +1,289 @@
+"""The planner's model pieces and its exact, solver-free path (see ``planner.py``).
+
+* ZOH discretization, the start state, the terminal conditions (q, qdot and, for the
+  racket head at rest, the oscillatory modal coordinates at their uniform-motion values).
+* :class:`TerminalMap`: the states eliminated, y_N = f_N + G_N (v - c), with the
+  Coulomb offset c; the exact least peak voltage of the (q, qdot) rows (weighted median).
+* :func:`energy_box_solve`: min sum u^2 s.t. G u = r, |u| <= u_max for any number of rows,
+  exactly through its dual (Newton), with an infeasibility certificate from weak duality.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+
+from badminton_twin.control.errors import ControlError
+from badminton_twin.control.lti import LtiModel
+
+BoxStatus = Literal["feasible", "infeasible", "unknown"]
+
+
+def expm_small(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix: scaling and squaring with an order-18 Taylor series.
+
+    After scaling to ||M / 2^s||_1 <= 1/2 the truncation error is below 0.5^19 / 19! ~ 1e-23
+    (relative), i.e. exact in double precision. (scipy.linalg.expm is exact too, but on this
+    machine its first BLAS call per process step can cost ~10 ms in OpenBLAS thread start-up;
+    this costs ~50 us.)
+    """
+    norm = float(np.max(np.sum(np.abs(m), axis=0))) if m.size else 0.0
+    if not math.isfinite(norm):
+        raise ControlError("the model matrices overflow at this sampling time")
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    a = m / 2.0**s
+    term = np.eye(m.shape[0])
+    out = term.copy()
+    for k in range(1, 19):
+        term = term @ a / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def discretize_zoh(model: LtiModel, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of the zero-order-hold discretization at ``ts_s``."""
+    n = model.n_states
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = model.a
+    m[:n, n:] = model.b
+    e = expm_small(m * ts_s)
+    ad, bd = e[:n, :n], e[:n, n:]
+    if not (np.all(np.isfinite(ad)) and np.all(np.isfinite(bd))):
+        raise ControlError(
+            f"the model's discretization at Ts = {ts_s} s overflows (unstable poles too fast?)"
+        )
+    return ad, bd
+
+
+def initial_state(model: LtiModel, y0: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The model state with outputs ``y0`` = (q, qdot), as close to rest as possible.
+
+    Solves min ||A x||^2 s.t. C x = y0 (least norm on ties). Returns (x0, at_rest) where
+    at_rest means A x0 = 0 (an equilibrium under u = 0). A start at rest (qdot = 0) that
+    the model cannot hold (no integrating pole) is rejected.
+    """
+    a, c = model.a, model.c
+    n = model.n_states
+    kkt = np.block([[a.T @ a, c.T], [c, np.zeros((2, 2))]])
+    rhs = np.concatenate([np.zeros(n), y0])
+    sol, *_ = np.linalg.lstsq(kkt, rhs, rcond=None)
+    x0 = sol[:n]
+    scale = max(1.0, float(np.max(np.abs(y0))))
+    if np.max(np.abs(c @ x0 - y0)) > 1e-8 * scale:
+        raise ControlError(
+            "the model's outputs cannot take the start state: its C matrix does not observe q and qdot"
+        )
+    resid = float(np.linalg.norm(a @ x0))
+    at_rest = resid <= 1e-9 * scale * max(1.0, float(np.linalg.norm(a)))
+    if y0[1] == 0.0 and not at_rest:
+        raise ControlError(
+            f"the model cannot rest at q = {y0[0]:.4f} rad with u = 0 (it has no integrating pole): "
+            "the planner needs a start at rest"
+        )
+    return x0, at_rest
+
+
+def uniform_motion_state(model: LtiModel, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """(x_ss, u_ss): the state at outputs ``y`` = (q, qdot) of the model moving uniformly.
+
+    Uniform motion under a constant (effective) input u_ss: xdot = w constant, so
+    A x + B u_ss = w and A w = 0, with C x + D u_ss = y. Unique for a model with one
+    integrating pole (the stable modes at their steady values). ControlError otherwise.
+    """
+    n = model.n_states
+    a, b, c, d = model.a, model.b, model.c, model.d
+    # unknowns [x (n), u_ss (1), w (n)]
+    rows = np.zeros((2 * n + 2, 2 * n + 1))
+    rows[:n, :n], rows[:n, n], rows[:n, n + 1 :] = a, b[:, 0], -np.eye(n)
+    rows[n : 2 * n, n + 1 :] = a
+    rows[2 * n :, :n], rows[2 * n :, n] = c, d[:, 0]
+    rhs = np.concatenate([np.zeros(2 * n), y])
+    sol, _, rank, _ = np.linalg.lstsq(rows, rhs, rcond=None)
+    scale = max(1.0, float(np.max(np.abs(y))))
+    if rank < 2 * n + 1 or np.max(np.abs(rows @ sol - rhs)) > 1e-8 * scale:
+        raise ControlError(
+            "the model has no unique uniform motion at the target (it needs exactly one integrating pole) "
+            "for the racket-head condition"
+        )
+    return sol[:n], float(sol[n])
+
+
+def oscillatory_rows(model: LtiModel) -> np.ndarray:
+    """(2 p, n) real rows M: the modal coordinates (Re, Im) of the p oscillatory mode pairs."""
+    lam, vec = np.linalg.eig(model.a)
+    left = np.linalg.inv(vec)
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    rows = []
+    for i in np.argsort(-lam.imag):
+        if lam[i].imag > 1e-9 * scale:
+            w = left[i] / np.max(np.abs(left[i]))
+            rows += [w.real, w.imag]
+    return np.array(rows).reshape(-1, model.n_states)
+
+
+def terminal_conditions(
+    model: LtiModel, y_target: np.ndarray, head_at_rest: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C_T, D_T, y_T): the rows of the terminal equality C_T x_N + D_T u_{N-1} = y_T.
+
+    Always q and qdot (3c). With ``head_at_rest`` also M x_N = M x_ss: the oscillatory
+    modal coordinates equal those of uniform motion at the target (racket head at rest
+    relative to the hub); with q and qdot fixed this puts the whole state at x_ss.
+    """
+    if not head_at_rest:
+        return model.c, model.d, y_target
+    m = oscillatory_rows(model)
+    if m.shape[0] == 0:
+        return model.c, model.d, y_target
+    x_ss, _ = uniform_motion_state(model, y_target)
+    c_t = np.vstack([model.c, m])
+    d_t = np.vstack([model.d, np.zeros((m.shape[0], 1))])
+    return c_t, d_t, np.concatenate([y_target, m @ x_ss])
+
+
+class TerminalMap:
+    """The states eliminated: terminal rows y_N = f_N + G_N (v - c), v in time-to-go order.
+
+    ``generators[:, j]`` = C_T Ad^j Bd (+ D_T for j = 0), computed by doubling up to n_max;
+    ``c`` is the Coulomb offset (the input the model sees is u - c).
+    """
+
+    def __init__(
+        self,
+        ad: np.ndarray,
+        bd: np.ndarray,
+        c: np.ndarray,
+        d: np.ndarray,
+        x0: np.ndarray,
+        n_max: int,
+        offset_v: float = 0.0,
+    ) -> None:
+        w = bd.copy()
+        p = ad.copy()
+        while w.shape[1] < n_max:
+            w = np.hstack([w, p @ w])
+            p = p @ p
+        self.generators = c @ w[:, :n_max]
+        self.generators[:, 0] += d[:, 0]
+        if not np.all(np.isfinite(self.generators)):
+            raise ControlError("the model's response overflows within the horizon (unstable model?)")
+        self.offset_v = float(offset_v)
+        self._cum = np.concatenate([np.zeros((c.shape[0], 1)), np.cumsum(self.generators, axis=1)], axis=1)
+        self._ad, self._c, self._x0 = ad, c, x0
+        self._at_rest = bool(np.allclose(ad @ x0, x0, rtol=0.0, atol=1e-12 * max(1.0, np.max(np.abs(x0)))))
+        self._free0 = c @ x0
+
+    def free_response(self, n: int) -> np.ndarray:
+        """C_T Ad^n x0 - c sum_j g_j: the terminal rows at step n under u = 0."""
+        base = self._free0 if self._at_rest else self._c @ (np.linalg.matrix_power(self._ad, n) @ self._x0)
+        return base - self.offset_v * self._cum[:, n]
+
+    def g(self, n: int) -> np.ndarray:
+        """G_N in natural time order: column k multiplies u_k."""
+        return self.generators[:, :n][:, ::-1]
+
+    def rhs(self, n: int, y_target: np.ndarray) -> np.ndarray:
+        """r_N = y_T - f_N: G_N u = r_N."""
+        return y_target - self.free_response(n)
+
+    def required_peak_v(self, n: int, y_target: np.ndarray) -> float:
+        """The least ||u||_inf meeting the q and qdot rows in ``n`` steps (inf if none does).
+
+        By LP duality 1 / min_{lambda' r = 1} ||G' lambda||_1; on that line (one free
+        scalar s) the dual objective is sum_j |a_j + s b_j|, minimized by a weighted median.
+        """
+        r = y_target[:2] - self.free_response(n)[:2]
+        rr = float(r @ r)
+        if rr == 0.0:
+            return 0.0
+        if n == 0:
+            return math.inf
+        gen = self.generators[:2, :n]
+        r_perp = np.array([-r[1], r[0]]) / math.sqrt(rr)
+        a = (r @ gen) / rr
+        b = r_perp @ gen
+        big = np.abs(b) > 1e-13 * max(float(np.max(np.abs(b))), 1e-300)
+        const = float(np.sum(np.abs(a[~big])))
+        if not np.any(big):
+            dual = const
+        else:
+            t = -a[big] / b[big]
+            w = np.abs(b[big])
+            order = np.argsort(t)
+            cw = np.cumsum(w[order])
+            k = int(np.searchsorted(cw, 0.5 * cw[-1]))
+            s = t[order[min(k, t.size - 1)]]
+            dual = float(np.sum(np.abs(a + s * b)))
+        return math.inf if dual <= 0.0 else 1.0 / dual
+
+
+def energy_box_solve(
+    g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100
+) -> tuple[BoxStatus, np.ndarray | None]:
+    """min sum u^2 s.t. G_N u = r_N, |u| <= u_max, exactly, through its dual (m rows).
+
+    The minimizer is u(lambda) = clip(G_N' lambda, -u_max, u_max), lambda the maximizer of
+    the concave, piecewise-quadratic dual D(lambda) = lambda' r - sum_j phi(g_j' lambda),
+    phi(z) = z^2 / 2 for |z| <= u_max, u_max |z| - u_max^2 / 2 beyond: semi-smooth Newton
+    steps on the m x m generalized Hessian with backtracking. Any lambda with
+    lambda' r > u_max ||G' lambda||_1 proves infeasibility (weak duality: for a feasible u,
+    lambda' r = (G' lambda)' u <= u_max ||G' lambda||_1). Returns ("feasible", u),
+    ("infeasible", None) or ("unknown", None) when neither is reached.
+    """
+
+    def dual(lam: np.ndarray) -> tuple[float, np.ndarray]:
+        z = lam @ g_n
+        az = np.abs(z)
+        phi = np.where(az <= limit_v, 0.5 * z * z, limit_v * az - 0.5 * limit_v * limit_v)
+        return float(lam @ r_n - phi.sum()), z
+
+    def certifies(lam: np.ndarray, z: np.ndarray) -> bool:
+        lhs = float(lam @ r_n)
+        return lhs > limit_v * float(np.sum(np.abs(z))) * (1.0 + 1e-9) + 1e-300
+
+    m = g_n.shape[0]
+    scale = np.abs(r_n) + limit_v * np.sum(np.abs(g_n), axis=1)
+    gram = g_n @ g_n.T
+    ridge = 1e-12 * np.trace(gram) * np.eye(m)
+    try:
+        lam = np.linalg.solve(gram + ridge, r_n)  # the unconstrained minimum-norm multiplier
+    except np.linalg.LinAlgError:
+        return "unknown", None
+    val, z = dual(lam)
+    for _ in range(max_iter):
+        u = np.clip(z, -limit_v, limit_v)
+        grad = r_n - g_n @ u
+        if np.all(np.abs(grad) <= 1e-11 * scale):
+            return "feasible", u
+        if certifies(lam, z):
+            return "infeasible", None
+        free = np.abs(z) < limit_v
+        gf = g_n[:, free]
+        hess = gf @ gf.T + (ridge if np.any(free) else 1e-6 * gram + ridge)
+        try:
+            step = np.linalg.solve(hess + 1e-14 * np.trace(hess) * np.eye(m), grad)
+        except np.linalg.LinAlgError:
+            return "unknown", None
+        t = 1.0
+        while t > 1e-12:
+            new = lam + t * step
+            new_val, new_z = dual(new)
+            if new_val >= val + 1e-4 * t * float(grad @ step):
+                break
+            t *= 0.5
+        else:
+            return "unknown", None
+        lam, val, z = new, new_val, new_z
+    return ("infeasible", None) if certifies(lam, z) else ("unknown", None)
+
+
+def energy_smoothing_dual(
+    g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100
+) -> np.ndarray | None:
+    """The energy-smoothed profile of :func:`energy_box_solve`, or None if not found."""
+    status, u = energy_box_solve(g_n, r_n, limit_v, max_iter)
+    return u if status == "feasible" else None
