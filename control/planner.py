@@ -53,7 +53,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 from badminton_twin.control.errors import ControlError
@@ -69,6 +68,7 @@ from badminton_twin.control.planner_fast import (
 )
 from badminton_twin.control.planner_reference import (
     DppFeasibility,
+    decide_feasibility,
     eliminated_problem,
     reference_problem,
     silence_highs_banner,
@@ -147,8 +147,8 @@ def _discretized(model: LtiModel, spec: PlanSpec, method: str) -> _Problem:
         offset = float(model.friction.coulomb_v)
         if offset >= spec.drive_limit_v:
             raise ControlError(
-                f"the Coulomb friction {offset:g} V is not below the drive bound {spec.drive_limit_v:g} V: "
-                "the drive cannot move the axis"
+                f"infeasible within N_max = {spec.n_max} steps (and any other): the Coulomb friction "
+                f"{offset:g} V is not below the drive bound {spec.drive_limit_v:g} V"
             )
     c_t, d_t, y_t = terminal_conditions(model, spec.y_target, spec.head_at_rest)
     terminal = TerminalMap(ad, bd, c_t, d_t, x0, spec.n_max, offset) if method != "reference" else None
@@ -169,8 +169,15 @@ def _search(pb: _Problem, spec: PlanSpec, method: str) -> tuple[int | None, list
             return n2, log, None
         found: dict[int, np.ndarray] = {}
 
+        warm: list[np.ndarray] = []
+
         def head_test(n: int) -> tuple[bool, float | None]:
-            status, u = energy_box_solve(tm.g(n), tm.rhs(n, y_t), limit)
+            g, r = tm.g(n), tm.rhs(n, y_t)
+            status, u = energy_box_solve(g, r, limit, lam0=warm[-1] if warm else None)
+            if status == "unknown" and warm:  # retry cold
+                status, u = energy_box_solve(g, r, limit)
+            if status == "feasible":
+                warm.append(energy_box_solve.last_multipliers)  # type: ignore[attr-defined]
             if status == "unknown":  # the checked reference decides
                 ok = _cvxpy_feasible(pb, spec, n, method)
                 return ok, None
@@ -199,9 +206,7 @@ def _cvxpy_problem(pb: _Problem, spec: PlanSpec, n: int, method: str, smoothing:
 
 def _cvxpy_feasible(pb: _Problem, spec: PlanSpec, n: int, method: str) -> bool:
     problem, _ = _cvxpy_problem(pb, spec, n, method, None)
-    silence_highs_banner()
-    problem.solve(solver=cp.HIGHS)
-    return status_feasible(problem, f"feasibility at N = {n}")
+    return decide_feasibility(problem, f"feasibility at N = {n}")
 
 
 def _final_solve(
@@ -279,11 +284,13 @@ def plan_paper(
 def _checked_result(model, spec, method, pb, n, u_val, final_solver, log, timings, t_all) -> PlanResult:
     """Simulate the discrete model under the plan (not trusting the solver) and check it."""
     limit, y_t = spec.drive_limit_v, spec.y_target
-    xs = np.empty((n + 1, model.n_states))
-    xs[0] = pb.x0
     u_eff = u_val - pb.offset_v
-    for k in range(n):
-        xs[k + 1] = pb.ad @ xs[k] + pb.bd[:, 0] * u_eff[k]
+    xs = pb.terminal.states(u_eff) if pb.terminal is not None and n <= pb.terminal.impulse.shape[1] else None
+    if xs is None:
+        xs = np.empty((n + 1, model.n_states))
+        xs[0] = pb.x0
+        for k in range(n):
+            xs[k + 1] = pb.ad @ xs[k] + pb.bd[:, 0] * u_eff[k]
     u_out = np.append(u_eff, u_eff[-1])
     y = xs @ model.c.T + np.outer(u_out, model.d[:, 0])
     err = (float(y[-1, 0] - y_t[0]), float(y[-1, 1] - y_t[1]))

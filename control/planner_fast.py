@@ -14,6 +14,7 @@ import math
 from typing import Literal
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.lti import LtiModel
@@ -113,14 +114,22 @@ def uniform_motion_state(model: LtiModel, y: np.ndarray) -> tuple[np.ndarray, fl
 
 
 def oscillatory_rows(model: LtiModel) -> np.ndarray:
-    """(2 p, n) real rows M: the modal coordinates (Re, Im) of the p oscillatory mode pairs."""
+    """(2 p, n) real rows M: the modal coordinates (Re, Im) of the p oscillatory mode pairs.
+
+    With A = V L V^-1 and z = V^-1 x, pair i contributes 2 Re(c_q v_i z_i) to q; the rows
+    are Re and Im of (c_q v_i) w_i (w_i the row of V^-1), so M x is that contribution in
+    rad (well scaled whatever the realization's state scaling).
+    """
     lam, vec = np.linalg.eig(model.a)
     left = np.linalg.inv(vec)
     scale = max(1.0, float(np.max(np.abs(lam))))
     rows = []
     for i in np.argsort(-lam.imag):
         if lam[i].imag > 1e-9 * scale:
-            w = left[i] / np.max(np.abs(left[i]))
+            weight = complex(model.c[0] @ vec[:, i])
+            if abs(weight) < 1e-12 * float(np.linalg.norm(model.c[0])) * float(np.linalg.norm(vec[:, i])):
+                weight = 1.0 / float(np.max(np.abs(left[i])))  # a mode q does not see: unit rows
+            w = weight * left[i]
             rows += [w.real, w.imag]
     return np.array(rows).reshape(-1, model.n_states)
 
@@ -167,7 +176,8 @@ class TerminalMap:
         while w.shape[1] < n_max:
             w = np.hstack([w, p @ w])
             p = p @ p
-        self.generators = c @ w[:, :n_max]
+        self.impulse = w[:, :n_max]  #: Ad^j Bd, (n_states, n_max)
+        self.generators = c @ self.impulse
         self.generators[:, 0] += d[:, 0]
         if not np.all(np.isfinite(self.generators)):
             raise ControlError("the model's response overflows within the horizon (unstable model?)")
@@ -181,6 +191,18 @@ class TerminalMap:
         """C_T Ad^n x0 - c sum_j g_j: the terminal rows at step n under u = 0."""
         base = self._free0 if self._at_rest else self._c @ (np.linalg.matrix_power(self._ad, n) @ self._x0)
         return base - self.offset_v * self._cum[:, n]
+
+    def states(self, u_eff: np.ndarray) -> np.ndarray | None:
+        """(N + 1, n) model states under the effective inputs (a convolution with Ad^j Bd);
+        None unless the start is a rest state."""
+        if not self._at_rest:
+            return None
+        n = u_eff.size
+        xs = np.empty((n + 1, self._x0.size))
+        xs[0] = self._x0
+        for i, row in enumerate(self.impulse[:, :n]):
+            xs[1:, i] = self._x0[i] + np.convolve(row, u_eff)[:n]
+        return xs
 
     def g(self, n: int) -> np.ndarray:
         """G_N in natural time order: column k multiplies u_k."""
@@ -222,7 +244,7 @@ class TerminalMap:
 
 
 def energy_box_solve(
-    g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100
+    g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100, lam0: np.ndarray | None = None
 ) -> tuple[BoxStatus, np.ndarray | None]:
     """min sum u^2 s.t. G_N u = r_N, |u| <= u_max, exactly, through its dual (m rows).
 
@@ -232,52 +254,60 @@ def energy_box_solve(
     steps on the m x m generalized Hessian with backtracking. Any lambda with
     lambda' r > u_max ||G' lambda||_1 proves infeasibility (weak duality: for a feasible u,
     lambda' r = (G' lambda)' u <= u_max ||G' lambda||_1). Returns ("feasible", u),
-    ("infeasible", None) or ("unknown", None) when neither is reached.
+    ("infeasible", None) or ("unknown", None) when neither is reached. ``lam0`` warm-starts
+    the multipliers (e.g. from a neighbouring horizon); the last ones are in
+    ``energy_box_solve.last_multipliers``.
     """
 
-    def dual(lam: np.ndarray) -> tuple[float, np.ndarray]:
+    def dual(lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         z = lam @ g_n
-        az = np.abs(z)
-        phi = np.where(az <= limit_v, 0.5 * z * z, limit_v * az - 0.5 * limit_v * limit_v)
-        return float(lam @ r_n - phi.sum()), z
+        zc = np.minimum(np.maximum(z, -limit_v), limit_v)  # u(lambda); phi(z) = zc (z - zc / 2)
+        return float(lam @ r_n) - float(zc @ (z - 0.5 * zc)), z, zc
 
     def certifies(lam: np.ndarray, z: np.ndarray) -> bool:
-        lhs = float(lam @ r_n)
-        return lhs > limit_v * float(np.sum(np.abs(z))) * (1.0 + 1e-9) + 1e-300
+        return float(lam @ r_n) > limit_v * float(np.abs(z).sum()) * (1.0 + 1e-9) + 1e-300
 
     m = g_n.shape[0]
-    scale = np.abs(r_n) + limit_v * np.sum(np.abs(g_n), axis=1)
+    scale = np.abs(r_n) + limit_v * np.abs(g_n).sum(axis=1)
     gram = g_n @ g_n.T
     ridge = 1e-12 * np.trace(gram) * np.eye(m)
-    try:
-        lam = np.linalg.solve(gram + ridge, r_n)  # the unconstrained minimum-norm multiplier
-    except np.linalg.LinAlgError:
-        return "unknown", None
-    val, z = dual(lam)
+    if lam0 is not None and lam0.shape == (m,) and np.all(np.isfinite(lam0)):
+        lam = lam0.copy()
+    else:
+        try:
+            lam = np.linalg.solve(gram + ridge, r_n)  # the unconstrained minimum-norm multiplier
+        except np.linalg.LinAlgError:
+            return "unknown", None
+    val, z, u = dual(lam)
+    prev_free = None
     for _ in range(max_iter):
-        u = np.clip(z, -limit_v, limit_v)
         grad = r_n - g_n @ u
-        if np.all(np.abs(grad) <= 1e-11 * scale):
+        err = np.abs(grad)
+        free = u == z  # unsaturated samples
+        # converged, or a full Newton step on an unchanged active set (exact up to round-off)
+        if (err <= 1e-11 * scale).all() or (
+            prev_free is not None and (err <= 1e-8 * scale).all() and (free == prev_free).all()
+        ):
+            energy_box_solve.last_multipliers = lam  # type: ignore[attr-defined]
             return "feasible", u
         if certifies(lam, z):
             return "infeasible", None
-        free = np.abs(z) < limit_v
-        gf = g_n[:, free]
-        hess = gf @ gf.T + (ridge if np.any(free) else 1e-6 * gram + ridge)
-        try:
-            step = np.linalg.solve(hess + 1e-14 * np.trace(hess) * np.eye(m), grad)
-        except np.linalg.LinAlgError:
+        gf = g_n * free
+        hess = gf @ g_n.T + (ridge if free.any() else 1e-6 * gram + ridge)
+        _, step, info = dposv(hess, grad)  # the 2 x 2 .. m x m Newton system (SPD)
+        if info != 0:
             return "unknown", None
-        t = 1.0
+        t, slope = 1.0, 1e-4 * float(grad @ step)
         while t > 1e-12:
             new = lam + t * step
-            new_val, new_z = dual(new)
-            if new_val >= val + 1e-4 * t * float(grad @ step):
+            new_val, new_z, new_u = dual(new)
+            if new_val >= val + t * slope:
                 break
             t *= 0.5
         else:
             return "unknown", None
-        lam, val, z = new, new_val, new_z
+        prev_free = free if t == 1.0 else None
+        lam, val, z, u = new, new_val, new_z, new_u
     return ("infeasible", None) if certifies(lam, z) else ("unknown", None)
 
 

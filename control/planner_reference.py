@@ -38,6 +38,11 @@ def reference_problem(
     modal rows); ``offset_v`` is the Coulomb offset: the model is driven by u - c.
     """
     nx = ad.shape[0]
+    # the same LP in scaled states x~ = S x, S = diag(max_j |c_ji|), so that C~ = C S^-1 is of
+    # order one (an identified realization can have |C| ~ 1e6 and states ~ 1e-6)
+    sc = np.abs(c).max(axis=0)
+    sc = np.where(sc > 1e-12 * max(float(sc.max()), 1e-300), sc, 1.0)
+    ad, bd, c, x0 = sc[:, None] * ad / sc[None, :], sc[:, None] * bd, c / sc[None, :], sc * x0
     x = cp.Variable((n + 1, nx), name="x")
     u = cp.Variable(n, name="u")
     u_col = cp.reshape(u, (n, 1), order="C")
@@ -55,7 +60,8 @@ def eliminated_problem(
     """Problem (3) at fixed T with the states eliminated: G_N u = r_N, |u| <= u_max."""
     n = g_n.shape[1]
     u = cp.Variable(n, name="u")
-    target = [g_n @ u == r_n]  # (3b)-(3e): terminal outputs as a function of the inputs
+    w = 1.0 / np.maximum(np.abs(g_n).max(axis=1), 1e-300)  # rows scaled to order one
+    target = [(w[:, None] * g_n) @ u == w * r_n]  # (3b)-(3e): terminal outputs as a function of the inputs
     drive = [u <= limit_v, u >= -limit_v]  # (3f)
     return cp.Problem(objective(u, smoothing), target + drive), u
 
@@ -100,6 +106,23 @@ def silence_highs_banner() -> None:
     _BANNER_SILENCED = True
 
 
+def decide_feasibility(problem: cp.Problem, what: str) -> bool:
+    """Solve a feasibility LP with HiGHS; if HiGHS cannot decide (it can report UNKNOWN right
+    at the boundary, where the problem is nearly degenerate), ask Clarabel."""
+    silence_highs_banner()
+    try:
+        problem.solve(solver=cp.HIGHS)
+        if problem.status in (cp.OPTIMAL, cp.INFEASIBLE):
+            return problem.status == cp.OPTIMAL
+    except (cp.error.SolverError, ValueError):
+        pass
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except (cp.error.SolverError, ValueError):
+        raise ControlError(f"the solvers could not decide {what}") from None
+    return status_feasible(problem, what)
+
+
 def status_feasible(problem: cp.Problem, what: str) -> bool:
     if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         return True
@@ -116,13 +139,13 @@ class DppFeasibility:
         self.bound = cp.Parameter(n_max, nonneg=True, name="bound")  # u_max for j < N, 0 beyond
         self.r = cp.Parameter(terminal.generators.shape[0], name="r")
         self.v = cp.Variable(n_max, name="v")  # inputs in time-to-go order
-        target = [terminal.generators @ self.v == self.r]
+        self.w = 1.0 / np.maximum(np.abs(terminal.generators).max(axis=1), 1e-300)  # row scaling
+        target = [(self.w[:, None] * terminal.generators) @ self.v == self.r]
         drive = [self.v <= self.bound, -self.bound <= self.v]
         self.problem = cp.Problem(cp.Minimize(0), target + drive)
         self._j = np.arange(n_max)
 
     def __call__(self, n: int) -> bool:
         self.bound.value = np.where(self._j < n, self.limit_v, 0.0)
-        self.r.value = self.terminal.rhs(n, self.y_target)
-        self.problem.solve(solver=cp.HIGHS)
-        return status_feasible(self.problem, f"feasibility at N = {n}")
+        self.r.value = self.w * self.terminal.rhs(n, self.y_target)
+        return decide_feasibility(self.problem, f"feasibility at N = {n}")

@@ -62,7 +62,7 @@ def test_identified_frf_matches_the_twins_simulated_sine_response(ident):
     for f in (0.7, 2.0, 5.0, 9.2, 10.0, 20.0, 45.0):
         amp = min(0.12, 0.25 * (2 * math.pi * f) ** 2 / 235.0)  # about 0.25 rad of motion at most
         f_true, g_twin = _sine_dwell(twin, f, amp, SHORT.excitation)
-        g_model = ident.model.frequency_response([f_true])[0, 0]
+        g_model = ident.model.as_fitted().frequency_response([f_true])[0, 0]  # the FRF as fitted
         rel = abs(g_model / g_twin - 1.0)
         near_resonance = 8.5 < f_true < 10.8
         assert rel < (0.10 if near_resonance else 0.03), (f_true, rel)
