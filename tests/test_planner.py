@@ -22,6 +22,7 @@ from badminton_twin.control import (
     minimal_horizon,
     plan_time_optimal,
 )
+from badminton_twin.control.planner import plan_paper
 from badminton_twin.twin import Twin, bang_bang_double_integrator
 
 ACCEL = 46.96  #: rad/s^2 at 0.2 V, the twin's nominal value
@@ -114,18 +115,24 @@ def test_fast_dpp_and_reference_give_the_same_n_star(which, twin_model):
     n = {m: p.n_steps for m, p in plans.items()}
     assert len(set(n.values())) == 1, n
     np.testing.assert_allclose(plans["fast"].voltages_v, plans["reference"].voltages_v, atol=2e-4)
-    # and the bisection visited the same horizons with the same verdicts
-    logs = {m: [(s.n_steps, s.feasible) for s in p.bisection] for m, p in plans.items()}
+    np.testing.assert_allclose(plans["fast"].voltages_v, plans["dpp"].voltages_v, atol=2e-4)
+    # problem (3) as the paper states it: the bisection visits the same horizons, same verdicts
+    paper = {m: plan_paper(model, spec, method=m) for m in ("fast", "dpp", "reference")}
+    logs = {m: [(s.n_steps, s.feasible) for s in p.bisection] for m, p in paper.items()}
     assert logs["fast"] == logs["reference"] == logs["dpp"]
 
 
-def test_fast_and_reference_agree_at_1ms_on_the_twin_model(twin_model):
+@pytest.mark.parametrize("paper", [True, False])
+def test_fast_and_reference_agree_at_1ms_on_the_twin_model(twin_model, paper):
     spec = PlanSpec(ts_s=0.001)
-    fast = plan_time_optimal(twin_model, spec, method="fast")
-    ref = plan_time_optimal(twin_model, spec, method="reference")
+    plan = plan_paper if paper else plan_time_optimal
+    fast = plan(twin_model, spec, method="fast")
+    ref = plan(twin_model, spec, method="reference")
     assert fast.n_steps == ref.n_steps
+    np.testing.assert_allclose(fast.voltages_v, ref.voltages_v, atol=1e-4)
     assert 0.205 <= fast.motion_time_s <= 0.225
-    assert fast.bang_bang_single_switch and fast.switches == 1
+    if paper:  # Figure 9: bang-bang with one switch
+        assert fast.bang_bang_single_switch and fast.switches == 1
     assert fast.peak_velocity_rad_s > 5.0  # overshoot of the hit velocity (Figure 5)
     assert fast.within_angle_range
 

@@ -45,6 +45,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="fit band in Hz (default 0.5 50)",
     )
     p.add_argument("--scene", type=Path, help="MJCF scene to identify instead of the default twin")
+    p.add_argument(
+        "--no-friction",
+        action="store_true",
+        help="skip the constant-velocity friction experiment (no friction block, the fit as fitted)",
+    )
     return p
 
 
@@ -72,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         fit_band_hz=(lo, hi),
         order=args.order,
+        **({"friction": None} if args.no_friction else {}),
     )
     for flag, path, suffixes in (("--out", args.out, (".json",)), ("--png", args.png, (".png",))):
         if path is not None and path.suffix.lower() not in suffixes:
@@ -115,7 +121,10 @@ def run(args: argparse.Namespace) -> int:
         "experiment_s": args.period * args.periods,
         "wall_time_s": result.wall_time_s,
         "png": None if args.png is None else str(args.png),
+        "friction": None if result.model.friction is None else result.model.friction.to_json_dict(),
     }
+    if summary["friction"] is not None:
+        summary["friction"].pop("frf_model", None)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -135,6 +144,17 @@ def run(args: argparse.Namespace) -> int:
         f"  peak |u|            {exp['peak_abs_u_v']:.3f} V, "
         f"q in [{exp['q_range_rad'][0]:.3f}, {exp['q_range_rad'][1]:.3f}] rad"
     )
+    fr = result.model.friction
+    if fr is not None:
+        pole = fr.details.get("pole_correction", {})
+        print(
+            f"  friction            Coulomb {1e3 * fr.coulomb_v:.4f} +- {1e3 * (fr.coulomb_std_v or 0):.4f} mV, "
+            f"viscous {1e3 * (fr.viscous_v_s_rad or 0):.4f} +- {1e3 * (fr.viscous_std_v_s_rad or 0):.4f} mV s/rad"
+        )
+        print(
+            f"  friction pole       {pole.get('fitted_pole_rad_s', float('nan')):.4g} rad/s fitted -> "
+            f"{pole.get('viscous_pole_rad_s', float('nan')):.4g} rad/s (viscous)"
+        )
     print(f"model file: {out}")
     if args.png is not None:
         print(f"figure: {args.png}")

@@ -50,13 +50,29 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--png", type=Path, help="write a Figure-5-like PNG of the planned motion")
     p.add_argument("--scene", type=Path, help="MJCF scene of the twin (default: the default twin)")
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="problem (3) exactly as the paper states it: the FRF fit as fitted, no friction block, "
+        "terminal (q, qdot) only",
+    )
+    p.add_argument(
+        "--friction",
+        default="model",
+        help="Coulomb friction: model (default: the model file's friction block, if any) or none",
+    )
+    p.add_argument(
+        "--head",
+        default="rest",
+        help="racket head at T: rest (default: no oscillation, uniform motion) or free",
+    )
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     from badminton_twin.control.errors import ControlError, require_finite
     from badminton_twin.control.lti import load_model_file
-    from badminton_twin.control.planner import METHODS, SMOOTHINGS, PlanSpec, plan_time_optimal
+    from badminton_twin.control.planner import METHODS, SMOOTHINGS, PlanSpec, plan_paper, plan_time_optimal
     from badminton_twin.plan_controller import save_profile, simulate_profile, twin_model
     from badminton_twin.twin import Twin
 
@@ -64,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
         raise ControlError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
     if args.smoothing not in SMOOTHINGS:
         raise ControlError(f"--smoothing must be one of {', '.join(SMOOTHINGS)}, got {args.smoothing!r}")
+    if args.friction not in ("model", "none"):
+        raise ControlError(f"--friction must be model or none, got {args.friction!r}")
+    if args.head not in ("rest", "free"):
+        raise ControlError(f"--head must be rest or free, got {args.head!r}")
     for name in ("ts", "start_angle", "start_velocity", "hit_angle", "hit_velocity", "bound", "max_time"):
         value = getattr(args, name)
         if value is not None:
@@ -95,9 +115,12 @@ def run(args: argparse.Namespace) -> int:
         ts_s=ts,
         max_motion_time_s=args.max_time,
         smoothing=args.smoothing,
+        coulomb=args.friction == "model",
+        head_at_rest=args.head == "rest",
         **spec_kw,
     )
-    result = plan_time_optimal(model, spec, method=args.method)
+    plan = plan_paper if args.paper else plan_time_optimal
+    result = plan(model, spec, method=args.method)
     if args.out is not None:
         save_profile(result, args.out, model_source=source)
     response = None
@@ -114,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         plan_figure(result, args.png, twin_response=response)
     summary = result.summary()
     summary["model"] = source
+    summary["paper"] = bool(args.paper)
     if args.out is not None:
         summary["out"] = str(args.out)
     if args.json:
