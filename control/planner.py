@@ -90,13 +90,19 @@ from badminton_twin.control.planner_spec import (
 
 # ---------------------------------------------------------------------------- bisection
 def minimal_horizon(
-    test: Callable[[int], tuple[bool, float | None]], n_max: int, n_min: int = 1
+    test: Callable[[int], tuple[bool, float | None]],
+    n_max: int,
+    n_min: int = 1,
+    n_guess: int | None = None,
 ) -> tuple[int | None, list[BisectionStep]]:
     """Least N in [n_min, n_max] with test(N) feasible: galloping to bracket, then bisection.
 
-    Tests n_min, n_min + 1, n_min + 3, n_min + 7, ... (from n_min = 1: doubling). Always
-    terminates: at most 2 log2(n_max) + 2 tests. Returns (None, log) if even n_max is
-    infeasible.
+    N = n_min - 1 is known infeasible (N = 0 always is: the target differs from the start).
+    Without a guess it tests n_min, n_min + 1, n_min + 3, n_min + 7, ... (from n_min = 1:
+    doubling). With ``n_guess`` it tests the guess first and gallops from there, down when
+    it is feasible, up when not. Any guess gives the same N* when feasibility is monotone;
+    always terminates: about 2 log2(n_max) + 2 tests at most. Returns (None, log) if even
+    n_max is infeasible.
     """
     log: list[BisectionStep] = []
 
@@ -106,14 +112,30 @@ def minimal_horizon(
         log.append(BisectionStep(n, ok, time.perf_counter() - t0, peak))
         return ok
 
-    lo, n, step = n_min - 1, min(n_min, n_max), 1  # N = n_min - 1 is infeasible (known or N = 0)
-    while not run(n):
-        lo = n
-        if n >= n_max:
-            return None, log
-        n = min(n + step, n_max)
-        step *= 2
-    hi = n
+    lo, n, step = n_min - 1, min(n_min, n_max), 1
+    hi = None
+    if n_guess is not None and n_min < n_guess <= n_max:
+        if run(n_guess):
+            hi = n_guess
+            while hi - step > lo:  # gallop down: guess - 1, - 3, - 7, ...
+                if not run(hi - step):
+                    lo = hi - step
+                    break
+                hi -= step
+                step *= 2
+        else:
+            lo = n_guess
+            if n_guess >= n_max:
+                return None, log
+            n = n_guess + 1
+    if hi is None:
+        while not run(n):
+            lo = n
+            if n >= n_max:
+                return None, log
+            n = min(n + step, n_max)
+            step *= 2
+        hi = n
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if run(mid):
@@ -121,6 +143,23 @@ def minimal_horizon(
         else:
             lo = mid
     return hi, log
+
+
+def horizon_guess(tm: TerminalMap, spec: PlanSpec, offset_v: float) -> int | None:
+    """A guess of N* (only a starting point of the search): the rigid double integrator's
+    bang-bang time with the model's mean acceleration per volt over the first samples and
+    the Coulomb offset (accelerate with K (U - c), brake with K (U + c))."""
+    n_avg = min(spec.n_max, max(2, round(0.2 / spec.ts_s)))
+    k = float(np.mean(tm.generators[1, :n_avg])) / spec.ts_s
+    dq = spec.target_angle_rad - spec.start_angle_rad
+    v0, vt, u = spec.start_velocity_rad_s, spec.target_velocity_rad_s, spec.drive_limit_v
+    if not (k > 0.0 and dq > 0.0 and v0 == 0.0 and vt >= 0.0 and offset_v < u):
+        return None
+    a1, a2 = k * (u - offset_v), k * (u + offset_v)
+    v1 = math.sqrt((dq + vt * vt / (2 * a2)) / (1 / (2 * a1) + 1 / (2 * a2)))
+    if v1 < vt:
+        return None
+    return max(1, math.ceil((v1 / a1 + (v1 - vt) / a2) / spec.ts_s))
 
 
 # ---------------------------------------------------------------------------- the plan
@@ -155,37 +194,44 @@ def _discretized(model: LtiModel, spec: PlanSpec, method: str) -> _Problem:
     return _Problem(ad, bd, c_t, d_t, y_t, x0, at_rest, offset, terminal)
 
 
-def _search(pb: _Problem, spec: PlanSpec, method: str) -> tuple[int | None, list[BisectionStep], Any]:
+def _search(
+    pb: _Problem, spec: PlanSpec, method: str, timings: dict[str, float]
+) -> tuple[int | None, list[BisectionStep], Any]:
     """N* and the bisection log; for "fast" with head rows also the energy profile at N*."""
     limit, n_max, y_t = spec.drive_limit_v, spec.n_max, pb.y_t
     tm = pb.terminal
     if method == "fast":
         assert tm is not None
+        t0 = time.perf_counter()
         n2, log = minimal_horizon(
             lambda n: (lambda p: (p <= limit * (1.0 + FEASIBILITY_RTOL), p))(tm.required_peak_v(n, y_t)),
             n_max,
+            n_guess=horizon_guess(tm, spec, pb.offset_v),
         )
+        timings["bisection_q_qdot"] = time.perf_counter() - t0
         if n2 is None or y_t.size == 2:
             return n2, log, None
+        t0 = time.perf_counter()
         found: dict[int, np.ndarray] = {}
-
         warm: list[np.ndarray] = []
+        fallbacks = [0]
 
         def head_test(n: int) -> tuple[bool, float | None]:
             g, r = tm.g(n), tm.rhs(n, y_t)
-            status, u = energy_box_solve(g, r, limit, lam0=warm[-1] if warm else None)
+            status, u, lam = energy_box_solve(g, r, limit, lam0=warm[-1] if warm else None)
             if status == "unknown" and warm:  # retry cold
-                status, u = energy_box_solve(g, r, limit)
-            if status == "feasible":
-                warm.append(energy_box_solve.last_multipliers)  # type: ignore[attr-defined]
+                status, u, lam = energy_box_solve(g, r, limit)
             if status == "unknown":  # the checked reference decides
-                ok = _cvxpy_feasible(pb, spec, n, method)
-                return ok, None
-            if u is not None:
+                fallbacks[0] += 1
+                return _cvxpy_feasible(pb, spec, n, method), None
+            if status == "feasible":
+                warm.append(lam)
                 found[n] = u
             return status == "feasible", None
 
         n_star, log2 = minimal_horizon(head_test, n_max, n_min=n2)
+        timings["bisection_head"] = time.perf_counter() - t0
+        timings["head_cvxpy_fallbacks"] = float(fallbacks[0])
         return n_star, log + log2, found.get(n_star) if n_star is not None else None
     if method == "dpp":
         assert tm is not None
@@ -218,7 +264,7 @@ def _final_solve(
     exact = method == "fast" and smoothing == "energy" and final_solve == "auto"
     if exact and u_val is None:
         assert pb.terminal is not None
-        _, u_val = energy_box_solve(pb.terminal.g(n_star), pb.terminal.rhs(n_star, pb.y_t), limit)
+        _, u_val, _ = energy_box_solve(pb.terminal.g(n_star), pb.terminal.rhs(n_star, pb.y_t), limit)
     if exact and u_val is not None:
         return n_star, np.clip(u_val, -limit, limit), f"exact dual (Newton, {pb.y_t.size} variables)"
     for n_try in (n_star, n_star + 1):  # N* + 1 only if the solver's tolerance disagrees at the boundary
@@ -254,7 +300,7 @@ def plan_time_optimal(
     pb = _discretized(model, spec, method)
     timings["setup"] = time.perf_counter() - t_all
     t0 = time.perf_counter()
-    n_star, log, u_found = _search(pb, spec, method)
+    n_star, log, u_found = _search(pb, spec, method, timings)
     timings["bisection"] = time.perf_counter() - t0
     if n_star is None:
         extra = ""

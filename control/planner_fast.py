@@ -245,7 +245,7 @@ class TerminalMap:
 
 def energy_box_solve(
     g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100, lam0: np.ndarray | None = None
-) -> tuple[BoxStatus, np.ndarray | None]:
+) -> tuple[BoxStatus, np.ndarray | None, np.ndarray | None]:
     """min sum u^2 s.t. G_N u = r_N, |u| <= u_max, exactly, through its dual (m rows).
 
     The minimizer is u(lambda) = clip(G_N' lambda, -u_max, u_max), lambda the maximizer of
@@ -253,10 +253,10 @@ def energy_box_solve(
     phi(z) = z^2 / 2 for |z| <= u_max, u_max |z| - u_max^2 / 2 beyond: semi-smooth Newton
     steps on the m x m generalized Hessian with backtracking. Any lambda with
     lambda' r > u_max ||G' lambda||_1 proves infeasibility (weak duality: for a feasible u,
-    lambda' r = (G' lambda)' u <= u_max ||G' lambda||_1). Returns ("feasible", u),
-    ("infeasible", None) or ("unknown", None) when neither is reached. ``lam0`` warm-starts
-    the multipliers (e.g. from a neighbouring horizon); the last ones are in
-    ``energy_box_solve.last_multipliers``.
+    lambda' r = (G' lambda)' u <= u_max ||G' lambda||_1). Returns (status, u, lambda):
+    ("feasible", u, lambda), ("infeasible", None, None) or ("unknown", None, None) when
+    neither is reached. ``lam0`` warm-starts the multipliers (e.g. from a neighbouring
+    horizon: the columns of G in time-to-go order do not depend on N).
     """
 
     def dual(lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -277,7 +277,7 @@ def energy_box_solve(
         try:
             lam = np.linalg.solve(gram + ridge, r_n)  # the unconstrained minimum-norm multiplier
         except np.linalg.LinAlgError:
-            return "unknown", None
+            return "unknown", None, None
     val, z, u = dual(lam)
     prev_free = None
     for _ in range(max_iter):
@@ -288,15 +288,14 @@ def energy_box_solve(
         if (err <= 1e-11 * scale).all() or (
             prev_free is not None and (err <= 1e-8 * scale).all() and (free == prev_free).all()
         ):
-            energy_box_solve.last_multipliers = lam  # type: ignore[attr-defined]
-            return "feasible", u
+            return "feasible", u, lam
         if certifies(lam, z):
-            return "infeasible", None
+            return "infeasible", None, None
         gf = g_n * free
         hess = gf @ g_n.T + (ridge if free.any() else 1e-6 * gram + ridge)
         _, step, info = dposv(hess, grad)  # the 2 x 2 .. m x m Newton system (SPD)
         if info != 0:
-            return "unknown", None
+            return "unknown", None, None
         t, slope = 1.0, 1e-4 * float(grad @ step)
         while t > 1e-12:
             new = lam + t * step
@@ -305,15 +304,15 @@ def energy_box_solve(
                 break
             t *= 0.5
         else:
-            return "unknown", None
+            return "unknown", None, None
         prev_free = free if t == 1.0 else None
         lam, val, z, u = new, new_val, new_z, new_u
-    return ("infeasible", None) if certifies(lam, z) else ("unknown", None)
+    return ("infeasible", None, None) if certifies(lam, z) else ("unknown", None, None)
 
 
 def energy_smoothing_dual(
     g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100
 ) -> np.ndarray | None:
     """The energy-smoothed profile of :func:`energy_box_solve`, or None if not found."""
-    status, u = energy_box_solve(g_n, r_n, limit_v, max_iter)
+    status, u, _ = energy_box_solve(g_n, r_n, limit_v, max_iter)
     return u if status == "feasible" else None

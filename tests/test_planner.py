@@ -119,7 +119,11 @@ def test_fast_dpp_and_reference_give_the_same_n_star(which, twin_model):
     # problem (3) as the paper states it: the bisection visits the same horizons, same verdicts
     paper = {m: plan_paper(model, spec, method=m) for m in ("fast", "dpp", "reference")}
     logs = {m: [(s.n_steps, s.feasible) for s in p.bisection] for m, p in paper.items()}
-    assert logs["fast"] == logs["reference"] == logs["dpp"]
+    assert logs["reference"] == logs["dpp"]
+    # the fast search starts from a guess: every verdict it met agrees with N*
+    n_paper = paper["reference"].n_steps
+    assert paper["fast"].n_steps == n_paper
+    assert all(ok == (n >= n_paper) for n, ok in logs["fast"])
 
 
 @pytest.mark.parametrize("paper", [True, False])
@@ -186,6 +190,17 @@ def test_bisection_always_terminates():
         n, log = minimal_horizon(random_oracle, 500)
         assert len(log) <= 2 * 9 + 2
         assert n is None or answers[n - 1]
+        for guess in (1, 17, 250, 500):
+            n, log = minimal_horizon(random_oracle, 500, n_guess=guess)
+            assert len(log) <= 2 * 9 + 4
+            assert n is None or answers[n - 1]
+
+
+@pytest.mark.parametrize("n_min", [1, 40])
+@pytest.mark.parametrize("guess", [None, 1, 41, 99, 100, 101, 400, 1000])
+def test_guess_and_lower_bound_find_the_same_least_horizon(guess, n_min):
+    n, log = minimal_horizon(lambda n: (n >= 100, None), 1000, n_min=n_min, n_guess=guess)
+    assert n == 100 and len(log) <= 2 * 10 + 4
 
 
 @pytest.mark.parametrize(
