@@ -76,14 +76,14 @@ def run(args: argparse.Namespace) -> int:
     from badminton_twin.plan_controller import save_profile, simulate_profile, twin_model
     from badminton_twin.twin import Twin
 
-    if args.method not in METHODS:
-        raise ControlError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
-    if args.smoothing not in SMOOTHINGS:
-        raise ControlError(f"--smoothing must be one of {', '.join(SMOOTHINGS)}, got {args.smoothing!r}")
-    if args.friction not in ("model", "none"):
-        raise ControlError(f"--friction must be model or none, got {args.friction!r}")
-    if args.head not in ("rest", "free"):
-        raise ControlError(f"--head must be rest or free, got {args.head!r}")
+    for flag, value, choices in (
+        ("--method", args.method, METHODS),
+        ("--smoothing", args.smoothing, SMOOTHINGS),
+        ("--friction", args.friction, ("model", "none")),
+        ("--head", args.head, ("rest", "free")),
+    ):
+        if value not in choices:
+            raise ControlError(f"{flag} must be one of {', '.join(choices)}, got {value!r}")
     for name in ("ts", "start_angle", "start_velocity", "hit_angle", "hit_velocity", "bound", "max_time"):
         value = getattr(args, name)
         if value is not None:
