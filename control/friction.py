@@ -42,14 +42,14 @@ from badminton_twin.control.lti import FrictionTerms, LtiModel
 from badminton_twin.twin.model import Twin
 
 #: Largest |mean acceleration| accepted over a measured stretch (rad/s^2).
-MAX_STRETCH_ACCEL_RAD_S2 = 0.05
+MAX_STRETCH_ACCEL_RAD_S2 = 0.1
 
 
 @dataclass(frozen=True)
 class FrictionConfig:
     """The constant-velocity experiment: PI velocity loop, reference speeds, stretches."""
 
-    speeds_rad_s: tuple[float, ...] = (0.4, 0.8, 1.2, 1.8, 2.4, 3.0)  #: each run at +v and -v
+    speeds_rad_s: tuple[float, ...] = (0.3, 0.6, 1.0, 1.4, 1.8, 2.4)  #: each run at +v and -v
     kp_v_s_rad: float = 0.1  #: PI on qdot: about 24 rad/s crossover, below the 10 Hz flex mode
     ki_v_rad: float = 2.0
     ramp_rad_s2: float = 20.0  #: the reference ramps up at this rate (the drive stays unsaturated)
