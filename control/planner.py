@@ -35,7 +35,8 @@ Three ways to decide feasibility at a given N, all returning the same N* (tested
   re-solved by HiGHS for every N;
 * ``"fast"`` (default, ``planner_fast.py``): the states eliminated; y_N = f_N + G_N v with
   g_j = C Ad^j Bd independent of N. For the (q, qdot) rows the least peak voltage is an
-  exact 2-variable dual (a weighted median): bisection on it gives N_2 <= N*. With the
+  exact 2-variable dual (a weighted median): a search from a guess (the rigid body's
+  bang-bang time, :func:`horizon_guess`) and bisection give N_2 <= N*. With the
   head rows, the search goes on from N_2 (galloping, then bisection) with the exact
   dual of the energy-smoothed problem (Newton on m multipliers, infeasibility proved by
   weak duality), whose solution at N* is also the final profile.
