@@ -18,8 +18,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
             "Excite the twin's hit axis with a multisine under a weak PD loop, estimate the FRF from "
             "the drive voltage to the hit angle with the three-signal (indirect) method, fit a "
             "continuous-time state-space model with outputs (q, qdot), and write it as a JSON model "
-            "file (Section III, Figure 4). Without --out the model goes to the cache that "
-            "`badminton plan` and `serve --controller plan` use."
+            "file (Section III, Figure 4). Then, unless --no-friction, a constant-velocity experiment "
+            "(PI velocity loop) measures the Coulomb and viscous friction in volts, the fit's friction "
+            "pole is replaced by the viscous one and the file gains a friction block. Without --out the "
+            "model goes to the cache that `badminton plan` and `serve --controller plan` use."
         ),
     )
     p.add_argument("--out", type=Path, help="model file to write (default: the twin's cached model)")
