@@ -19,7 +19,7 @@ from badminton_twin.control.errors import ControlError
 from badminton_twin.control.lti import LtiModel, load_model_file
 from badminton_twin.control.model_cache import twin_model
 from badminton_twin.control.plan_file import load_profile, save_profile, warn_if_other_physics
-from badminton_twin.control.planner import PlanResult, PlanSpec, plan_time_optimal
+from badminton_twin.control.planner import PlanResult, PlanSpec, plan_paper, plan_time_optimal
 from badminton_twin.twin.controllers import OpenLoopProfile
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
@@ -118,6 +118,9 @@ class PlanRequest:
     out: Path | None = None  #: plan file to write (.json or .csv)
     simulate: bool = False  #: also apply the plan to the twin (model from the twin only)
     quiet: bool = False  #: no notes on stderr about identifying the twin
+    coulomb: bool = True  #: Coulomb friction of the model's friction block as an input offset
+    head_at_rest: bool = True  #: the racket head's flex mode at rest relative to the hub at the hit
+    paper: bool = False  #: problem (3) exactly as the paper states it (no friction, terminal q, qdot)
 
 
 @dataclass(frozen=True)
@@ -155,9 +158,12 @@ def plan_request(req: PlanRequest) -> PlanOutcome:
         ts_s=ts,
         max_motion_time_s=req.max_motion_time_s,
         smoothing=req.smoothing,
+        coulomb=req.coulomb,
+        head_at_rest=req.head_at_rest,
         **spec_kw,
     )
-    result = plan_time_optimal(model, spec, method=req.method)
+    plan = plan_paper if req.paper else plan_time_optimal
+    result = plan(model, spec, method=req.method)
     if req.out is not None:
         fingerprint = twin.physics_fingerprint() if twin is not None else None
         save_profile(result, req.out, model_source=source, twin_fingerprint=fingerprint)

@@ -50,6 +50,22 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--png", type=Path, help="write a Figure-5-like PNG of the planned motion")
     p.add_argument("--scene", type=Path, help="MJCF scene of the twin (default: the default twin)")
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="problem (3) exactly as the paper states it: the FRF fit as fitted, no friction block, "
+        "terminal (q, qdot) only",
+    )
+    p.add_argument(
+        "--friction",
+        default="model",
+        help="Coulomb friction: model (default: the model file's friction block, if any) or none",
+    )
+    p.add_argument(
+        "--head",
+        default="rest",
+        help="racket head at T: rest (default: no oscillation, uniform motion) or free",
+    )
     return p
 
 
@@ -58,10 +74,14 @@ def run(args: argparse.Namespace) -> int:
     from badminton_twin.control.planner import METHODS, SMOOTHINGS
     from badminton_twin.control.twin_plan import PlanRequest, plan_request
 
-    if args.method not in METHODS:
-        raise ControlError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
-    if args.smoothing not in SMOOTHINGS:
-        raise ControlError(f"--smoothing must be one of {', '.join(SMOOTHINGS)}, got {args.smoothing!r}")
+    for flag, value, choices in (
+        ("--method", args.method, METHODS),
+        ("--smoothing", args.smoothing, SMOOTHINGS),
+        ("--friction", args.friction, ("model", "none")),
+        ("--head", args.head, ("rest", "free")),
+    ):
+        if value not in choices:
+            raise ControlError(f"{flag} must be one of {', '.join(choices)}, got {value!r}")
     for name in ("ts", "start_angle", "start_velocity", "hit_angle", "hit_velocity", "bound", "max_time"):
         value = getattr(args, name)
         if value is not None:
@@ -85,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
             out=args.out,
             simulate=args.png is not None,
             quiet=args.json,
+            coulomb=args.friction == "model",
+            head_at_rest=args.head == "rest",
+            paper=args.paper,
         )
     )
     result, spec, source = outcome.result, outcome.spec, outcome.model_source
@@ -94,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         plan_figure(result, args.png, twin_response=outcome.twin_response)
     summary = result.summary()
     summary["model"] = source
+    summary["paper"] = bool(args.paper)
     if args.out is not None:
         summary["out"] = str(args.out)
     if args.json:
