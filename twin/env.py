@@ -5,14 +5,18 @@ target chi = (0, 3 rad/s). Each step holds the drive voltage for h = 0.01 s (ten
 MuJoCo steps of the full twin: flexible racket, bearing friction, locked axes; the
 shuttle waits in the drop mechanism).
 
-Action space ``Box(-inf, inf, (1,), float64)``
+Action space ``Box(-0.2, 0.2, (1,), float32)``
 
-| index | meaning                       | unit | range |
-|-------|-------------------------------|------|-------|
-| 0     | drive voltage u of the hit motor | V | any real; the drive saturates it to [-0.2, 0.2] V |
+| index | meaning                          | unit | range                                        |
+|-------|----------------------------------|------|----------------------------------------------|
+| 0     | drive voltage u of the hit motor | V    | [-0.2, 0.2], the drive's limit (hit_motor's ctrlrange) |
 
-No bound is imposed on the action: as in the paper, the drive's limit is part of the
-environment, to be learned by interaction. The reward penalizes the commanded u.
+The bounds are the drive's: a command outside them is accepted and clipped exactly as the
+drive saturates it (``info["applied_voltage_v"]``), so an exploring learner whose Gaussian
+noise leaves the box (mNAC) sees the paper's environment unchanged. Any real array of
+shape (1,) is a valid action (float64 too, it is not rounded to float32); anything else,
+a wrong shape, NaN or infinity, a complex number, None or a string, raises
+:class:`InvalidActionError` (a TwinError, so a ValueError) naming the shape and range.
 
 Observation space ``Box([-pi/2, -5 pi], [pi/4, 5 pi], (2,), float64)``
 
@@ -27,6 +31,13 @@ Reward, eq. (9): ``r_k = -(chi - x_k)^T Q (chi - x_k) - R u_k^2`` with Q = diag(
 R = 0.2, x_k the state at the start of step k and u_k the commanded action. ``info``
 holds the two terms, ``reward_state`` and ``reward_action``; they sum to the reward.
 
+| term            | computed on                                   | as in                  |
+|-----------------|-----------------------------------------------|------------------------|
+| reward_state    | x_k = (q, qdot) of the twin (not the encoder) | eq. (9)                |
+| reward_action   | u_k as the learner sent it, before clipping   | eq. (9), the paper     |
+
+so a command beyond the drive's limit costs R u_k^2 although only +-0.2 V is applied.
+
 Episode end (the absorbing set of eq. 8):
 
 * terminated, target reached: q crosses the hit angle (0 rad) from below during the
@@ -38,10 +49,30 @@ Episode end (the absorbing set of eq. 8):
 * truncated: 3 s of simulated time without either, by gymnasium's ``TimeLimit`` wrapper
   (``gym.make("BadmintonHit-v0")`` or :func:`make_env` add it; a bare ``HitMotionEnv``
   never truncates).
+
+Stepping a terminated episode raises TwinError until the next ``reset``.
+
+``reset(options=...)``, every key optional, each for that episode only (an unknown key is
+a TwinError; the task's checks of :class:`ServeTask` apply):
+
+| option               | meaning                                                  | default            |
+|----------------------|----------------------------------------------------------|--------------------|
+| start_angle_rad      | q at the start, eq. (1)                                  | task: -pi/4        |
+| start_velocity_rad_s | qdot at the start                                        | task: 0            |
+| hit_angle_rad        | target angle of chi, eq. (2): ends the episode, reward   | task: 0            |
+| hit_velocity_rad_s   | target velocity of chi, eq. (2): reward                  | task: 3            |
+| variation            | dict of :class:`ModelVariation` scales by field name, e.g. ``{"racket_inertia_scale": 1.2}`` | nominal twin |
+
+Rendering: ``render_mode`` "rgb_array" (``render()`` returns an (H, W, 3) uint8 frame)
+or "human" (MuJoCo's viewer window, drawn every step; a TwinError on ``render`` or
+``step`` where no display is set), from the scene's camera ``camera`` ("side" or
+"shuttle_fall", twin/render.py); ``metadata["render_fps"]`` = 1 / h. Headless frames need
+``MUJOCO_GL=egl`` (or osmesa), see the README.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -52,12 +83,33 @@ import numpy as np
 from gymnasium import spaces
 
 from badminton_twin.twin.errors import TwinError, require_positive
-from badminton_twin.twin.model import Twin
+from badminton_twin.twin.model import ModelVariation, Twin
+from badminton_twin.twin.render import CAMERAS, DEFAULT_HEIGHT, DEFAULT_WIDTH, FrameRenderer, WindowViewer
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
+
+#: The ``reset(options=...)`` keys that override the task for one episode.
+TASK_OPTIONS = ("start_angle_rad", "start_velocity_rad_s", "hit_angle_rad", "hit_velocity_rad_s")
+RESET_OPTIONS = (*TASK_OPTIONS, "variation")
+RENDER_MODES = ("human", "rgb_array")
+
+#: The model fields :class:`ModelVariation` scales, restored to nominal on every reset.
+_VARIED_FIELDS = (
+    "body_mass",
+    "body_inertia",
+    "dof_armature",
+    "actuator_gear",
+    "dof_damping",
+    "dof_frictionloss",
+    "jnt_stiffness",
+)
+
+
+class InvalidActionError(TwinError):
+    """An action that is not a finite real array of the action space's shape."""
 
 
 @dataclass(frozen=True)
@@ -77,9 +129,18 @@ class HitEnvConfig:
 class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
     """The serve's hit motion on the MuJoCo twin. See the module docstring."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
-    def __init__(self, config: HitEnvConfig | None = None, twin: Twin | None = None) -> None:
+    def __init__(
+        self,
+        config: HitEnvConfig | None = None,
+        twin: Twin | None = None,
+        render_mode: str | None = None,
+        *,
+        camera: str = CAMERAS[0],
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+    ) -> None:
         super().__init__()
         self.config = config if config is not None else HitEnvConfig()
         self.twin = twin if twin is not None else Twin()
@@ -90,20 +151,73 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"control_dt_s {self.config.control_dt_s} is not a multiple of the physics step {dt} s"
             )
         self.observation_space = spaces.Box(OBS_LOW.copy(), OBS_HIGH.copy(), dtype=np.float64)
-        self.action_space = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float64)
-        t = self.config.task
-        self._qw, self._vw, self._rw = t.q_weight, t.qdot_weight, t.u_weight
-        self._q_hit, self._v_hit = t.hit_angle_rad, t.hit_velocity_rad_s
+        self._limit = self.twin.drive_limit_v
+        self.action_space = spaces.Box(-self._limit, self._limit, shape=(1,), dtype=np.float32)
+        self._set_task(self.config.task)
         self._buf_lo, self._buf_hi = LOWER_BUFFER_RAD[1], UPPER_BUFFER_RAD[0]
         m = self.twin.model
         self._m, self._d = m, self.twin.data
         self._hq, self._hv, self._act = self.twin._hit_qadr, self.twin._hit_vadr, self.twin._hit_act
-        self._limit = self.twin.drive_limit_v
         self._encoder = Encoder(self.config.encoder, np.random.default_rng(0), self.config.control_dt_s)
         self._obs = np.zeros(2)
         self._k = 0
         self._q = self._v = 0.0
+        self._ended: str | None = "reset() has not been called yet"
+        self._nominal: dict[str, np.ndarray] | None = None  # model fields before any variation
+        self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.config.control_dt_s)}
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise TwinError(
+                f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self._frames = FrameRenderer(m, camera=camera, width=width, height=height)
+        self._window = WindowViewer(m, camera=camera) if render_mode == "human" else None
 
+    # ------------------------------------------------------------------ task and options
+    def _set_task(self, task: ServeTask) -> None:
+        self.task = task  #: the task of the current episode (the config's, with the reset options)
+        self._qw, self._vw, self._rw = task.q_weight, task.qdot_weight, task.u_weight
+        self._q_hit, self._v_hit = task.hit_angle_rad, task.hit_velocity_rad_s
+
+    def _apply_options(self, options: dict[str, Any] | None) -> None:
+        opts = dict(options or {})
+        unknown = sorted(str(k) for k in opts if k not in RESET_OPTIONS)
+        if unknown:
+            raise TwinError(
+                f"unknown reset option(s) {', '.join(unknown)}; known: {', '.join(RESET_OPTIONS)}"
+            )
+        task = self.config.task
+        overrides = {k: opts[k] for k in TASK_OPTIONS if k in opts}
+        if overrides:
+            task = dataclasses.replace(task, **overrides)  # ServeTask checks the values
+            lo, hi = self.twin.hit_range_rad
+            if not lo <= task.start_angle_rad <= hi:
+                raise TwinError(
+                    f"start_angle_rad {task.start_angle_rad} outside the hit joint range [{lo}, {hi}]"
+                )
+        self._set_task(task)
+        self._set_variation(opts.get("variation"))
+
+    def _set_variation(self, scales: Any) -> None:
+        if scales is None and self._nominal is None:
+            return
+        if scales is not None and not isinstance(scales, dict):
+            raise TwinError(f"reset option variation must be a dict of ModelVariation scales, got {scales!r}")
+        names = [f.name for f in dataclasses.fields(ModelVariation)]
+        bad = sorted(str(k) for k in (scales or {}) if k not in names)
+        if bad:
+            raise TwinError(f"unknown variation scale(s) {', '.join(bad)}; known: {', '.join(names)}")
+        variation = ModelVariation(**(scales or {}))  # checks the scales are positive
+        m = self._m
+        if self._nominal is None:
+            self._nominal = {f: getattr(m, f).copy() for f in _VARIED_FIELDS}
+        for f, v in self._nominal.items():
+            getattr(m, f)[...] = v
+        variation.apply(m)
+        if scales is None:
+            self._nominal = None  # nominal again: nothing to restore until the next variation
+
+    # ------------------------------------------------------------------ gymnasium API
     def _observe(self, q: float, v: float) -> np.ndarray:
         qm, vm = self._encoder.read(q, v)
         obs = self._obs
@@ -115,28 +229,50 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        self._ended = "the last reset() failed"
+        self._apply_options(options)
         self._encoder.rng = self.np_random
         self._encoder.reset()
-        t = self.config.task
+        t = self.task
         self.twin.reset(t.start_angle_rad)
         self._d.qvel[self._hv] = t.start_velocity_rad_s
         self.twin.lock_axes(True)
         mujoco.mj_forward(self._m, self._d)
         self._k = 0
+        self._ended = None
         self._q = float(self._d.qpos[self._hq])
         self._v = float(self._d.qvel[self._hv])
+        if self._window is not None:
+            self._window.show(self._d)
         return self._observe(self._q, self._v), {"time_s": 0.0}
 
+    def _command(self, action: Any) -> float:
+        """u from ``action``: a finite real array of shape (1,), else InvalidActionError."""
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged sequences
+            a = np.asarray(None)
+        if a.shape == (1,) and a.dtype.kind in "iuf":
+            u = float(a[0])
+            if math.isfinite(u):
+                return u
+        lim = self._limit
+        raise InvalidActionError(
+            f"action must be a finite real array of shape (1,), the drive voltage in V (range "
+            f"[{-lim}, {lim}]; beyond it the drive saturates), got {action!r}"
+        )
+
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        u = float(action[0])
-        if not math.isfinite(u):
-            raise TwinError(f"action must be finite, got {u}")
+        if self._ended is not None:
+            raise TwinError(f"cannot step: {self._ended}; call reset() first")
+        u = self._command(action)
         q0, v0 = self._q, self._v
         eq, ev = self._q_hit - q0, self._v_hit - v0
         r_state = -(self._qw * eq * eq + self._vw * ev * ev)
-        r_action = -self._rw * u * u
+        r_action = -self._rw * u * u  # on the command as sent (the paper's eq. 9)
+        u_applied = max(-self._limit, min(self._limit, u))  # the drive's saturation
         d = self._d
-        d.ctrl[self._act] = u
+        d.ctrl[self._act] = u_applied
         mujoco.mj_step(self._m, d, nstep=self._nsub)
         q = float(d.qpos[self._hq])
         v = float(d.qvel[self._hv])
@@ -146,7 +282,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         info: dict[str, Any] = {
             "reward_state": r_state,
             "reward_action": r_action,
-            "applied_voltage_v": max(-self._limit, min(self._limit, u)),
+            "applied_voltage_v": u_applied,
             "time_s": self._k * h,
         }
         terminated = False
@@ -161,15 +297,34 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         elif q <= self._buf_lo or q >= self._buf_hi:
             info["buffer_entered"] = True
             terminated = True
+        if terminated:
+            self._ended = "the episode has terminated"
+        if self._window is not None:
+            self._window.show(d)
         return self._observe(q, v), r_state + r_action, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        """The frame of the current state ("rgb_array"), or draw it in the window ("human")."""
+        if self.render_mode == "rgb_array":
+            return self._frames.render(self._d)
+        if self._window is not None:
+            self._window.show(self._d)
+        return None
+
+    def close(self) -> None:
+        self._frames.close()
+        if self._window is not None:
+            self._window.close()
 
 
 ENV_ID = "BadmintonHit-v0"
 
 
-def make_env(config: HitEnvConfig | None = None, twin: Twin | None = None) -> gym.Env:
+def make_env(
+    config: HitEnvConfig | None = None, twin: Twin | None = None, render_mode: str | None = None
+) -> gym.Env:
     """The environment with gymnasium's TimeLimit at ``config.max_episode_s``."""
-    env = HitMotionEnv(config, twin)
+    env = HitMotionEnv(config, twin, render_mode)
     steps = round(env.config.max_episode_s / env.config.control_dt_s)
     return gym.wrappers.TimeLimit(env, max_episode_steps=steps)
 
