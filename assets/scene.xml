@@ -49,7 +49,7 @@
          so the racket sweeps a horizontal plane) with the drop above the hit point;
          "shuttle_fall", looking down along the shuttle's fall onto the hit point, a
          little off the vertical so the drop clamp does not hide it [design]. -->
-    <camera name="side" pos="0.95 -1.45 1.85" xyaxes="0.907 0.421 0 -0.106 0.228 0.968" fovy="50"/>
+    <camera name="side" pos="1.0 -1.47 2.1" xyaxes="0.926 0.378 0 -0.134 0.327 0.935" fovy="45"/>
     <camera name="shuttle_fall" pos="0.60 -0.22 2.7" xyaxes="0.993 0 -0.115 0.016 0.990 0.138"
             fovy="45"/>
     <geom name="floor" type="plane" size="4 4 0.05" rgba="0.3 0.45 0.3 1"

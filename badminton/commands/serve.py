@@ -36,6 +36,17 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="seed of the sensor noise (--angle-noise, --velocity-noise; default 0)",
     )
     p.add_argument("--rrd", type=Path, help="write a Rerun recording of the serve to this file")
+    p.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE.mp4",
+        help="write an MP4 of the serve, rendered offscreen (MUJOCO_GL=egl without a display), slowed "
+        "down around the hit, with time, q, qdot and u drawn on it (needs the [video] extra)",
+    )
+    p.add_argument(
+        "--camera", default="side", help="scene camera of --video: side or shuttle_fall (default side)"
+    )
+    p.add_argument("--fps", type=int, default=30, help="frames per second of --video (default 30)")
     p.add_argument("--json", action="store_true", help="print the score as one JSON object")
     p.add_argument("--scene", type=Path, help="MJCF scene to use instead of the default twin")
     p.add_argument(
@@ -92,7 +103,17 @@ def run(args: argparse.Namespace) -> int:
     if args.controller == "policy" and file is None:
         raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
     controller = build_controller(args.controller, twin, task, file=file)
+    video_config = None
+    if args.video is not None:
+        from badminton_twin.video import VideoConfig
+
+        video_config = VideoConfig(camera=args.camera, fps=args.fps)
     result = runner.run(controller, np.random.default_rng(args.seed))
+    video = None
+    if video_config is not None:
+        from badminton_twin.video import render_serve_video
+
+        video = render_serve_video(args.video, twin, result.trace, video_config)
     if args.rrd is not None:
         from badminton_twin.recording import record_serves
 
@@ -106,4 +127,8 @@ def run(args: argparse.Namespace) -> int:
         print(format_score_table({controller.name: score}))
         if args.rrd is not None:
             print(f"\nRerun recording: {args.rrd}  (open it with `rerun {args.rrd}`)")
+        if video is not None:
+            print(
+                f"\nVideo: {video.path}  ({video.frames} frames, {video.duration_s:.1f} s, camera {video.camera})"
+            )
     return 0

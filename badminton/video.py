@@ -1,0 +1,172 @@
+"""Videos of serves: offscreen MuJoCo frames of a serve's trace, slowed down around the hit.
+
+The serve's :class:`ServeTrace` holds the full ``qpos`` of every physics step, so a video
+is rendered after the fact from the trace: no hook in the simulation, and the serve's
+physics is the same with or without ``--video``. Each frame sets a scratch ``MjData`` to
+the recorded state, renders it from one of the scene's named cameras
+(:mod:`badminton_twin.twin.render`) and draws a small overlay of time, q, qdot and u with
+Pillow (MuJoCo's renderer draws no text). The MP4 is written by imageio through the
+ffmpeg binary of the imageio-ffmpeg wheel (the optional extra ``[video]``).
+
+Playback: real time (``fps`` frames a simulated second) except within ``slow_window_s``
+of the hit time t_h, where simulated time runs ``slow_factor`` times slower.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin import ServeTrace, Twin, TwinError
+from badminton_twin.twin.errors import require_positive
+from badminton_twin.twin.render import CAMERAS, DEFAULT_HEIGHT, DEFAULT_WIDTH, FrameRenderer, check_camera
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """How a serve is filmed."""
+
+    camera: str = CAMERAS[0]
+    fps: int = 30  #: frames per second of playback
+    width: int = DEFAULT_WIDTH
+    height: int = DEFAULT_HEIGHT
+    slow_factor: float = 10.0  #: playback is this many times slower near the hit
+    slow_window_s: float = 0.08  #: +- this much simulated time around t_h is slowed down
+    overlay: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.fps, int) or not 1 <= self.fps <= 240:
+            raise TwinError(f"video fps must be an integer in [1, 240], got {self.fps!r}")
+        require_positive("slow_factor", self.slow_factor)
+        if self.slow_factor < 1.0:
+            raise TwinError(f"slow_factor must be >= 1 (1 = real time), got {self.slow_factor}")
+        require_positive("slow_window_s", self.slow_window_s)
+
+
+@dataclass(frozen=True)
+class VideoResult:
+    path: Path
+    frames: int
+    duration_s: float  #: playback length
+    camera: str
+    wall_s: float  #: time to render and encode
+
+
+def frame_times(trace: ServeTrace, config: VideoConfig) -> np.ndarray:
+    """The simulated instants shown, one a frame: real time, slowed within the hit window."""
+    t0, t_end = float(trace.time_s[0]), float(trace.time_s[-1])
+    base = 1.0 / config.fps
+    times = []
+    t = t0
+    while t <= t_end + 1e-12:
+        times.append(t)
+        near_hit = abs(t - trace.t_hit_s) < config.slow_window_s
+        t += base / config.slow_factor if near_hit else base
+    return np.array(times)
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: the bitmap font, one size
+        return ImageFont.load_default()
+
+
+def _draw_overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    size = max(10, frame.shape[0] // 30)
+    font = _font(size)
+    pad = size // 2
+    width = max(draw.textlength(s, font=font) for s in lines)
+    box = (pad, pad, pad * 3 + int(width), pad * 3 + len(lines) * (size + 2))
+    draw.rectangle(box, fill=(0, 0, 0, 150))
+    for i, s in enumerate(lines):
+        draw.text((pad * 2, pad * 2 + i * (size + 2)), s, font=font, fill=(255, 255, 255, 255))
+    return np.asarray(img)
+
+
+def _overlay_lines(trace: ServeTrace, i: int, slow: bool, factor: float) -> list[str]:
+    t = float(trace.time_s[i])
+    speed = f"  (1/{factor:g} speed)" if slow else ""
+    return [
+        f"t = {t:6.3f} s{speed}",
+        f"t - t_h = {1e3 * (t - trace.t_hit_s):+7.1f} ms",
+        f"q = {trace.q[i]:+.3f} rad",
+        f"qdot = {trace.qdot[i]:+.3f} rad/s",
+        f"u = {trace.u_cmd[i]:+.3f} V",
+    ]
+
+
+def _writer(path: Path, fps: int):
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise TwinError(
+            "writing a video needs imageio and imageio-ffmpeg: pip install 'badminton-twin[video]'"
+        ) from None
+    try:
+        return imageio.get_writer(
+            str(path), format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p", macro_block_size=8
+        )
+    except (ImportError, RuntimeError) as exc:  # no ffmpeg binary
+        raise TwinError(f"cannot start the ffmpeg writer: {' '.join(str(exc).split())[:200]}") from None
+
+
+def render_serve_video(
+    path: str | os.PathLike[str], twin: Twin, trace: ServeTrace, config: VideoConfig | None = None
+) -> VideoResult:
+    """Render ``trace`` (a serve on ``twin``) to an MP4 at ``path``, written atomically."""
+    cfg = config if config is not None else VideoConfig()
+    out = Path(path)
+    if out.suffix.lower() != ".mp4":
+        raise TwinError(f"the video file must end in .mp4, got {out}")
+    check_camera(twin.model, cfg.camera)
+    if trace.qpos.shape[1] != twin.model.nq:
+        raise TwinError(
+            f"the trace's qpos has {trace.qpos.shape[1]} entries, the twin's model {twin.model.nq}"
+        )
+    start = time.perf_counter()
+    times = frame_times(trace, cfg)
+    dt = float(trace.time_s[1] - trace.time_s[0]) if trace.time_s.size > 1 else twin.timestep_s
+    idx = np.clip(np.round((times - trace.time_s[0]) / dt).astype(int), 0, trace.time_s.size - 1)
+    model = twin.model
+    data = mujoco.MjData(model)
+    frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
+    writer = _writer(tmp, cfg.fps)
+    try:
+        for t, i in zip(times, idx, strict=True):
+            data.qpos[:] = trace.qpos[i]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            img = frames.render(data)
+            if cfg.overlay:
+                slow = abs(t - trace.t_hit_s) < cfg.slow_window_s
+                img = _draw_overlay(img, _overlay_lines(trace, int(i), slow, cfg.slow_factor))
+            writer.append_data(img)
+        writer.close()
+        os.replace(tmp, out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        frames.close()
+    return VideoResult(
+        path=out,
+        frames=int(times.size),
+        duration_s=times.size / cfg.fps,
+        camera=cfg.camera,
+        wall_s=time.perf_counter() - start,
+    )
