@@ -38,6 +38,25 @@ def check_camera(model: mujoco.MjModel, camera: str) -> str:
     return camera
 
 
+_gl_failure: list[str] = []  # why offscreen rendering failed in this process (never retried)
+
+
+def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if not _gl_failure and backend in ("", "glfw") and not display_available():
+        # GLFW needs a window system; trying anyway can abort the process on a second try
+        _gl_failure.append("MUJOCO_GL is unset (GLFW) and there is no display")
+    if not _gl_failure:
+        try:
+            return mujoco.Renderer(model, height, width)
+        except Exception as exc:  # no OpenGL: MuJoCo raises FatalError, PyOpenGL others
+            _gl_failure.append(f"MUJOCO_GL={backend or '(unset)'}: {' '.join(str(exc).split())[:200]}")
+    raise TwinError(
+        f"cannot render offscreen ({_gl_failure[0]}). Set MUJOCO_GL=egl (or osmesa) before mujoco is "
+        "imported and install Mesa's EGL (see the README)"
+    )
+
+
 class FrameRenderer:
     """(height, width, 3) uint8 frames of a model's state from one named camera."""
 
@@ -63,14 +82,7 @@ class FrameRenderer:
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """The frame of ``data``'s current state (kinematics must be up to date)."""
         if self._renderer is None:
-            try:
-                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
-            except Exception as exc:  # no OpenGL: MuJoCo raises FatalError, PyOpenGL others
-                raise TwinError(
-                    f"cannot render offscreen with MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')}: "
-                    f"{' '.join(str(exc).split())[:200]}. Set MUJOCO_GL=egl (or osmesa) before "
-                    "importing mujoco and install Mesa's EGL (see the README)"
-                ) from None
+            self._renderer = _make_renderer(self.model, self.height, self.width)
         r = self._renderer
         r.update_scene(data, camera=self.camera)
         return r.render()

@@ -1,0 +1,95 @@
+"""``badminton serve --video``: an MP4 of the serve rendered offscreen from its trace."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from badminton_twin.cli import main
+from badminton_twin.twin import TwinError, nominal_bang_bang
+
+iio = pytest.importorskip("imageio.v3", reason="videos need the [video] extra (imageio, imageio-ffmpeg)")
+pytest.importorskip("imageio_ffmpeg", reason="videos need the [video] extra (imageio-ffmpeg)")
+
+from badminton_twin.video import VideoConfig, frame_times, render_serve_video  # noqa: E402
+
+W, H = 160, 120
+
+
+@pytest.fixture(scope="module")
+def serve(runner):
+    return runner.run(nominal_bang_bang(runner.twin, runner.config.task))
+
+
+@pytest.fixture(scope="module")
+def gl(runner, serve, tmp_path_factory):
+    try:
+        render_serve_video(
+            tmp_path_factory.mktemp("probe") / "probe.mp4",
+            runner.twin,
+            serve.trace,
+            VideoConfig(fps=1, width=32, height=32, slow_factor=1.0),
+        )
+    except TwinError as exc:
+        if "render offscreen" in str(exc):
+            pytest.skip(f"no OpenGL backend for offscreen rendering here (set MUJOCO_GL=egl): {exc}")
+        raise
+
+
+def test_frames_are_slowed_down_around_the_hit_only(serve):
+    cfg = VideoConfig(fps=20, slow_factor=8.0, slow_window_s=0.05)
+    t = frame_times(serve.trace, cfg)
+    step = np.diff(t)
+    near = np.abs(t[:-1] - serve.trace.t_hit_s) < cfg.slow_window_s
+    assert step[near] == pytest.approx(1 / (20 * 8.0))
+    assert step[~near] == pytest.approx(1 / 20)
+    assert t[0] == serve.trace.time_s[0] and t[-1] <= serve.trace.time_s[-1]
+    assert serve.trace.time_s[-1] - t[-1] < 1 / 20
+    plain = frame_times(serve.trace, VideoConfig(fps=20, slow_factor=1.0))
+    assert t.size > plain.size
+
+
+def test_cli_writes_a_playable_mp4(gl, serve, tmp_path, capsys):
+    out = tmp_path / "clips" / "serve.mp4"
+    assert main(["serve", "--video", str(out), "--fps", "10", "--camera", "shuttle_fall"]) == 0
+    assert f"Video: {out}" in capsys.readouterr().out
+    frames = iio.imread(out)
+    assert frames.shape[0] == frame_times(serve.trace, VideoConfig(fps=10)).size
+    assert frames.shape[3] == 3 and frames.dtype == np.uint8
+    assert iio.immeta(out)["fps"] == pytest.approx(10)
+    assert not np.array_equal(frames[0], frames[len(frames) // 2])  # the serve moves
+    assert [p.name for p in out.parent.iterdir()] == ["serve.mp4"]  # no partial file left
+
+
+def test_overlay_is_drawn_in_the_corner_only(gl, runner, serve, tmp_path):
+    w, h = 320, 240
+    cfg = {"fps": 2, "width": w, "height": h, "slow_factor": 1.0}
+    with_text = render_serve_video(tmp_path / "a.mp4", runner.twin, serve.trace, VideoConfig(**cfg))
+    without = render_serve_video(
+        tmp_path / "b.mp4", runner.twin, serve.trace, VideoConfig(**cfg, overlay=False)
+    )
+    assert with_text.frames == without.frames
+    a = iio.imread(with_text.path).astype(int)
+    b = iio.imread(without.path).astype(int)
+    diff = np.abs(a - b).max(axis=(0, 3))  # (h, w): where any frame differs
+    assert diff[: h // 3, : w // 2].max() > 60  # the text
+    assert diff[h // 2 :, :].max() < 40  # elsewhere only the codec's noise
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--camera", "top"], "no camera 'top'"),
+        (["--fps", "0"], "fps"),
+    ],
+)
+def test_bad_video_options_are_refused(tmp_path, capsys, args, message):
+    out = tmp_path / "x.mp4"
+    assert main(["serve", "--video", str(out), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_video_file_must_be_mp4(runner, serve, tmp_path):
+    with pytest.raises(TwinError, match=r"\.mp4"):
+        render_serve_video(tmp_path / "serve.gif", runner.twin, serve.trace)
