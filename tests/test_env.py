@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -330,3 +331,21 @@ def test_bad_reset_options_are_refused(options, match):
         env.reset(seed=0, options=options)
     with pytest.raises(TwinError, match="reset"):
         env.step(np.array([0.1]))
+
+
+def test_every_varied_parameter_returns_to_nominal_after_a_varied_episode():
+    from badminton_twin.twin import ModelVariation, Twin
+
+    env = HitMotionEnv()
+    nominal = Twin().physics_fingerprint()
+    scales = {f.name: 1.3 for f in dataclasses.fields(ModelVariation)}
+    env.reset(seed=0, options={"variation": scales})
+    assert env.twin.physics_fingerprint() == Twin(variation=ModelVariation(**scales)).physics_fingerprint()
+    assert env.twin.physics_fingerprint() != nominal
+    env.reset(seed=0, options={"variation": {"drive_gain_scale": 0.5}})  # not compounded
+    assert (
+        env.twin.physics_fingerprint()
+        == Twin(variation=ModelVariation(drive_gain_scale=0.5)).physics_fingerprint()
+    )
+    env.reset(seed=0)
+    assert env.twin.physics_fingerprint() == nominal
