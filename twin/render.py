@@ -2,7 +2,7 @@
 
 MuJoCo renders through OpenGL. Without a display, choose a headless backend *before*
 ``mujoco`` is imported: ``MUJOCO_GL=egl`` (Mesa's EGL: packages ``libegl1 libegl-mesa0
-libgl1 libgl1-mesa-dri libgbm1`` on Debian) or ``MUJOCO_GL=osmesa``. The OpenGL context is
+libopengl0 libgl1 libgl1-mesa-dri libgbm1`` on Debian) or ``MUJOCO_GL=osmesa``. The OpenGL context is
 made on the first frame, so building a renderer never needs one.
 
 Cameras (assets/scene.xml): ``side``, an elevated view of the swing and the drop, and
