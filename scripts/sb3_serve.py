@@ -183,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             act, info = train_sb3(algo, args.steps, args.seed)
         rows.append(measure(algo, act, info))
+        print(f"sb3_serve: {json.dumps(rows[-1])}", file=sys.stderr, flush=True)  # each as it is done
     if args.json:
         print(json.dumps({"seed": args.seed, "rows": rows}, default=lambda o: None if o is None else str(o)))
     else:
