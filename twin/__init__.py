@@ -9,10 +9,10 @@ from badminton_twin.twin.controllers import (
     bang_bang_double_integrator,
     nominal_bang_bang,
 )
-from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
+from badminton_twin.twin.env import ENV_ID, MIN_TIME_ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
 from badminton_twin.twin.errors import TwinError
 from badminton_twin.twin.model import Twin, TwinAddresses, load_model
-from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.rewards import MinTimeReward, ServeTask, in_buffer
 from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
 from badminton_twin.twin.serve import ServeConfig, ServeRunner, measure_drop_time
@@ -22,12 +22,14 @@ register()
 
 __all__ = [
     "ENV_ID",
+    "MIN_TIME_ENV_ID",
     "BangBangSolution",
     "Controller",
     "Encoder",
     "EncoderConfig",
     "HitEnvConfig",
     "HitMotionEnv",
+    "MinTimeReward",
     "ModelVariation",
     "OpenLoopProfile",
     "ServeConfig",

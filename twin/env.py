@@ -38,6 +38,13 @@ holds the two terms, ``reward_state`` and ``reward_action``; they sum to the rew
 
 so a command beyond the drive's limit costs R u_k^2 although only +-0.2 V is applied.
 
+``BadmintonHitMinTime-v0`` (``HitEnvConfig(min_time=MinTimeReward())``), the time-optimal
+task, is the same environment with the reward of :class:`MinTimeReward` instead: -10 per
+step (the fraction before the hit on the last), -100 (qdot_hit - 3)^2 at the hit, -500 on
+entering a buffer or at the 3 s time-out (``info["timed_out"]``), and -R u^2; ``info``
+holds ``reward_time``, ``reward_hit``, ``reward_failure`` and ``reward_action``, which sum
+to the reward.
+
 Episode end (the absorbing set of eq. 8):
 
 * terminated, target reached: q crosses the hit angle (0 rad) from below during the
@@ -85,7 +92,7 @@ from gymnasium import spaces
 from badminton_twin.twin.errors import TwinError, require_positive
 from badminton_twin.twin.model import ModelVariation, Twin
 from badminton_twin.twin.render import CAMERAS, DEFAULT_HEIGHT, DEFAULT_WIDTH, FrameRenderer, WindowViewer
-from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
+from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, MinTimeReward, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
@@ -120,6 +127,8 @@ class HitEnvConfig:
     control_dt_s: float = 0.01  #: h, the RL sampling time
     max_episode_s: float = 3.0  #: truncation (applied by the TimeLimit wrapper)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    #: None: eq. (9) (``BadmintonHit-v0``); a MinTimeReward: the time-optimal task (``BadmintonHitMinTime-v0``)
+    min_time: MinTimeReward | None = None
 
     def __post_init__(self) -> None:
         require_positive("control_dt_s", self.control_dt_s)
@@ -284,7 +293,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
             "applied_voltage_v": u_applied,
             "time_s": self._k * h,
         }
-        terminated = False
+        terminated, frac = False, 1.0
         if q >= self._q_hit > q0:
             frac = (self._q_hit - q0) / (q - q0)
             v_hit = v0 + frac * (v - v0)
@@ -300,7 +309,24 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
             self._ended = "the episode has terminated"
         if self._window is not None:
             self._window.show(d)
-        return self._observe(q, v), r_state + r_action, terminated, False, info
+        reward = r_state + r_action
+        if self.config.min_time is not None:
+            reward = self._min_time_reward(u, frac, info)
+        return self._observe(q, v), reward, terminated, False, info
+
+    def _min_time_reward(self, u: float, frac: float, info: dict[str, Any]) -> float:
+        """The time-optimal task's reward of this step; its terms replace eq. (9)'s in ``info``."""
+        timed_out = self._k == round(self.config.max_episode_s / self.config.control_dt_s)
+        failed = bool(info.get("buffer_entered")) or (timed_out and "target_reached" not in info)
+        if failed and "buffer_entered" not in info:
+            info["timed_out"] = True
+        assert self.config.min_time is not None
+        terms = self.config.min_time.terms(
+            u, step_fraction=frac, hit_velocity_error=info.get("hit_velocity_error_rad_s"), failed=failed
+        )
+        del info["reward_state"]
+        info.update(terms)
+        return sum(terms.values())
 
     def render(self) -> np.ndarray | None:
         """The frame of the current state ("rgb_array"), or draw it in the window ("human")."""
@@ -317,6 +343,8 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 ENV_ID = "BadmintonHit-v0"
+#: The time-optimal task: the same twin, observation and action, the reward of MinTimeReward.
+MIN_TIME_ENV_ID = "BadmintonHitMinTime-v0"
 
 
 def make_env(
@@ -329,6 +357,14 @@ def make_env(
 
 
 def register() -> None:
-    """Register ``BadmintonHit-v0`` (3 s TimeLimit) with gymnasium; done on ``import twin``."""
+    """Register ``BadmintonHit-v0`` and ``BadmintonHitMinTime-v0`` (3 s TimeLimit) with
+    gymnasium; done on ``import twin``."""
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="badminton_twin.twin.env:HitMotionEnv", max_episode_steps=300)
+    if MIN_TIME_ENV_ID not in gym.registry:
+        gym.register(
+            id=MIN_TIME_ENV_ID,
+            entry_point="badminton_twin.twin.env:HitMotionEnv",
+            max_episode_steps=300,
+            kwargs={"config": HitEnvConfig(min_time=MinTimeReward())},
+        )

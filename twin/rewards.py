@@ -74,3 +74,43 @@ class ServeTask:
 def in_buffer(q: float) -> bool:
     """Whether q lies in one of the buffer regions of eq. (8)."""
     return q <= LOWER_BUFFER_RAD[1] or q >= UPPER_BUFFER_RAD[0]
+
+
+@dataclass(frozen=True)
+class MinTimeReward:
+    """The time-optimal task's reward (``BadmintonHitMinTime-v0``), one term per objective:
+
+    * ``reward_time``: -``time_per_step`` per step of h = 0.01 s (the crossed fraction on the
+      step that reaches the hit angle), so the total is -1000 T: minimum time;
+    * ``reward_hit``: -``hit_velocity_weight`` (qdot_hit - qdot_chi)^2 once, at the hit;
+    * ``reward_failure``: -``failure_penalty`` once, when a buffer of eq. (8) is entered or the
+      episode times out (entering a buffer must not be a cheap way to end the episode);
+    * ``reward_action``: -R u^2 on the command as sent, as in eq. (9).
+    """
+
+    time_per_step: float = 10.0  #: per control step of h
+    hit_velocity_weight: float = 100.0  #: per (rad/s)^2
+    failure_penalty: float = 500.0
+    u_weight: float = 0.2  #: R of eq. (9) [paper, IV-B]
+
+    def __post_init__(self) -> None:
+        for name in ("time_per_step", "hit_velocity_weight", "failure_penalty", "u_weight"):
+            require_non_negative(name, getattr(self, name))
+
+    def terms(
+        self,
+        u: float,
+        *,
+        step_fraction: float = 1.0,
+        hit_velocity_error: float | None = None,
+        failed: bool = False,
+    ) -> dict[str, float]:
+        """The four terms of one step; their sum is the reward. ``step_fraction``: the part of
+        the step before the hit; ``hit_velocity_error`` given on the hit step only."""
+        ev = 0.0 if hit_velocity_error is None else hit_velocity_error
+        return {
+            "reward_time": -self.time_per_step * step_fraction,
+            "reward_hit": -self.hit_velocity_weight * ev * ev,
+            "reward_failure": -self.failure_penalty if failed else 0.0,
+            "reward_action": -self.u_weight * u * u,
+        }
