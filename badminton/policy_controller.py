@@ -17,16 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
-from badminton_twin.learn import GaussianPolicy, LearnError, load_policy
+from badminton_twin.learn import GaussianPolicy, LearnError, SwitchingPolicy, load_policy
 
 
-def measure_motion_time(policy: GaussianPolicy, task, control_dt_s: float) -> tuple[float, dict]:
+def measure_motion_time(
+    policy: GaussianPolicy | SwitchingPolicy, task, control_dt_s: float
+) -> tuple[float, dict]:
     """Motion time of the deterministic policy on the nominal twin, and the last step's info."""
-    from badminton_twin.learn import evaluate_policy
+    from badminton_twin.learn import evaluate_deterministic
     from badminton_twin.twin import HitEnvConfig, Twin, make_env
 
     env = make_env(HitEnvConfig(task=task, control_dt_s=control_dt_s), Twin())
-    ep = evaluate_policy(env, policy, env.spec.max_episode_steps if env.spec else 300)
+    ep = evaluate_deterministic(env, policy, env.spec.max_episode_steps if env.spec else 300)
     if not ep.info.get("target_reached"):
         why = (
             "entered a safety buffer"
@@ -54,7 +56,8 @@ def warn_if_other_physics(policy_file: str | Path, trained_on: object, twin) -> 
 
 
 def policy_controller(twin, task, *, policy_file: Path):
-    """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz).
+    """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz):
+    a Gaussian RBF policy (mNAC, eNAC) or a switching-curve policy (``--algo switching``).
 
     The command is the policy's mean action clipped to the drive's range: the drive would
     saturate anything beyond it anyway (as it did while the policy learned, Section IV-B:
@@ -66,15 +69,26 @@ def policy_controller(twin, task, *, policy_file: Path):
     pf = load_policy(Path(policy_file))
     warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), twin)
     policy = pf.policy
+    h = pf.control_dt_s if pf.control_dt_s is not None else 0.01
+    limit = float(twin.drive_limit_v)
+    x = np.zeros(2)
+    if isinstance(policy, SwitchingPolicy):
+        if {policy.angle_index, policy.velocity_index} != {0, 1}:
+            raise LearnError(f"policy file {policy_file} reads other observations than (q, qdot)")
+        T, _ = measure_motion_time(policy, task, h)
+        act = policy.action
+
+        def u_switching(q: float, qdot: float) -> float:
+            x[0], x[1] = q, qdot
+            return min(limit, max(-limit, act(x)))
+
+        return StateFeedback(u_switching, h, T, name="policy")
     if policy.features.dim != 2:
         raise LearnError(
             f"policy file {policy_file} expects {policy.features.dim} observations; a serve gives 2 (q, qdot)"
         )
-    h = pf.control_dt_s if pf.control_dt_s is not None else 0.01
     T, _ = measure_motion_time(policy, task, h)
     feats, theta = policy.features, policy.theta
-    x = np.zeros(2)
-    limit = float(twin.drive_limit_v)
 
     def u(q: float, qdot: float) -> float:
         x[0], x[1] = q, qdot

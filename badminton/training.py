@@ -1,5 +1,8 @@
 """A training run as a library call: :func:`run_training` learns the serve with mNAC
-(Algorithm 1) or eNAC on a gymnasium environment and writes the run's folder.
+(Algorithm 1), eNAC or the switching learner (:mod:`badminton_twin.learn.switching`: a
+switching-curve policy searched by CMA-ES on episode returns) on a gymnasium environment
+and writes the run's folder. ``init_policy`` starts mNAC or eNAC from a saved policy of the
+same feature grid (two-step learning: e.g. eq. (9) first, then the time-optimal task).
 
 Writes to ``out_dir``: ``policy.json`` (the final policy, for ``badminton serve
 --controller policy --policy DIR/policy.json``; with the training twin's
@@ -29,9 +32,13 @@ if TYPE_CHECKING:
     from badminton_twin.learn import Episode, TrainResult, TrainState
 
 DEFAULT_ENV = "badminton_twin.twin:BadmintonHit-v0"
+MIN_TIME_ENV = "badminton_twin.twin:BadmintonHitMinTime-v0"
+#: The environment of each algorithm when none is given: eq. (9) for the paper's learners,
+#: the time-optimal task for the switching learner.
+DEFAULT_ENVS = {"mnac": DEFAULT_ENV, "enac": DEFAULT_ENV, "switching": MIN_TIME_ENV}
 #: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
 ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
-ALGORITHMS = ("mnac", "enac")
+ALGORITHMS = ("mnac", "enac", "switching")
 CONVERGENCE_CRITERION = (
     "first episode from which the 10-episode running mean of the total reward "
     "stays within 20% of the mean of the last 20 episodes"
@@ -44,12 +51,12 @@ def canonical_env_id(env_id: str) -> str:
 
 
 def config_class(algo: str) -> type:
-    """The hyperparameter dataclass of ``algo`` (``MNACConfig`` or ``ENACConfig``)."""
-    from badminton_twin.learn import ENACConfig, LearnError, MNACConfig
+    """The hyperparameter dataclass of ``algo`` (``MNACConfig``, ``ENACConfig``, ``SwitchingConfig``)."""
+    from badminton_twin.learn import ENACConfig, LearnError, MNACConfig, SwitchingConfig
 
     if algo not in ALGORITHMS:
         raise LearnError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
-    return MNACConfig if algo == "mnac" else ENACConfig
+    return {"mnac": MNACConfig, "enac": ENACConfig, "switching": SwitchingConfig}[algo]
 
 
 def hyperparameter_names(algo: str) -> set[str]:
@@ -62,8 +69,9 @@ class TrainingRun:
     """One training run. ``hyperparameters``: fields of the algorithm's configuration
     (``MNACConfig`` / ``ENACConfig``) that differ from the paper's defaults."""
 
-    algo: str = "mnac"  #: "mnac" or "enac"
-    env_id: str = DEFAULT_ENV  #: gymnasium id, or module:EnvId (ids of earlier releases accepted)
+    algo: str = "mnac"  #: "mnac", "enac" or "switching"
+    #: gymnasium id, or module:EnvId (ids of earlier releases accepted); None: the algorithm's default
+    env_id: str | None = None
     episodes: int = 200  #: total number of episodes (a resumed run continues up to it)
     seed: int = 0  #: seed of every random draw (a resumed run takes the checkpoint's)
     out_dir: Path = Path("runs/train")
@@ -71,15 +79,24 @@ class TrainingRun:
     checkpoint_every: int = 10  #: episodes between checkpoints
     rrd: Path | None = None  #: also write the learning curve to this Rerun file
     hyperparameters: Mapping[str, Any] = field(default_factory=dict)
+    #: start mNAC / eNAC from this policy file (same feature grid); ignored on resume
+    init_policy: Path | None = None
 
     def __post_init__(self) -> None:
         from badminton_twin.learn import LearnError
 
         config_class(self.algo)
+        if self.init_policy is not None and self.algo == "switching":
+            raise LearnError("--init-policy applies to --algo mnac and enac")
         if self.episodes < 1:
             raise LearnError(f"--episodes must be >= 1, got {self.episodes}")
         if self.checkpoint_every < 1:
             raise LearnError(f"--checkpoint-every must be >= 1, got {self.checkpoint_every}")
+
+    @property
+    def environment(self) -> str:
+        """The environment id to train on (the algorithm's default when none was given)."""
+        return canonical_env_id(self.env_id if self.env_id is not None else DEFAULT_ENVS[self.algo])
 
     @property
     def checkpoint_path(self) -> Path:
@@ -112,7 +129,7 @@ def _check_paths(run: TrainingRun) -> None:
 
 def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | None, int]:
     """The algorithm's configuration, the state to continue from (None: a fresh run) and the seed."""
-    from badminton_twin.learn import LearnError, load_checkpoint
+    from badminton_twin.learn import LearnError, checkpoint_algo, load_checkpoint, load_switching_checkpoint
 
     cfg_cls = config_class(run.algo)
     names = hyperparameter_names(run.algo)
@@ -123,7 +140,10 @@ def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | No
     if not run.resume:
         return cfg_cls(**given), None, run.seed
     ckpt = run.checkpoint_path
-    state, meta = load_checkpoint(ckpt)
+    algo = checkpoint_algo(ckpt)
+    if algo is not None and algo != run.algo:
+        raise LearnError(f"{ckpt} is an {algo} run, not --algo {run.algo}")
+    state, meta = (load_switching_checkpoint if run.algo == "switching" else load_checkpoint)(ckpt)
     if meta.get("algo") != run.algo:
         raise LearnError(f"{ckpt} is an {meta.get('algo')} run, not --algo {run.algo}")
     if canonical_env_id(str(meta.get("env_id"))) != env_id:
@@ -156,7 +176,7 @@ def run_training(run: TrainingRun, *, progress: bool | None = None) -> TrainingR
     from badminton_twin.learn import make_env
     from badminton_twin.learn.blas import single_threaded_blas
 
-    env_id = canonical_env_id(run.env_id)
+    env_id = run.environment
     _check_paths(run)
     config, state, seed = _starting_point(run, env_id)
     env = make_env(env_id)
@@ -178,22 +198,55 @@ def _train_and_write(
 ) -> TrainingResult:
     import time
 
-    from badminton_twin.learn import build_policy, save_checkpoint
+    from badminton_twin.learn import build_policy
     from badminton_twin.learn.envs import control_period_s
 
-    policy0, _ = build_policy(env, config)
-    meta = {
-        "config": config.to_dict(),
-        "env_id": env_id,
-        "seed": seed,
-        "features": policy0.features.to_dict(),
-        "control_dt_s": control_period_s(env),
-    }
+    meta = {"config": config.to_dict(), "env_id": env_id, "seed": seed, "control_dt_s": control_period_s(env)}
+    if run.algo != "switching":
+        policy0, phi = build_policy(env, config)
+        meta["features"] = policy0.features.to_dict()
+        if state is None and run.init_policy is not None:
+            state = _state_from_policy(run, config, policy0, phi.n_features, seed)
+        if run.init_policy is not None:
+            meta["init_policy"] = str(run.init_policy)
     t0 = time.perf_counter()
     result = _train_with_checkpoints(run, env, config, state, seed, meta, progress)
     wall = time.perf_counter() - t0
-    save_checkpoint(run.checkpoint_path, result.state, **meta)
+    _saver(run.algo)(run.checkpoint_path, result.state, **meta)
     return _write_outputs(run, env, env_id, config, seed, result, wall)
+
+
+def _state_from_policy(run: TrainingRun, config: Any, policy0: Any, n_value: int, seed: int) -> TrainState:
+    """The initial training state with the policy of ``run.init_policy`` (same features, checked)."""
+    import numpy as np
+
+    from badminton_twin.learn import GaussianPolicy, LearnError, load_policy
+    from badminton_twin.learn.state import initial_state
+
+    pf = load_policy(Path(run.init_policy))  # type: ignore[arg-type]
+    init = pf.policy
+    if not isinstance(init, GaussianPolicy):
+        raise LearnError(
+            f"--init-policy {run.init_policy}: not an RBF policy (mNAC/eNAC), cannot start from it"
+        )
+    theirs, ours = init.features.to_dict(), policy0.features.to_dict()
+    if theirs != ours:
+        grid = "x".join(map(str, theirs["n_centres"]))
+        raise LearnError(
+            f"--init-policy {run.init_policy}: its feature grid ({grid} over {theirs['low']}..{theirs['high']}, "
+            f"width {theirs['width_factor']}) is not this run's "
+            f"({'x'.join(map(str, ours['n_centres']))} over {ours['low']}..{ours['high']}, width {ours['width_factor']})"
+        )
+    policy0.theta = init.theta.copy()
+    policy0.eta = GaussianPolicy.eta_for_sigma(init.sigma, policy0.sigma_min, policy0.sigma_max)
+    n_critic = policy0.n_params + (n_value if run.algo == "mnac" else 1)
+    return initial_state(run.algo, policy0, n_critic, config.delta, np.random.default_rng(seed))
+
+
+def _saver(algo: str) -> Any:
+    from badminton_twin.learn import save_checkpoint, save_switching_checkpoint
+
+    return save_switching_checkpoint if algo == "switching" else save_checkpoint
 
 
 def _train_with_checkpoints(
@@ -213,9 +266,10 @@ def _train_with_checkpoints(
 
     from tqdm import tqdm
 
-    from badminton_twin.learn import save_checkpoint, train_enac, train_mnac
+    from badminton_twin.learn import train_enac, train_mnac, train_switching
 
-    train = train_mnac if run.algo == "mnac" else train_enac
+    train = {"mnac": train_mnac, "enac": train_enac, "switching": train_switching}[run.algo]
+    save_checkpoint = _saver(run.algo)
     ckpt_path = run.checkpoint_path
     last_complete: dict[str, Any] = {"state": None}
     bar = tqdm(
@@ -285,13 +339,13 @@ def _write_outputs(
     import numpy as np
 
     from badminton_twin.atomic import write_text_atomic
-    from badminton_twin.learn import convergence_episode, evaluate_policy, save_policy
+    from badminton_twin.learn import convergence_episode, evaluate_deterministic, save_policy
     from badminton_twin.learn.envs import control_period_s, episode_step_limit
     from badminton_twin.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
 
     out = Path(run.out_dir)
     st, h = result.state, control_period_s(env)
-    ev = evaluate_policy(env, result.policy, episode_step_limit(env, config.max_episode_steps))
+    ev = evaluate_deterministic(env, result.policy, episode_step_limit(env, config.max_episode_steps))
     motion_time = ev.info.get("motion_time_s") if ev.terminated else None
     motion_time = None if motion_time is None else float(motion_time)
     rewards = np.asarray(st.history["total_reward"])
@@ -309,6 +363,7 @@ def _write_outputs(
         motion_time_s=motion_time,
         deterministic_total_reward=ev.total_reward,
         config=config.to_dict(),
+        **({} if run.init_policy is None else {"init_policy": str(run.init_policy)}),
     )
     png = plot_learning_curve(out / "learning_curve.png", st.history, title=run.algo, converged_episode=conv)
     motion_png = None
@@ -339,7 +394,8 @@ def _write_outputs(
         "hit_velocity_rad_s": None if hv is None else float(hv),
         "peak_velocity_rad_s": float(ev.obs[:, 1].max()) if ev.obs.shape[1] > 1 else None,
         "target_reached": bool(ev.info.get("target_reached", False)),
-        "sigma_final": result.policy.sigma,
+        "sigma_final": getattr(result.policy, "sigma", None),
+        "init_policy": None if run.init_policy is None else str(run.init_policy),
         "actor_updates": int(sum(st.history["actor_updated"])),
         "events": len(st.events),
         "wall_s": wall_s,

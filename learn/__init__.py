@@ -5,7 +5,9 @@ Talks to gymnasium environments only (no MuJoCo, no twin internals). Modules, by
 ``features`` (RBF features, the Gaussian policy), ``actor`` (initial policy, update gate and
 refusals), ``critic`` (the safe solve, forgetting), ``state`` (the training state),
 ``convergence`` (when a curve has converged), ``mnac`` and ``enac`` (the algorithms),
-``policy_io`` (policy and checkpoint files), ``blas`` (one OpenBLAS thread).
+``policy_io`` (policy and checkpoint files), ``blas`` (one OpenBLAS thread); ``switching``
+and ``switching_policy``, the structured learner (a switching-curve policy searched by
+CMA-ES on episode returns: prior knowledge of the solution's form, no model).
 """
 
 from badminton_twin.learn.actor import build_policy
@@ -17,13 +19,23 @@ from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 from badminton_twin.learn.mnac import MNACConfig, train_mnac
 from badminton_twin.learn.policy_io import (
     PolicyFile,
+    checkpoint_algo,
     load_checkpoint,
     load_policy,
+    load_switching_checkpoint,
     save_checkpoint,
     save_policy,
 )
 from badminton_twin.learn.rollout import Episode, collect_episode, evaluate_policy
 from badminton_twin.learn.state import TrainResult, TrainState
+from badminton_twin.learn.switching import (
+    SwitchingConfig,
+    SwitchingResult,
+    SwitchingState,
+    save_switching_checkpoint,
+    train_switching,
+)
+from badminton_twin.learn.switching_policy import SwitchingPolicy, evaluate_deterministic
 
 __all__ = [
     "ENACConfig",
@@ -33,17 +45,26 @@ __all__ = [
     "MNACConfig",
     "NormalizedRBF",
     "PolicyFile",
+    "SwitchingConfig",
+    "SwitchingPolicy",
+    "SwitchingResult",
+    "SwitchingState",
     "TrainResult",
     "TrainState",
     "build_policy",
+    "checkpoint_algo",
     "collect_episode",
     "convergence_episode",
+    "evaluate_deterministic",
     "evaluate_policy",
     "load_checkpoint",
     "load_policy",
+    "load_switching_checkpoint",
     "make_env",
     "save_checkpoint",
     "save_policy",
+    "save_switching_checkpoint",
     "train_enac",
     "train_mnac",
+    "train_switching",
 ]

@@ -16,6 +16,13 @@ training environment (null if it never reached the target).
 ``twin_fingerprint`` (written by ``badminton train`` when the environment is the twin) is
 the training twin's ``physics_fingerprint()``.
 
+Switching policy file (JSON, ``--algo switching``): the same envelope with
+``"format": "badminton-twin/switching-policy"`` and, instead of features and theta,
+``"policy": {"accel_rad_s2", "velocity_rad_s", "gain_per_rad_s", "u_low", "u_high",
+"target_angle", "angle_index", "velocity_index"}`` (:class:`SwitchingPolicy`).
+:func:`load_policy` reads both kinds; ``PolicyFile.policy`` is then a
+:class:`GaussianPolicy` or a :class:`SwitchingPolicy`.
+
 Checkpoint (npz, ``checkpoint.npz``): arrays ``theta``, ``eta``, ``A``, ``b``, ``z``,
 ``w_prev`` (empty if none), ``history_<key>`` per :attr:`TrainState.HISTORY_KEYS`, and
 ``meta``, a JSON string with the format tag, algorithm, episode count, the numpy
@@ -39,8 +46,15 @@ from badminton_twin.atomic import write_bytes_atomic
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 from badminton_twin.learn.state import TrainState
+from badminton_twin.learn.switching import (
+    SwitchingState,
+    is_switching_checkpoint,
+    switching_state_from_npz,
+)
+from badminton_twin.learn.switching_policy import SwitchingPolicy
 
 POLICY_FORMAT = "badminton-twin/gaussian-rbf-policy"
+SWITCHING_POLICY_FORMAT = "badminton-twin/switching-policy"
 CHECKPOINT_FORMAT = "badminton-twin/checkpoint"
 VERSION = 1
 MAX_FILE_BYTES = 200 * 1024 * 1024
@@ -71,7 +85,7 @@ def _finite_float(d: dict[str, Any], key: str, where: str) -> float:
 # ---------------------------------------------------------------------- policies
 @dataclass
 class PolicyFile:
-    policy: GaussianPolicy
+    policy: GaussianPolicy | SwitchingPolicy
     meta: dict[str, Any]  #: everything else of the file (algorithm, env_id, motion_time_s, ...)
 
     @property
@@ -83,7 +97,9 @@ class PolicyFile:
         return self.meta.get("motion_time_s")
 
 
-def policy_to_dict(policy: GaussianPolicy, **meta: Any) -> dict[str, Any]:
+def policy_to_dict(policy: GaussianPolicy | SwitchingPolicy, **meta: Any) -> dict[str, Any]:
+    if isinstance(policy, SwitchingPolicy):
+        return {"format": SWITCHING_POLICY_FORMAT, "version": VERSION, **meta, "policy": policy.to_dict()}
     d: dict[str, Any] = {"format": POLICY_FORMAT, "version": VERSION}
     d.update(meta)
     d.update(
@@ -100,16 +116,35 @@ def policy_to_dict(policy: GaussianPolicy, **meta: Any) -> dict[str, Any]:
     return d
 
 
-def save_policy(path: Path, policy: GaussianPolicy, **meta: Any) -> Path:
+def save_policy(path: Path, policy: GaussianPolicy | SwitchingPolicy, **meta: Any) -> Path:
     """Write the policy as JSON (atomically). ``meta``: JSON-able extras (algorithm, motion_time_s, ...)."""
     text = json.dumps(policy_to_dict(policy, **meta), indent=1, allow_nan=False)
     _write_atomic(Path(path), (text + "\n").encode("utf-8"))
     return Path(path)
 
 
+def _check_meta(d: dict[str, Any], where: str) -> None:
+    mt = d.get("motion_time_s")
+    if mt is not None and not (isinstance(mt, int | float) and math.isfinite(mt) and mt > 0):
+        raise LearnError(f"{where}: 'motion_time_s' must be a positive number or null, got {mt!r}")
+    dt = d.get("control_dt_s")
+    if dt is not None and not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise LearnError(f"{where}: 'control_dt_s' must be a positive number or null, got {dt!r}")
+
+
+def switching_policy_from_dict(d: dict[str, Any], where: str) -> PolicyFile:
+    if d.get("version") != VERSION:
+        raise LearnError(f"{where}: unsupported policy file version {d.get('version')!r}")
+    policy = SwitchingPolicy.from_dict(d.get("policy"), where)
+    _check_meta(d, where)
+    return PolicyFile(policy, {k: v for k, v in d.items() if k not in ("policy", "format", "version")})
+
+
 def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
     if not isinstance(d, dict):
         raise LearnError(f"{where}: expected a JSON object")
+    if d.get("format") == SWITCHING_POLICY_FORMAT:
+        return switching_policy_from_dict(d, where)
     if d.get("format") != POLICY_FORMAT:
         raise LearnError(
             f"{where}: not a policy file (format {d.get('format')!r}, expected {POLICY_FORMAT!r})"
@@ -143,12 +178,7 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
         _finite_float(d, "sigma_max", where),
         bool(d.get("learn_sigma", True)),
     )
-    mt = d.get("motion_time_s")
-    if mt is not None and not (isinstance(mt, int | float) and math.isfinite(mt) and mt > 0):
-        raise LearnError(f"{where}: 'motion_time_s' must be a positive number or null, got {mt!r}")
-    dt = d.get("control_dt_s")
-    if dt is not None and not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise LearnError(f"{where}: 'control_dt_s' must be a positive number or null, got {dt!r}")
+    _check_meta(d, where)
     skip = {"features", "theta", "eta", "sigma_min", "sigma_max", "learn_sigma", "format", "version"}
     return PolicyFile(policy, {k: v for k, v in d.items() if k not in skip})
 
@@ -295,3 +325,32 @@ def load_checkpoint(path: Path) -> tuple[TrainState, dict[str, Any]]:
     """Read a checkpoint written by :func:`save_checkpoint` (validated; never unpickles)."""
     data = _read_bytes(Path(path), "checkpoint")
     return _load_checkpoint_bytes(data, str(path))
+
+
+def load_switching_checkpoint(path: Path) -> tuple[SwitchingState, dict[str, Any]]:
+    """Read a checkpoint of ``--algo switching`` (validated; never unpickles)."""
+    data = _read_bytes(Path(path), "checkpoint")
+    where = str(path)
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        meta = json.loads(str(arrays["meta"]))
+    except ValueError as exc:  # object arrays need pickle (JSONDecodeError is a ValueError too)
+        raise LearnError(
+            f"checkpoint {where} holds pickled (object) data or bad meta; refused: {exc}"
+        ) from None
+    except (OSError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+        raise LearnError(f"checkpoint {where} is not a readable switching checkpoint: {exc}") from None
+    if not is_switching_checkpoint(meta):
+        raise LearnError(f"checkpoint {where}: not a switching checkpoint")
+    return switching_state_from_npz(arrays, meta, where), meta
+
+
+def checkpoint_algo(path: Path) -> str | None:
+    """The algorithm a checkpoint file belongs to (None if unreadable): for --resume's dispatch."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as npz:
+            meta = json.loads(str(npz["meta"]))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError):
+        return None
+    return str(meta.get("algo")) if isinstance(meta, dict) else None

@@ -1,4 +1,4 @@
-"""``badminton train``: learn the serve with mNAC (Algorithm 1) or eNAC on a gymnasium environment.
+"""``badminton train``: learn the serve with mNAC (Algorithm 1), eNAC or the switching learner.
 
 Parses the options into a :class:`badminton_twin.training.TrainingRun`, calls
 :func:`badminton_twin.training.run_training` (which writes ``policy.json``,
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from badminton_twin.cli_types import seed
-from badminton_twin.training import DEFAULT_ENV
+from badminton_twin.training import ALGORITHMS, DEFAULT_ENVS
 
 #: (flag, config field, type, help) of the hyperparameter options; None default = the config's.
 HYPER = (
@@ -37,19 +37,38 @@ HYPER = (
     ("--obs-high", "obs_high", "floats", "feature box high corner, comma separated (default: the env's)"),
     ("--min-rcond", "min_rcond", float, "refuse A^-1 b below this reciprocal condition (default 1e-14)"),
     ("--max-abs-theta", "max_abs_theta", float, "refuse updates beyond this |theta|, V (default 10)"),
+    ("--popsize", "popsize", int, "switching: CMA-ES candidates (episodes) per generation (default 6)"),
+    (
+        "--initial-step",
+        "initial_step",
+        float,
+        "switching: CMA-ES sigma_0 in (ln a_c, v_c, ln K) (default 0.5)",
+    ),
+    ("--initial-accel", "initial_accel_rad_s2", float, "switching: a_c at the start, rad/s^2 (default 20)"),
+    ("--initial-velocity", "initial_velocity_rad_s", float, "switching: v_c at the start, rad/s (default 2)"),
+    ("--initial-gain", "initial_gain_per_rad_s", float, "switching: K at the start, per rad/s (default 2)"),
+    ("--target-angle", "target_angle", float, "switching: angle the braking curve ends at (default 0)"),
+    (
+        "--action-noise",
+        "action_noise",
+        float,
+        "switching: exploration noise, fraction of the half range (0.1)",
+    ),
 )
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "train",
-        help="learn a serve policy with mNAC (or eNAC)",
+        help="learn a serve policy with mNAC (or eNAC, or the switching learner)",
         description=(
             "Learn the hit motion by interaction with the modified Natural Actor-Critic of Algorithm 1 "
-            "(or the episodic NAC baseline). Defaults are the paper's settings."
+            "(or the episodic NAC baseline; or 'switching': a switching-curve policy, the structure of "
+            "Pontryagin's single switch, its three parameters searched by CMA-ES on episode returns, no "
+            "model). Defaults are the paper's settings."
         ),
     )
-    p.add_argument("--algo", default="mnac", choices=("mnac", "enac"), help="algorithm (default mnac)")
+    p.add_argument("--algo", default="mnac", choices=ALGORITHMS, help="algorithm (default mnac)")
     p.add_argument("--episodes", type=int, default=200, help="total number of episodes (default 200)")
     p.add_argument("--seed", type=seed, default=0, help="seed of every random draw (default 0)")
     p.add_argument(
@@ -57,8 +76,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--env",
-        default=DEFAULT_ENV,
-        help=f"gymnasium environment id, or module:EnvId to import module first (default {DEFAULT_ENV})",
+        default=None,
+        help="gymnasium environment id, or module:EnvId to import module first (default "
+        f"{DEFAULT_ENVS['mnac']}; for --algo switching {DEFAULT_ENVS['switching']})",
+    )
+    p.add_argument(
+        "--init-policy",
+        type=Path,
+        help="start mNAC/eNAC from this policy file (same feature grid): two-step learning",
     )
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument(
@@ -131,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         checkpoint_every=args.checkpoint_every,
         rrd=args.rrd,
+        init_policy=args.init_policy,
         hyperparameters=given_hyperparameters(args, hyperparameter_names(args.algo)),
     )
     summary = run_training(run_config, progress=args.progress).summary

@@ -1,0 +1,160 @@
+"""The switching-curve policy of :mod:`badminton_twin.learn.switching`, and its deterministic episodes.
+
+    v_ref(q) = sqrt(v_c^2 + 2 a_c max(0, q_c - q))
+    u(q, qdot) = clip(K s (v_ref(q) - qdot), u_low, u_high),   s = (u_high - u_low) / 2
+
+(q, qdot) are the observation's entries ``angle_index`` and ``velocity_index``, q_c the
+target angle, [u_low, u_high] the action space's bounds. Below the curve v_ref the error
+is large and u saturates at the top bound (accelerate); once qdot reaches the curve, the
+policy follows it down, braking with about a_c, and arrives at q_c with qdot = v_c. With
+a large gain K this is the bang-bang law with one switch (on the braking parabola) that
+Pontryagin's principle gives for a double integrator; the three parameters (a_c, v_c, K)
+are what is learned. No model of the plant is used: a_c, v_c and K are found from episode
+returns alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from badminton_twin.learn.errors import LearnError
+from badminton_twin.learn.features import GaussianPolicy
+from badminton_twin.learn.rollout import Episode, evaluate_policy
+
+#: The parameter names, in the order of the search vector (its coordinates are
+#: (ln a_c, v_c, ln K)).
+PARAMETERS = ("accel_rad_s2", "velocity_rad_s", "gain_per_rad_s")
+
+
+@dataclass(frozen=True)
+class SwitchingPolicy:
+    """u = clip(K s (sqrt(v_c^2 + 2 a_c max(0, q_c - q)) - qdot), u_low, u_high); see the module."""
+
+    accel_rad_s2: float  #: a_c, the deceleration along the braking curve
+    velocity_rad_s: float  #: v_c, the velocity the curve ends with at q_c
+    gain_per_rad_s: float  #: K, relative to the half range s of the action
+    u_low: float  #: the action space's bounds
+    u_high: float
+    target_angle: float = 0.0  #: q_c
+    angle_index: int = 0
+    velocity_index: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("accel_rad_s2", "gain_per_rad_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise LearnError(f"switching policy: {name} must be a positive number, got {v!r}")
+        for name in ("velocity_rad_s", "u_low", "u_high", "target_angle"):
+            if not math.isfinite(getattr(self, name)):
+                raise LearnError(f"switching policy: {name} must be finite, got {getattr(self, name)!r}")
+        if not self.u_high > self.u_low:
+            raise LearnError(f"switching policy: need u_high > u_low, got {self.u_low}, {self.u_high}")
+
+    @classmethod
+    def from_search(cls, x: np.ndarray, **fixed: Any) -> SwitchingPolicy:
+        """The policy of the search coordinates x = (ln a_c, v_c, ln K)."""
+        x = np.asarray(x, dtype=np.float64)
+        return cls(float(np.exp(x[0])), float(x[1]), float(np.exp(x[2])), **fixed)
+
+    def search_vector(self) -> np.ndarray:
+        return np.array([math.log(self.accel_rad_s2), self.velocity_rad_s, math.log(self.gain_per_rad_s)])
+
+    def reference_velocity(self, q: float) -> float:
+        """v_ref(q), the velocity of the switching (braking) curve at angle q."""
+        return math.sqrt(self.velocity_rad_s**2 + 2.0 * self.accel_rad_s2 * max(0.0, self.target_angle - q))
+
+    def action(self, obs: np.ndarray) -> float:
+        """The deterministic action u(x) (saturated to the bounds)."""
+        q, qdot = float(obs[self.angle_index]), float(obs[self.velocity_index])
+        s = 0.5 * (self.u_high - self.u_low)
+        u = self.gain_per_rad_s * s * (self.reference_velocity(q) - qdot)
+        return min(self.u_high, max(self.u_low, u))
+
+    def mean(self, x: np.ndarray) -> float:
+        """As :meth:`GaussianPolicy.mean`: the action the controller applies."""
+        return self.action(x)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "accel_rad_s2": self.accel_rad_s2,
+            "velocity_rad_s": self.velocity_rad_s,
+            "gain_per_rad_s": self.gain_per_rad_s,
+            "u_low": self.u_low,
+            "u_high": self.u_high,
+            "target_angle": self.target_angle,
+            "angle_index": self.angle_index,
+            "velocity_index": self.velocity_index,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str = "switching policy") -> SwitchingPolicy:
+        if not isinstance(d, dict):
+            raise LearnError(f"{where}: 'policy' must be an object")
+        floats = ("accel_rad_s2", "velocity_rad_s", "gain_per_rad_s", "u_low", "u_high", "target_angle")
+        kw: dict[str, Any] = {}
+        for k in floats:
+            v = d.get(k)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise LearnError(f"{where}: {k!r} must be a number, got {v!r}")
+            kw[k] = float(v)
+        for k in ("angle_index", "velocity_index"):
+            v = d.get(k, 0 if k == "angle_index" else 1)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise LearnError(f"{where}: {k!r} must be a non-negative integer, got {v!r}")
+            kw[k] = v
+        return cls(**kw)
+
+
+def action_bounds(env: gym.Env) -> tuple[float, float]:
+    """The bounds of a scalar Box action space (finite), else a LearnError."""
+    act = env.action_space
+    if not isinstance(act, gym.spaces.Box) or act.shape != (1,):
+        raise LearnError(f"the switching learner needs a Box action space of shape (1,), got {act}")
+    # a float32 bound as its shortest decimal (0.2, not 0.20000000298): never beyond the drive's limit
+    lo, hi = (float(np.format_float_positional(b, unique=True)) for b in (act.low[0], act.high[0]))
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise LearnError(f"the switching learner needs a bounded action space, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def run_episode(env: gym.Env, act: Callable[[np.ndarray], float], max_steps: int, env_seed: int) -> Episode:
+    """One episode of the deterministic policy ``act`` from ``env.reset(seed=env_seed)``."""
+    x, _ = env.reset(seed=int(env_seed))
+    xs, us, rs = [np.asarray(x, dtype=np.float64).copy()], [], []
+    terminated = truncated = False
+    info: dict[str, Any] = {}
+    u_buf = np.zeros(1)
+    for _ in range(max_steps):
+        u_buf[0] = act(xs[-1])
+        x, r, terminated, truncated, info = env.step(u_buf)
+        us.append(float(u_buf[0]))
+        rs.append(float(r))
+        xs.append(np.asarray(x, dtype=np.float64).copy())
+        if terminated or truncated:
+            break
+    else:
+        truncated = True
+    return Episode(
+        obs=np.array(xs),
+        actions=np.array(us),
+        rewards=np.array(rs),
+        psi=np.zeros((len(us), 0)),
+        terminated=bool(terminated),
+        truncated=bool(truncated),
+        info=dict(info),
+    )
+
+
+def evaluate_deterministic(
+    env: gym.Env, policy: GaussianPolicy | SwitchingPolicy, max_steps: int, env_seed: int = 0
+) -> Episode:
+    """One deterministic episode of either kind of learned policy (its mean action)."""
+    if isinstance(policy, SwitchingPolicy):
+        return run_episode(env, policy.action, max_steps, env_seed)
+    return evaluate_policy(env, policy, max_steps, env_seed=env_seed)
