@@ -54,8 +54,8 @@ def _atomic(path: Path, mode: str, newline: str | None) -> Iterator[IO]:  # type
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, path)
+        tmp.chmod(_umask_mode())
+        tmp.replace(path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()

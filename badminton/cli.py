@@ -9,9 +9,12 @@ so ``badminton --help`` stays fast. Bad input of any layer is printed as one lin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 
 from badminton_twin.errors import user_error_types
 
@@ -43,12 +46,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OneLineHandler(logging.Handler):
+    """The library's log records as ``badminton: note: ...`` / ``badminton: warning: ...``."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        kind = "note" if record.levelno < logging.WARNING else "warning"
+        print(f"badminton: {kind}: {record.getMessage()}", file=sys.stderr)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """:class:`TwinWarning` (and any other warning) as one line, not file:line: Category: ..."""
+    print(f"badminton: warning: {message}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _one_line_messages() -> Iterator[None]:
+    """Library notes (``logging``) and warnings (``warnings``) printed as one line each."""
+    from badminton_twin.twin.errors import TwinWarning
+
+    log = logging.getLogger("badminton_twin")
+    handler = _OneLineHandler()
+    old_level, old_propagate = log.level, log.propagate
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", TwinWarning)  # the twin already warns once per file
+            warnings.showwarning = _show_warning
+            yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+        log.propagate = old_propagate
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed on one line
         return int(exc.code or 0)
+    with _one_line_messages():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     errors = user_error_types()
     try:
         return int(args.handler(args) or 0)

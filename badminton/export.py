@@ -111,9 +111,7 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
     if meta.get("format") != EXPORT_FORMAT:
         raise TwinError(f"{meta_path}: not a {EXPORT_FORMAT} file")
     if twin is not None:
-        from badminton_twin.control.plan_file import warn_if_other_physics
-
-        warn_if_other_physics(meta_path, meta.get("twin_fingerprint"), twin)
+        twin.warn_if_other_physics(meta_path, meta.get("twin_fingerprint"))
     if meta.get("kind") == "open_loop_profile":
         return _exported_profile(meta_path, meta)
     if meta.get("kind") == "state_feedback_policy":

@@ -12,7 +12,6 @@ load silently.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,22 +36,6 @@ def measure_motion_time(policy: GaussianPolicy, task, control_dt_s: float) -> tu
     return float(ep.info["motion_time_s"]), ep.info
 
 
-def warn_if_other_physics(policy_file: str | Path, trained_on: object, twin) -> bool:
-    """Warn in one line on stderr (and return True) when ``trained_on``, the fingerprint a
-    policy file records, differs from ``twin``'s; silent when the file records none."""
-    if not isinstance(trained_on, str):
-        return False
-    serving_on = twin.physics_fingerprint()
-    if trained_on == serving_on:
-        return False
-    print(
-        f"badminton: warning: {policy_file} was trained on a twin with other physics "
-        f"(fingerprint {trained_on}, this twin {serving_on})",
-        file=sys.stderr,
-    )
-    return True
-
-
 def policy_controller(twin, task, *, policy_file: Path):
     """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz).
 
@@ -64,7 +47,7 @@ def policy_controller(twin, task, *, policy_file: Path):
     from badminton_twin.twin import StateFeedback
 
     pf = load_policy(Path(policy_file))
-    warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), twin)
+    twin.warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), made="trained")
     policy = pf.policy
     if policy.features.dim != 2:
         raise LearnError(

@@ -16,6 +16,7 @@ checkpoint and raises ``KeyboardInterrupt``.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import sys
 from collections.abc import Mapping
@@ -36,6 +37,9 @@ CONVERGENCE_CRITERION = (
     "first episode from which the 10-episode running mean of the total reward "
     "stays within 20% of the mean of the last 20 episodes"
 )
+
+#: Notes and warnings of a run (the CLI prints them as one line each).
+_log = logging.getLogger(__name__)
 
 
 def canonical_env_id(env_id: str) -> str:
@@ -257,10 +261,10 @@ def _train_with_checkpoints(
     except KeyboardInterrupt:
         if last_complete["state"] is not None:
             save_checkpoint(ckpt_path, last_complete["state"], **meta)
-            print(
-                f"badminton train: interrupted; episode {last_complete['state'].episode} saved to "
-                f"{ckpt_path} (continue with --resume)",
-                file=sys.stderr,
+            _log.warning(
+                "training interrupted; episode %d saved to %s (continue with --resume)",
+                last_complete["state"].episode,
+                ckpt_path,
             )
         raise
     finally:

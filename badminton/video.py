@@ -156,7 +156,7 @@ def render_serve_video(
                 img = _draw_overlay(img, _overlay_lines(trace, int(i), slow, cfg.slow_factor))
             writer.append_data(img)
         writer.close()
-        os.replace(tmp, out)
+        Path(tmp).replace(out)
     except BaseException:
         writer.close()
         tmp.unlink(missing_ok=True)

@@ -32,7 +32,6 @@ from badminton_twin.control.plan_file import (
     Profile,
     load_profile,
     save_profile,
-    warn_if_other_physics,
     write_profile_csv,
 )
 from badminton_twin.control.planner import (
@@ -100,6 +99,5 @@ __all__ = [
     "spec_for_task",
     "twin_fingerprint",
     "twin_model",
-    "warn_if_other_physics",
     "write_profile_csv",
 ]

@@ -83,9 +83,9 @@ class LtiModel:
 
     def __post_init__(self) -> None:
         check_matrices(self.a, self.b, self.c, self.d)
-        if self.friction is not None and self.friction.frf_model is not None:
-            if self.friction.frf_model[0].shape != self.a.shape:
-                raise ControlError("friction frf_model must have as many states as the model")
+        frf = None if self.friction is None else self.friction.frf_model
+        if frf is not None and frf[0].shape != self.a.shape:
+            raise ControlError("friction frf_model must have as many states as the model")
 
     def as_fitted(self) -> LtiModel:
         """The model as the FRF fit gave it, without the friction block (the paper's model)."""

@@ -8,8 +8,8 @@ twin, or a new identification method, gets its own model.
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,9 @@ from badminton_twin.control.identify import (
 )
 from badminton_twin.control.lti import LtiModel, load_model_file, save_model_file
 from badminton_twin.twin.model import Twin
+
+#: Notes on what the cache does (the CLI prints them as ``badminton: note: ...``).
+_log = logging.getLogger(__name__)
 
 CACHE_ENV = "BADMINTON_TWIN_CACHE_DIR"
 
@@ -58,11 +61,9 @@ def twin_model(twin: Twin, *, quiet: bool = False) -> tuple[LtiModel, Path]:
             return load_model_file(path), path
         except ControlError as exc:
             if not quiet:
-                print(
-                    f"badminton: note: re-identifying, the cached model is unusable ({exc})", file=sys.stderr
-                )
+                _log.info("re-identifying, the cached model is unusable (%s)", exc)
     if not quiet:
-        print(f"badminton: note: identifying the twin first (no cached model at {path})", file=sys.stderr)
+        _log.info("identifying the twin first (no cached model at %s)", path)
     result = identify_twin(Twin(model=twin.model), IdentifyConfig(), np.random.default_rng(0))
     save_model_file(result.model, path)
     return result.model, path

@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,7 +27,6 @@ from badminton_twin.control.errors import ControlError
 
 if TYPE_CHECKING:
     from badminton_twin.control.planner import PlanResult
-    from badminton_twin.twin.model import Twin
 
 PROFILE_FORMAT = "badminton-twin/voltage-profile"
 CSV_HEADER = ("k", "t_s", "u_v")
@@ -145,27 +143,3 @@ def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | N
     if ts <= 0 or motion <= 0:
         raise ControlError(f"malformed plan file {p}: ts_s and motion_time_s must be > 0")
     return Profile(u, ts, motion, start, target, fingerprint)
-
-
-# ---------------------------------------------------------------------------- fingerprints
-_warned: set[tuple[str, str, str]] = set()
-
-
-def warn_if_other_physics(path: str | Path, recorded: str | None, twin: Twin) -> bool:
-    """One stderr warning line when a file made on a twin of other physics is loaded (once per
-    file and twin per process). Files without a fingerprint (``recorded`` None) pass silently.
-    Returns whether the fingerprints differ."""
-    if recorded is None:
-        return False
-    mine = twin.physics_fingerprint()
-    if recorded == mine:
-        return False
-    key = (str(path), recorded, mine)
-    if key not in _warned:
-        _warned.add(key)
-        print(
-            f"badminton: warning: {path} was made on a twin with other physics "
-            f"(fingerprint {recorded}, this twin {mine})",
-            file=sys.stderr,
-        )
-    return True

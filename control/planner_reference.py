@@ -9,6 +9,7 @@ These are the checked references of the exact path in ``planner_fast.py``.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 import cvxpy as cp
@@ -97,7 +98,7 @@ def silence_highs_banner() -> None:
     sys.stdout.flush()
     saved = os.dup(1)
     try:
-        with open(os.devnull, "w") as null:
+        with Path(os.devnull).open("w") as null:
             os.dup2(null.fileno(), 1)
             highspy.Highs()
     finally:

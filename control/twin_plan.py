@@ -18,7 +18,7 @@ import numpy as np
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.lti import LtiModel, load_model_file
 from badminton_twin.control.model_cache import twin_model
-from badminton_twin.control.plan_file import load_profile, save_profile, warn_if_other_physics
+from badminton_twin.control.plan_file import load_profile, save_profile
 from badminton_twin.control.planner import PlanResult, PlanSpec, plan_paper, plan_time_optimal
 from badminton_twin.twin.controllers import OpenLoopProfile
 from badminton_twin.twin.model import Twin
@@ -71,7 +71,7 @@ def plan_controller(twin: Twin, task: ServeTask, plan_file: Path | None = None) 
             raise ControlError(
                 f"plan file {plan_file} was made for {name} (q, qdot) = {got}, the serve asks {want}"
             )
-    warn_if_other_physics(plan_file, prof.twin_fingerprint, twin)
+    twin.warn_if_other_physics(plan_file, prof.twin_fingerprint)
     return OpenLoopProfile(prof.voltages_v, prof.ts_s, motion_time_s=prof.motion_time_s, name="plan")
 
 

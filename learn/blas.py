@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import glob
-import os
 from collections.abc import Iterator
+from pathlib import Path
 
 _SYMBOLS = (  # (set, get) pairs of the OpenBLAS builds numpy and scipy wheels ship
     ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
@@ -27,10 +26,10 @@ def _libraries() -> list[tuple[ctypes._CFuncPtr, ctypes._CFuncPtr]]:
 
     found = []
     for pkg in (numpy, scipy):
-        libdir = os.path.join(os.path.dirname(os.path.dirname(pkg.__file__)), f"{pkg.__name__}.libs")
-        for path in glob.glob(os.path.join(libdir, "*openblas*.so*")):
+        libdir = Path(pkg.__file__).parent.parent / f"{pkg.__name__}.libs"
+        for path in sorted(libdir.glob("*openblas*.so*")):
             try:
-                lib = ctypes.CDLL(path)
+                lib = ctypes.CDLL(str(path))  # a path-like name needs Python 3.12
             except OSError:
                 continue
             for set_name, get_name in _SYMBOLS:

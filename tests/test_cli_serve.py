@@ -41,7 +41,9 @@ def test_serve_json_has_the_documented_keys(capsys):
 def test_serve_prints_a_readable_table(capsys):
     assert main(["serve"]) == 0
     out = capsys.readouterr().out
-    assert "intercepted" in out and "motion time T [s]" in out and "total reward" in out
+    assert "intercepted" in out
+    assert "motion time T [s]" in out
+    assert "total reward" in out
 
 
 def test_same_seed_same_json(capsys):
@@ -71,7 +73,8 @@ def test_bad_input_is_one_line_and_exit_2(args, message, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("badminton: error:")
     assert message in err
-    assert "\n" not in err and "Traceback" not in err
+    assert "\n" not in err
+    assert "Traceback" not in err
 
 
 def test_malformed_model_file(tmp_path, capsys):
@@ -84,9 +87,11 @@ def test_malformed_model_file(tmp_path, capsys):
 def test_console_script_runs_and_fails_cleanly(tmp_path):
     exe = shutil.which("badminton") or str(Path(sys.executable).with_name("badminton"))
     ok = subprocess.run([exe, "serve", "--json"], capture_output=True, text=True, timeout=120)
-    assert ok.returncode == 0 and json.loads(ok.stdout)["intercepted"]
+    assert ok.returncode == 0
+    assert json.loads(ok.stdout)["intercepted"]
     bad = subprocess.run([exe, "serve", "--latency", "x"], capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.returncode == 2
+    assert "Traceback" not in bad.stderr
 
 
 def test_rrd_recording_verifies_and_holds_the_scene_and_series(tmp_path, capsys):

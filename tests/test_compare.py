@@ -40,7 +40,8 @@ def test_report_folder_has_table_figures_recording_and_readme(quick_report):
     for name in FIGURES:
         assert f"]({name})" in readme, name
     assert "## Where the twin differs from the paper" in readme
-    assert "badminton compare --out" in readme and "--seed 3" in readme
+    assert "badminton compare --out" in readme
+    assert "--seed 3" in readme
 
 
 def test_table_numbers_come_from_the_serves(quick_report):
@@ -101,4 +102,5 @@ def test_reusing_a_policy_skips_training(quick_report, tmp_path, capsys):
 def test_bad_compare_input(args, message, tmp_path, capsys):
     assert main(["compare", "--out", str(tmp_path / "x"), *args]) == 2
     err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err
+    assert message in err
+    assert "Traceback" not in err

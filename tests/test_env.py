@@ -22,7 +22,8 @@ def test_registered_env_truncates_after_3_s():
     while not (truncated or terminated):
         _, _, terminated, truncated, _ = env.step(np.array([0.0]))
         steps += 1
-    assert truncated and not terminated
+    assert truncated
+    assert not terminated
     assert steps == 300
 
 
@@ -90,7 +91,8 @@ def test_driving_backwards_ends_in_the_buffer_region():
         obs, _, terminated, _, info = env.step(np.array([-1.0]))
         if terminated:
             break
-    assert terminated and info.get("buffer_entered")
+    assert terminated
+    assert info.get("buffer_entered")
     assert obs[0] <= -3 * math.pi / 8 + 1e-9
 
 
@@ -135,8 +137,11 @@ def test_action_space_is_the_drives_limit_from_the_model():
     m = env.twin.model
     lo, hi = m.actuator_ctrlrange[m.actuator("hit_motor").id]
     space = env.action_space
-    assert isinstance(space, gym.spaces.Box) and space.shape == (1,) and space.dtype == np.float32
-    assert space.low[0] == np.float32(lo) and space.high[0] == np.float32(hi)
+    assert isinstance(space, gym.spaces.Box)
+    assert space.shape == (1,)
+    assert space.dtype == np.float32
+    assert space.low[0] == np.float32(lo)
+    assert space.high[0] == np.float32(hi)
 
 
 def _trajectory(env, actions, **reset):
@@ -187,7 +192,8 @@ def test_invalid_actions_raise_one_clear_error(action):
     env.reset(seed=0)
     with pytest.raises(InvalidActionError, match=r"shape \(1,\).*\[-0\.2, 0\.2\]") as exc:
         env.step(action)
-    assert isinstance(exc.value, TwinError) and isinstance(exc.value, ValueError)
+    assert isinstance(exc.value, TwinError)
+    assert isinstance(exc.value, ValueError)
     env.step(np.array([0.1]))  # the episode goes on: the bad action changed nothing
 
 
@@ -276,7 +282,8 @@ def test_start_options_set_the_start_state():
     env = HitMotionEnv()
     obs, _ = env.reset(seed=0, options={"start_angle_rad": -0.6, "start_velocity_rad_s": 1.5})
     assert obs == pytest.approx([-0.6, 1.5])
-    assert env.twin.hit_angle() == pytest.approx(-0.6) and env.twin.hit_velocity() == pytest.approx(1.5)
+    assert env.twin.hit_angle() == pytest.approx(-0.6)
+    assert env.twin.hit_velocity() == pytest.approx(1.5)
     obs, _ = env.reset(seed=0)  # options hold for one episode
     assert obs == pytest.approx([-math.pi / 4, 0.0])
 

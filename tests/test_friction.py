@@ -46,14 +46,17 @@ def ident():
 def test_friction_experiment_recovers_the_twins_coulomb_and_viscous_terms(scale):
     twin = Twin(variation=ModelVariation(bearing_friction_scale=scale))
     c_true, b_true = _true_friction_v(twin)
-    assert c_true == pytest.approx(scale * 0.04 / 27.6) and b_true == pytest.approx(scale * 0.03 / 27.6)
+    assert c_true == pytest.approx(scale * 0.04 / 27.6)
+    assert b_true == pytest.approx(scale * 0.03 / 27.6)
     est = identify_friction(twin)
     assert est.coulomb_v == pytest.approx(c_true, rel=0.15)
     assert est.viscous_v_s_rad == pytest.approx(b_true, rel=0.15)
-    assert 0.0 < est.coulomb_std_v < 0.15 * c_true and 0.0 < est.viscous_std_v_s_rad < 0.15 * b_true
+    assert 0.0 < est.coulomb_std_v < 0.15 * c_true
+    assert 0.0 < est.viscous_std_v_s_rad < 0.15 * b_true
     lo, hi = twin.hit_range_rad
     for s in est.stretches:  # constant-velocity stretches inside the joint range
-        assert lo < s.q_range_rad[0] and s.q_range_rad[1] < hi
+        assert lo < s.q_range_rad[0]
+        assert s.q_range_rad[1] < hi
         assert s.velocity_rad_s == pytest.approx(s.reference_rad_s, rel=0.01)
 
 
@@ -61,12 +64,14 @@ def test_friction_pole_is_the_viscous_one_and_the_rest_of_the_fit_is_kept(ident)
     twin = Twin()
     model, fitted = ident.model, ident.model.as_fitted()
     f = model.friction
-    assert f is not None and f.frf_model is not None
+    assert f is not None
+    assert f.frf_model is not None
     # the slow real pole is now b / J of the twin's bearing (J rigid, about the hit axis)
     dof = twin.model.joint("hit").dofadr[0]
     sigma_true = float(twin.model.dof_damping[dof]) / twin.hit_inertia_kg_m2()
     real = [p.real for p in model.poles() if abs(p.imag) < 1e-9 and abs(p) > 1e-9]
-    assert len(real) == 1 and -real[0] == pytest.approx(sigma_true, rel=0.15)
+    assert len(real) == 1
+    assert -real[0] == pytest.approx(sigma_true, rel=0.15)
     # holding v takes b v volts: the DC velocity gain is 1 / b
     dc = abs(model.frequency_response([1e-6])[1, 0])
     assert dc == pytest.approx(1.0 / f.viscous_v_s_rad, rel=1e-6)
@@ -98,7 +103,8 @@ def test_double_integrator_with_coulomb_offset_matches_the_closed_form(c, q0, q_
     plan = plan_time_optimal(model, spec)
     t_closed = _closed_form_with_offset(k, 0.2, c, q_t - q0, v_t)
     assert t_closed - 1e-9 <= plan.motion_time_s <= t_closed + ts + 1e-9
-    assert plan.coulomb_v == c and plan.min_velocity_rad_s >= -1e-9
+    assert plan.coulomb_v == c
+    assert plan.min_velocity_rad_s >= -1e-9
     # without the friction block the same model plans the frictionless time
     free = plan_time_optimal(
         model,
@@ -133,7 +139,8 @@ def test_head_condition_leaves_no_oscillation_at_the_hit(ident):
     model = ident.model
     head = plan_time_optimal(model, PlanSpec())
     free = plan_time_optimal(model, PlanSpec(head_at_rest=False))
-    assert head.n_steps >= free.n_steps and head.head_modal_error < 1e-9
+    assert head.n_steps >= free.n_steps
+    assert head.head_modal_error < 1e-9
     # modal coordinates (eigenvectors of A, independently) of the oscillatory mode, relative
     # to uniform motion at the target, vanish at T
     x_ss, u_ss = uniform_motion_state(model, np.array([0.0, 3.0]))
@@ -156,7 +163,9 @@ def test_paper_plan_is_problem_3_on_the_fitted_model(ident, tmp_path, capsys, mo
     out = tmp_path / "plan.json"
     assert main(["plan", "--model", str(path), "--paper", "--json", "--out", str(out)]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["paper"] and s["terminal_rows"] == 2 and s["coulomb_v"] == 0.0
+    assert s["paper"]
+    assert s["terminal_rows"] == 2
+    assert s["coulomb_v"] == 0.0
     # the readable cvxpy problem (states as variables) on the model as fitted, (q, qdot) only
     ref = plan_time_optimal(
         ident.model.as_fitted(),
@@ -164,7 +173,8 @@ def test_paper_plan_is_problem_3_on_the_fitted_model(ident, tmp_path, capsys, mo
         method="reference",
         final_solve="cvxpy",
     )
-    assert s["n_steps"] == ref.n_steps and s["switches"] == 1
+    assert s["n_steps"] == ref.n_steps
+    assert s["switches"] == 1
     u = np.array(json.loads(out.read_text())["voltages_v"])
     np.testing.assert_allclose(u, ref.voltages_v, atol=1e-4)
     assert plan_paper(ident.model).n_steps == ref.n_steps
@@ -211,7 +221,8 @@ def test_malformed_friction_block_is_a_one_line_error_exit_2(tmp_path, capsys, f
     p.write_text(json.dumps(doc))
     assert main(["plan", "--model", str(p), "--ts", "0.01"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and match in err
+    assert "\n" not in err
+    assert match in err
 
 
 @pytest.mark.parametrize(("flag", "value"), [("--friction", "maybe"), ("--head", "wobbly")])
@@ -222,7 +233,8 @@ def test_bad_plan_options_exit_2(tmp_path, capsys, flag, value):
     )
     assert main(["plan", "--model", str(p), flag, value]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and flag in err
+    assert "\n" not in err
+    assert flag in err
 
 
 def test_bad_friction_config_is_refused():

@@ -73,7 +73,8 @@ def test_model_captures_double_integrator_friction_and_resonance(ident):
     poles = ident.model.poles()
     assert np.min(np.abs(poles)) < 1e-9  # the structural integrator
     real = sorted(p.real for p in poles if abs(p.imag) < 1e-9 and abs(p) > 1e-9)
-    assert len(real) == 1 and -3.0 < real[0] < -0.1  # bearing friction: a slow real pole
+    assert len(real) == 1
+    assert -3.0 < real[0] < -0.1
     cplx = [p for p in poles if p.imag > 1e-9]
     assert len(cplx) == 1
     assert 9.5 < abs(cplx[0]) / (2 * math.pi) < 10.5  # the ~10 Hz racket resonance
@@ -95,14 +96,16 @@ def test_fit_error_and_coherence_in_band(ident):
     assert ident.fit.relative_rms_error < 0.03
     assert ident.fit.max_relative_error < 0.10
     band = (ident.frf.frequency_hz >= 0.5) & (ident.frf.frequency_hz <= 50.0)
-    assert ident.frf.frequency_hz[band].min() <= 0.5 + 0.2 and ident.frf.frequency_hz[band].max() >= 49.8
+    assert ident.frf.frequency_hz[band].min() <= 0.5 + 0.2
+    assert ident.frf.frequency_hz[band].max() >= 49.8
     assert np.min(ident.frf.coherence_rq[band]) > 0.99
 
 
 def test_experiment_respects_drive_and_range(ident):
     d = ident.data
     assert np.max(np.abs(d.u_v)) < Twin().drive_limit_v
-    assert d.q_rad.min() > LOWER_BUFFER_RAD[1] and d.q_rad.max() < UPPER_BUFFER_RAD[0]
+    assert d.q_rad.min() > LOWER_BUFFER_RAD[1]
+    assert d.q_rad.max() < UPPER_BUFFER_RAD[0]
 
 
 def test_too_large_excitation_is_refused():
@@ -156,7 +159,8 @@ def test_minimal_hand_written_model_file_loads(tmp_path):
         json.dumps({"A": [[0, 1], [0, 0]], "B": [[0], [235]], "C": [[1, 0], [0, 1]], "D": [[0], [0]]})
     )
     m = load_model_file(p)
-    assert isinstance(m, LtiModel) and m.n_states == 2
+    assert isinstance(m, LtiModel)
+    assert m.n_states == 2
 
 
 @pytest.mark.parametrize(

@@ -41,7 +41,9 @@ def test_policy_round_trip(tmp_path: Path, trained) -> None:
     pf = load_policy(p)
     np.testing.assert_array_equal(pf.policy.theta, res.policy.theta)
     assert pf.policy.sigma == res.policy.sigma
-    assert pf.motion_time_s == 0.3 and pf.control_dt_s == 0.01 and pf.meta["algorithm"] == "mnac"
+    assert pf.motion_time_s == 0.3
+    assert pf.control_dt_s == 0.01
+    assert pf.meta["algorithm"] == "mnac"
     x = np.array([-0.3, 2.0])
     assert pf.policy.mean(x) == res.policy.mean(x)
     assert [f.name for f in tmp_path.iterdir()] == ["p.json"]  # no temporary file left
@@ -55,7 +57,8 @@ def test_checkpoint_round_trip(tmp_path: Path, trained) -> None:
         np.testing.assert_array_equal(getattr(st, k), getattr(res.state, k))
     for k, v in res.state.history.items():
         np.testing.assert_array_equal(st.history[k], v)  # NaN where no target was reached
-    assert st.episode == 8 and st.rng_state == res.state.rng_state
+    assert st.episode == 8
+    assert st.rng_state == res.state.rng_state
     assert MNACConfig.from_dict(meta["config"]) == cfg
     assert load_policy(path).policy.theta.tolist() == res.policy.theta.tolist()  # a checkpoint holds a policy
 
@@ -101,8 +104,8 @@ def test_wrong_shapes_and_keys_are_refused(tmp_path: Path, trained) -> None:
         load_policy(write({**d, "format": "something else"}))
     with pytest.raises(LearnError, match="RBF"):
         load_policy(write({**d, "features": {"low": [0.0]}}))
+    (tmp_path / "r.json").write_text("{not json")
     with pytest.raises(LearnError, match="not valid JSON"):
-        (tmp_path / "r.json").write_text("{not json")
         load_policy(tmp_path / "r.json")
     with pytest.raises(LearnError, match="not found"):
         load_policy(tmp_path / "missing.json")

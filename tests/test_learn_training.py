@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from badminton_twin.learn import (
 )
 from badminton_twin.policy_controller import policy_controller
 from badminton_twin.training import TrainingRun, canonical_env_id, run_training
-from badminton_twin.twin import ModelVariation, ServeTask, Twin
+from badminton_twin.twin import ModelVariation, ServeTask, Twin, TwinWarning
 
 #: theta_0 = 0.1 V: a constant push that reaches the hit angle, so the policy can serve.
 HYPER = {"theta_init": 0.1}
@@ -43,10 +44,10 @@ def short_run(tmp_path_factory):
 def test_run_training_writes_the_run_folder_and_returns_it(short_run) -> None:
     run, res = short_run
     out = Path(run.out_dir)
-    assert res.policy_file == out / "policy.json" and res.checkpoint_file == out / "checkpoint.npz"
-    assert (
-        res.learning_curve_png == out / "learning_curve.png" and res.hit_motion_png == out / "hit_motion.png"
-    )
+    assert res.policy_file == out / "policy.json"
+    assert res.checkpoint_file == out / "checkpoint.npz"
+    assert res.learning_curve_png == out / "learning_curve.png"
+    assert res.hit_motion_png == out / "hit_motion.png"
     assert res.rrd is None
     assert json.loads((out / "summary.json").read_text()) == res.summary
     assert res.train.state.episode == 4 == res.summary["episodes"]
@@ -87,7 +88,8 @@ def test_resume_of_an_earlier_env_id_equals_the_uninterrupted_run(short_run, tmp
     full = run_training(TrainingRun(episodes=6, seed=1, out_dir=tmp_path / "full", hyperparameters=HYPER))
     np.testing.assert_array_equal(resumed.train.state.theta, full.train.state.theta)
     np.testing.assert_array_equal(resumed.train.state.A, full.train.state.A)
-    assert resumed.summary["seed"] == 1 and resumed.summary["env"] == canonical_env_id("twin:BadmintonHit-v0")
+    assert resumed.summary["seed"] == 1
+    assert resumed.summary["env"] == canonical_env_id("twin:BadmintonHit-v0")
 
 
 def test_policy_file_records_the_training_twin(short_run) -> None:
@@ -95,16 +97,31 @@ def test_policy_file_records_the_training_twin(short_run) -> None:
     assert load_policy(res.policy_file).meta["twin_fingerprint"] == Twin().physics_fingerprint()
 
 
-def test_serving_on_other_physics_warns_in_one_line(short_run, capsys) -> None:
+def test_serving_on_other_physics_warns_once(short_run) -> None:
     _, res = short_run
-    policy_controller(Twin(), ServeTask(), policy_file=res.policy_file)
-    assert capsys.readouterr().err == ""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TwinWarning)  # the same physics: no warning
+        policy_controller(Twin(), ServeTask(), policy_file=res.policy_file)
     other = Twin(variation=ModelVariation(bearing_friction_scale=1.2))
     assert other.physics_fingerprint() != Twin().physics_fingerprint()
-    policy_controller(other, ServeTask(), policy_file=res.policy_file)
+    with pytest.warns(TwinWarning) as caught:
+        policy_controller(other, ServeTask(), policy_file=res.policy_file)
+    assert len(caught) == 1
+    assert str(caught[0].message).startswith(f"{res.policy_file} was trained on a twin with other physics (")
+
+
+def test_the_cli_prints_a_warning_as_one_line(short_run, tmp_path: Path, capsys) -> None:
+    _, res = short_run
+    doc = json.loads(Path(res.policy_file).read_text())
+    doc["twin_fingerprint"] = "0123456789abcdef"
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(doc))
+    assert main(["serve", "--controller", "policy", "--policy", str(other), "--json"]) == 0
     err = capsys.readouterr().err
-    assert err.count("\n") == 1
-    assert err.startswith(f"badminton: warning: {res.policy_file} was trained on a twin with other physics (")
+    assert err == (
+        f"badminton: warning: {other} was trained on a twin with other physics "
+        f"(fingerprint 0123456789abcdef, this twin {Twin().physics_fingerprint()})\n"
+    )
 
 
 def test_policy_files_of_earlier_releases_serve_silently(tmp_path: Path, capsys) -> None:
@@ -146,4 +163,5 @@ def test_run_training_outside_the_main_thread(tmp_path: Path) -> None:
     t = threading.Thread(target=work)
     t.start()
     t.join()
-    assert "exc" not in box and box["res"].summary["episodes"] == 2
+    assert "exc" not in box
+    assert box["res"].summary["episodes"] == 2

@@ -188,7 +188,8 @@ def test_ill_conditioned_statistics_are_refused() -> None:
     res = safe_solve(np.array([[1.0, 1.0], [1.0, 1.0 + 1e-17]]), np.ones(2), 1e-14)
     assert (res.x is None and "singular" in res.problem) or "ill-conditioned" in res.problem
     res = safe_solve(np.array([[1.0, 0.0], [0.0, np.nan]]), np.ones(2), 1e-14)
-    assert res.x is None and "non-finite" in res.problem
+    assert res.x is None
+    assert "non-finite" in res.problem
     snaps = _trace_run(MNACConfig(min_rcond=0.9, policy_centres=(5, 7), value_centres=(5, 7)), 5)
     st = snaps[-1]
     assert [e["kind"] for e in st.events] == ["critic"] * 5
@@ -210,7 +211,8 @@ def test_non_finite_samples_are_not_used() -> None:
     )
     st = snaps[-1]
     assert [e["kind"] for e in st.events] == ["samples"] * 4
-    assert np.all(np.isfinite(st.A)) and np.all(np.isfinite(st.theta))
+    assert np.all(np.isfinite(st.A))
+    assert np.all(np.isfinite(st.theta))
 
 
 def test_bad_configurations_are_refused() -> None:
@@ -260,7 +262,8 @@ def test_same_seed_same_run_different_seed_different_run() -> None:
 def test_convergence_criterion() -> None:
     r = np.concatenate([np.linspace(-3000, -400, 50), -400 + 10 * np.sin(np.arange(100))])
     e = convergence_episode(r)
-    assert e is not None and 40 <= e <= 60
+    assert e is not None
+    assert 40 <= e <= 60
     assert (
         convergence_episode(np.linspace(-3000, -400, 100)) is None
         or convergence_episode(np.linspace(-3000, -400, 100)) > 80

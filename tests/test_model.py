@@ -39,7 +39,8 @@ def test_every_element_is_named(kind, count, name_of):
 
 def test_robot_file_stands_alone_and_scene_includes_it():
     robot = mujoco.MjModel.from_xml_path(str(assets_dir() / "badminton_robot.xml"))
-    assert robot.nu == 3 and robot.njnt == 4  # rail, roll, hit, racket_flex; no shuttle
+    assert robot.nu == 3
+    assert robot.njnt == 4
     scene = (assets_dir() / "scene.xml").read_text()
     assert '<include file="badminton_robot.xml"/>' in scene
 

@@ -27,7 +27,8 @@ def model_file(tmp_path, capsys):
     assert main(["identify", "--out", str(path), "--png", str(tmp_path / "frf.png"), "--json", *SHORT]) == 0
     summary = _json(capsys)
     assert summary["model_file"] == str(path)
-    assert summary["relative_rms_error"] < 0.03 and summary["band_hz"] == [0.5, 50.0]
+    assert summary["relative_rms_error"] < 0.03
+    assert summary["band_hz"] == [0.5, 50.0]
     assert (tmp_path / "frf.png").stat().st_size > 10_000
     return path
 
@@ -51,13 +52,15 @@ def test_identify_plan_serve_pipeline(model_file, tmp_path, capsys):
     s = _json(capsys)
     for key in ("motion_time_s", "n_steps", "ts_s", "switches", "bisection"):
         assert key in s
-    assert s["ts_s"] == 0.01 and s["switches"] == 1
+    assert s["ts_s"] == 0.01
+    assert s["switches"] == 1
     assert s["motion_time_s"] == pytest.approx(s["n_steps"] * 0.01)
     assert 0.2 <= s["motion_time_s"] <= 0.24
     assert png.stat().st_size > 10_000
     assert main(["serve", "--controller", "plan", "--plan", str(plan), "--json"]) == 0
     score = _json(capsys)
-    assert score["controller"] == "plan" and score["intercepted"]
+    assert score["controller"] == "plan"
+    assert score["intercepted"]
     assert score["motion_time_s"] == pytest.approx(s["motion_time_s"])
 
 
@@ -74,17 +77,21 @@ def test_plan_on_the_fly_identifies_once_and_caches(tmp_path, capsys):
     assert main(["plan", "--ts", "0.01", "--json"]) == 0
     first = _json(capsys)
     cached = list((tmp_path / "cache").glob("twin-model-*.json"))
-    assert len(cached) == 1 and first["model"] == str(cached[0])
+    assert len(cached) == 1
+    assert first["model"] == str(cached[0])
     stamp = cached[0].stat().st_mtime_ns
     assert main(["serve", "--controller", "plan", "--json"]) == 0  # plans at 1 ms on the cached model
     score = _json(capsys)
-    assert score["intercepted"] and 0.205 <= score["motion_time_s"] <= 0.225
+    assert score["intercepted"]
+    assert 0.205 <= score["motion_time_s"] <= 0.225
     assert cached[0].stat().st_mtime_ns == stamp
 
 
 def _error(capsys) -> str:
     err = capsys.readouterr().err.strip()
-    assert err.startswith("badminton: error:") and "\n" not in err and "Traceback" not in err
+    assert err.startswith("badminton: error:")
+    assert "\n" not in err
+    assert "Traceback" not in err
     return err
 
 

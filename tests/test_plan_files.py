@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -18,7 +20,7 @@ from badminton_twin.control.plan_file import load_profile
 from badminton_twin.control.twin_plan import plan_controller
 from badminton_twin.controllers import ControllerSpec, build_controller
 from badminton_twin.export import export_controller, load_exported
-from badminton_twin.twin import ModelVariation, ServeTask, Twin
+from badminton_twin.twin import ModelVariation, ServeTask, Twin, TwinWarning
 from badminton_twin.twin._assets import default_scene_path
 from badminton_twin.validation import ValidationSettings
 
@@ -61,7 +63,8 @@ def test_plan_csv_is_read_back_identically_by_serve_and_by_exported_loading(di_m
     planned = load_profile(json_plan)
     served = build_controller("plan", twin, task, file=csv_plan)  # what `serve --plan x.csv` serves
     assert np.array_equal(served.voltages_v, planned.voltages_v)
-    assert served.control_dt_s == planned.ts_s and served.motion_time_s == planned.motion_time_s
+    assert served.control_dt_s == planned.ts_s
+    assert served.motion_time_s == planned.motion_time_s
     out = tmp_path / "export"
     export_controller(out, served, _report(twin), ControllerSpec("plan", "plan", str(csv_plan)))
     assert (out / "profile.csv").read_bytes() == csv_plan.read_bytes()  # one writer
@@ -117,7 +120,8 @@ def test_the_cache_loads_an_existing_file_of_todays_name(tmp_path, monkeypatch, 
     save_model_file(double_integrator_model(7.0), old)
     assert cached_model_path(twin) == old
     model, path = twin_model(twin)
-    assert path == old and capsys.readouterr().err == ""  # loaded, not identified again
+    assert path == old
+    assert capsys.readouterr().err == ""
     assert np.array_equal(model.b, load_model_file(old).b)
     # a twin of other physics has its own cache file
     assert cached_model_path(other_twin) != old
@@ -125,6 +129,14 @@ def test_the_cache_loads_an_existing_file_of_todays_name(tmp_path, monkeypatch, 
 
 
 # ---------------------------------------------------------------------------- fingerprints
+def _twin_warnings(fn: Callable[..., object], *args: object) -> tuple[object, list[str]]:
+    """``fn(*args)`` and the messages of the :class:`TwinWarning` it raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TwinWarning)
+        out = fn(*args)
+    return out, [str(w.message) for w in caught if issubclass(w.category, TwinWarning)]
+
+
 def _warnings(err: str) -> list[str]:
     return [line for line in err.splitlines() if line.startswith("badminton: warning:")]
 
@@ -135,16 +147,15 @@ def test_plan_json_records_the_twin_and_warns_once_on_other_physics(di_model, tm
     capsys.readouterr()
     twin, task = Twin(), ServeTask()
     assert json.loads(plan.read_text())["twin_fingerprint"] == twin.physics_fingerprint()
-    plan_controller(twin, task, plan)  # the same physics: silent
-    assert capsys.readouterr().err == ""
-    for _ in range(2):  # loaded twice (validate does): still one line
-        ctrl = plan_controller(other_twin, task, plan)
-    err = capsys.readouterr().err
-    assert _warnings(err) == err.splitlines() and len(err.splitlines()) == 1
-    assert err.strip() == (
-        f"badminton: warning: {plan} was made on a twin with other physics "
+    assert _twin_warnings(plan_controller, twin, task, plan)[1] == []  # the same physics: silent
+    messages = []
+    for _ in range(2):  # loaded twice (validate does): still one warning
+        ctrl, found = _twin_warnings(plan_controller, other_twin, task, plan)
+        messages += found
+    assert messages == [
+        f"{plan} was made on a twin with other physics "
         f"(fingerprint {twin.physics_fingerprint()}, this twin {other_twin.physics_fingerprint()})"
-    )
+    ]
     assert ctrl.voltages_v.size > 0  # and it proceeds
 
 
@@ -153,12 +164,11 @@ def test_plan_files_without_a_fingerprint_load_silently(di_model, tmp_path, caps
     _plan(di_model, plan)  # a model file alone: no twin planned on, no fingerprint
     capsys.readouterr()
     assert "twin_fingerprint" not in json.loads(plan.read_text())
-    plan_controller(other_twin, ServeTask(), plan)
+    assert _twin_warnings(plan_controller, other_twin, ServeTask(), plan)[1] == []
     csv_plan = tmp_path / "plan.csv"
     _plan(di_model, csv_plan)
     capsys.readouterr()
-    plan_controller(other_twin, ServeTask(), csv_plan)
-    assert capsys.readouterr().err == ""
+    assert _twin_warnings(plan_controller, other_twin, ServeTask(), csv_plan)[1] == []
 
 
 def test_serve_prints_the_warning_and_serves(tmp_path, capsys, other_twin):
@@ -172,7 +182,8 @@ def test_serve_prints_the_warning_and_serves(tmp_path, capsys, other_twin):
     assert main(["serve", "--controller", "plan", "--plan", str(plan), "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["intercepted"]
-    assert len(_warnings(captured.err)) == 1 and "other physics" in captured.err
+    assert len(_warnings(captured.err)) == 1
+    assert "other physics" in captured.err
 
 
 def test_export_records_the_twin_and_warns_on_other_physics(tmp_path, capsys, other_twin):
@@ -182,13 +193,11 @@ def test_export_records_the_twin_and_warns_on_other_physics(tmp_path, capsys, ot
     export_controller(out, ctrl, _report(twin), ControllerSpec("bangbang", "bangbang"))
     meta = json.loads((out / "controller.json").read_text())
     assert meta["twin_fingerprint"] == twin.physics_fingerprint()
-    load_exported(out, twin, task)
-    assert capsys.readouterr().err == ""
-    loaded = load_exported(out, other_twin, task)
-    err = capsys.readouterr().err
-    assert len(err.splitlines()) == 1 and _warnings(err) and other_twin.physics_fingerprint() in err
+    assert _twin_warnings(load_exported, out, twin, task)[1] == []
+    loaded, found = _twin_warnings(load_exported, out, other_twin, task)
+    assert len(found) == 1
+    assert other_twin.physics_fingerprint() in found[0]
     assert np.array_equal(loaded.voltages_v, ctrl.voltages_v)
     del meta["twin_fingerprint"]  # an export from before fingerprints
     (out / "controller.json").write_text(json.dumps(meta))
-    load_exported(out, other_twin, task)
-    assert capsys.readouterr().err == ""
+    assert _twin_warnings(load_exported, out, other_twin, task)[1] == []

@@ -60,9 +60,11 @@ def test_double_integrator_matches_closed_form_within_one_sample(ts, q0, q_t, v_
 def test_default_double_integrator_plan_is_bang_bang_and_meets_the_target():
     plan = plan_time_optimal(DI, PlanSpec(ts_s=0.001))
     assert plan.n_steps in (210, 211)
-    assert plan.bang_bang_single_switch and plan.first_sign == 1
+    assert plan.bang_bang_single_switch
+    assert plan.first_sign == 1
     assert plan.max_abs_u_v <= 0.2 + 1e-12
-    assert abs(plan.terminal_error[0]) < 1e-8 and abs(plan.terminal_error[1]) < 1e-8
+    assert abs(plan.terminal_error[0]) < 1e-8
+    assert abs(plan.terminal_error[1]) < 1e-8
     assert plan.peak_velocity_rad_s > 3.0 + 2.0  # the overshoot of Figure 5
     assert plan.monotone_guaranteed
 
@@ -82,7 +84,8 @@ def test_feasibility_is_monotone_in_n(which, twin_model):
     tm = TerminalMap(ad, bd, model.c, model.d, x0, spec.n_max)
     feasible = [tm.required_peak_v(n, spec.y_target) <= spec.drive_limit_v for n in range(1, spec.n_max + 1)]
     first = feasible.index(True)
-    assert not any(feasible[:first]) and all(feasible[first:])
+    assert not any(feasible[:first])
+    assert all(feasible[first:])
     # the LP reference agrees around the boundary
     n_star = first + 1
     from badminton_twin.control.planner import reference_problem
@@ -136,7 +139,8 @@ def test_fast_and_reference_agree_at_1ms_on_the_twin_model(twin_model, paper):
     np.testing.assert_allclose(fast.voltages_v, ref.voltages_v, atol=1e-4)
     assert 0.205 <= fast.motion_time_s <= 0.225
     if paper:  # Figure 9: bang-bang with one switch
-        assert fast.bang_bang_single_switch and fast.switches == 1
+        assert fast.bang_bang_single_switch
+        assert fast.switches == 1
     assert fast.peak_velocity_rad_s > 5.0  # overshoot of the hit velocity (Figure 5)
     assert fast.within_angle_range
 
@@ -179,7 +183,8 @@ def test_bisection_always_terminates():
         return False, None
 
     n, log = minimal_horizon(never, 10_000)
-    assert n is None and len(calls) <= 2 * math.ceil(math.log2(10_000)) + 2
+    assert n is None
+    assert len(calls) <= 2 * math.ceil(math.log2(10_000)) + 2
     rng = np.random.default_rng(0)
     for _ in range(20):  # any oracle, even a non-monotone one, ends with a feasible N
         answers = rng.random(500) < 0.3
@@ -200,7 +205,8 @@ def test_bisection_always_terminates():
 @pytest.mark.parametrize("guess", [None, 1, 41, 99, 100, 101, 400, 1000])
 def test_guess_and_lower_bound_find_the_same_least_horizon(guess, n_min):
     n, log = minimal_horizon(lambda n: (n >= 100, None), 1000, n_min=n_min, n_guess=guess)
-    assert n == 100 and len(log) <= 2 * 10 + 4
+    assert n == 100
+    assert len(log) <= 2 * 10 + 4
 
 
 @pytest.mark.parametrize(

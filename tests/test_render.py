@@ -44,7 +44,8 @@ def test_frames_show_the_racket_moving(gl, camera):
     env = HitMotionEnv(render_mode="rgb_array", camera=camera, width=W, height=H)
     env.reset(seed=0)
     first = env.render()
-    assert first.shape == (H, W, 3) and first.dtype == np.uint8
+    assert first.shape == (H, W, 3)
+    assert first.dtype == np.uint8
     assert first.std() > 5  # a picture, not a blank
     assert np.array_equal(env.render(), first)  # same state, same frame
     for _ in range(15):

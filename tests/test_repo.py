@@ -19,7 +19,8 @@ def _readme_commands() -> list[str]:
 def test_readme_has_exactly_two_setup_commands():
     cmds = _readme_commands()
     assert len(cmds) == 2
-    assert "badminton serve" in cmds[0] and "--rrd" in cmds[0]
+    assert "badminton serve" in cmds[0]
+    assert "--rrd" in cmds[0]
     assert "pytest" in cmds[1]
 
 

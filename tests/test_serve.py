@@ -229,7 +229,8 @@ def test_reward_stops_at_the_buffer_like_the_environment(runner):
     while not done:
         _, _, done, _, info = env.step(np.array([-0.2]))
         k += 1
-    assert info["buffer_entered"] and back.buffer_entered
+    assert info["buffer_entered"]
+    assert back.buffer_entered
     assert back.reward_steps == k
 
 
@@ -248,7 +249,8 @@ def test_reward_series_is_reward_terms_sample_by_sample():
     s, a = task.reward_series(q, qd, u)
     for k in range(50):
         sk, ak = task.reward_terms(float(q[k]), float(qd[k]), float(u[k]))
-        assert s[k] == pytest.approx(sk, rel=1e-15) and a[k] == pytest.approx(ak, rel=1e-15)
+        assert s[k] == pytest.approx(sk, rel=1e-15)
+        assert a[k] == pytest.approx(ak, rel=1e-15)
 
 
 def test_brake_saturates_above_its_speed_and_is_proportional_below(baseline_serve):
@@ -259,6 +261,7 @@ def test_brake_saturates_above_its_speed_and_is_proportional_below(baseline_serv
     assert braking.any()
     fast = braking & (tr.qdot > BRAKE_SATURATION_RAD_S)
     slow = braking & (np.abs(tr.qdot) < BRAKE_SATURATION_RAD_S)
-    assert fast.any() and slow.any()
+    assert fast.any()
+    assert slow.any()
     assert np.all(tr.u_cmd[fast] == -s.drive_limit_v)
     assert np.all(np.abs(tr.u_cmd[slow]) < s.drive_limit_v)

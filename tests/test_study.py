@@ -125,7 +125,9 @@ def test_cli_refuses_bad_file_before_running(tmp_path: Path, capsys: pytest.Capt
     out = tmp_path / "out"
     assert main(["study", str(p), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "colour" in err[0] and "Traceback" not in err[0]
+    assert len(err) == 1
+    assert "colour" in err[0]
+    assert "Traceback" not in err[0]
     assert not out.exists()
     assert main(["study", str(tmp_path / "missing.toml")]) == 2
     p.write_text("name = [unclosed")
@@ -142,7 +144,9 @@ def test_sampling_reproducible_and_independent_of_count(tmp_path: Path) -> None:
     other = scenarios(_parse(SMALL.replace("seed = 5", "seed = 6"), tmp_path))
     assert [s["racket_inertia_scale"] for s in other] != [s["racket_inertia_scale"] for s in a]
     vals = np.array([s["racket_inertia_scale"] for s in more])
-    assert vals.min() >= 0.9 and vals.max() <= 1.1 and len(set(vals)) == 30
+    assert vals.min() >= 0.9
+    assert vals.max() <= 1.1
+    assert len(set(vals)) == 30
     assert {s["drive_delay_s"] for s in more} == {0.0, 0.001}
 
 
@@ -321,8 +325,11 @@ def test_example_study_files_parse() -> None:
         try:
             sizes[f.stem] = load_study(f).n_serves
         except StudyError as exc:  # needs a plan / policy made first (see the file's header)
-            assert "file: not found" in str(exc) and "runs" in str(exc), str(exc)
-    assert "smoke" in sizes and max(sizes.values()) >= 2000
+            message = str(exc)
+            assert "file: not found" in message, message
+            assert "runs" in message, message
+    assert "smoke" in sizes
+    assert max(sizes.values()) >= 2000
 
 
 class _Killer(_Bad):
@@ -359,7 +366,8 @@ def test_a_controller_that_cannot_serve_is_refused_before_the_study_runs(tmp_pat
     out = tmp_path / "out"
     assert main(["study", str(study), "--out", str(out), "--workers", "1", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "controllers.plan: cannot serve on the nominal twin" in err and "exceeds" in err
+    assert "controllers.plan: cannot serve on the nominal twin" in err
+    assert "exceeds" in err
     assert not (out / "parts").exists() or not any((out / "parts").iterdir())
 
 

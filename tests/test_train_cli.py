@@ -125,7 +125,8 @@ def test_killed_training_resumes_to_the_uninterrupted_result(tmp_path: Path, cap
     assert rc == -signal.SIGKILL
     assert not (tmp_path / "killed" / "policy.json").exists()
     left = load_checkpoint(tmp_path / "killed" / "checkpoint.npz")[0].episode
-    assert 10 <= left < episodes and left % 5 == 0
+    assert 10 <= left < episodes
+    assert left % 5 == 0
     assert not [p for p in (tmp_path / "killed").iterdir() if p.suffix == ".tmp"]
     # SIGTERM: handled like Ctrl-C, the last complete episode is saved.
     rc = _run_until_checkpoint(tmp_path / "termed", episodes, 10, signal.SIGTERM)
@@ -142,7 +143,8 @@ def test_killed_training_resumes_to_the_uninterrupted_result(tmp_path: Path, cap
         resumed = json.loads(done.stdout)
         np.testing.assert_array_equal(load_policy(tmp_path / name / "policy.json").policy.theta, reference)
         assert resumed["final_total_reward"] == full["final_total_reward"]
-        assert resumed["episodes"] == episodes and resumed["seed"] == 3
+        assert resumed["episodes"] == episodes
+        assert resumed["seed"] == 3
 
 
 def test_json_summary_outputs_and_learning_curve_files(tmp_path: Path, capsys) -> None:
@@ -152,7 +154,9 @@ def test_json_summary_outputs_and_learning_curve_files(tmp_path: Path, capsys) -
     s = json.loads(capsys.readouterr().out)
     for key in ("episodes", "converged_episode", "final_total_reward", "motion_time_s", "wall_s"):
         assert key in s
-    assert s["episodes"] == 30 and math.isfinite(s["final_total_reward"]) and s["wall_s"] > 0
+    assert s["episodes"] == 30
+    assert math.isfinite(s["final_total_reward"])
+    assert s["wall_s"] > 0
     assert s["converged_episode"] is None or 10 <= s["converged_episode"] <= 30
     for name in ("policy.json", "checkpoint.npz", "learning_curve.png", "hit_motion.png", "summary.json"):
         assert (tmp_path / "run" / name).stat().st_size > 0
@@ -164,7 +168,8 @@ def test_json_summary_outputs_and_learning_curve_files(tmp_path: Path, capsys) -
     )
     assert verify.returncode == 0, verify.stderr
     data = rrd.read_bytes()
-    assert b"learning/total_reward" in data and b"learning/motion_time_s" in data
+    assert b"learning/total_reward" in data
+    assert b"learning/motion_time_s" in data
 
 
 def test_resume_continues_and_refuses_a_changed_configuration(tmp_path: Path, capsys) -> None:
@@ -197,7 +202,9 @@ def test_bad_input_gives_one_line_and_status_2(tmp_path: Path, capsys, argv, mes
     rc = main(["train", "--out", str(tmp_path / "x"), "--episodes", "3", *argv])
     err = capsys.readouterr().err
     assert rc == 2
-    assert err.startswith("badminton: error:") and err.count("\n") == 1 and message in err
+    assert err.startswith("badminton: error:")
+    assert err.count("\n") == 1
+    assert message in err
 
 
 # ---------------------------------------------------------------------- learned policies in serves
@@ -213,7 +220,8 @@ def test_policy_controller_serves_with_the_nominal_motion_time(tmp_path: Path, c
 
     path = _constant_policy(tmp_path, 0.1)  # a constant 0.1 V reaches q = 0 after about 0.26 s
     ctrl = policy_controller(Twin(), ServeTask(), policy_file=path)
-    assert ctrl.control_dt_s == 0.01 and 0.2 < ctrl.motion_time_s < 0.32
+    assert ctrl.control_dt_s == 0.01
+    assert 0.2 < ctrl.motion_time_s < 0.32
     assert ctrl.voltage(0, -0.5, 1.0) == pytest.approx(0.1)
     assert main(["serve", "--controller", "policy", "--policy", str(path), "--json"]) == 0
     score = json.loads(capsys.readouterr().out)

@@ -64,9 +64,11 @@ def _settings(tmp_path: Path, text: str) -> ValidationSettings:
 def test_wilson_interval_known_values() -> None:
     assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     lo, hi = wilson_interval(0, 10)
-    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    assert lo == 0.0
+    assert hi == pytest.approx(0.2775, abs=1e-4)
     lo, hi = wilson_interval(300, 300)
-    assert hi == pytest.approx(1.0) and lo == pytest.approx(0.98735, abs=1e-4)
+    assert hi == pytest.approx(1.0)
+    assert lo == pytest.approx(0.98735, abs=1e-4)
 
 
 def test_report_checks_and_margins(tmp_path: Path) -> None:
@@ -74,13 +76,15 @@ def test_report_checks_and_margins(tmp_path: Path) -> None:
     names = [c.name for c in rep.checks]
     assert names[0].startswith("nominal: drive bound")
     assert sum(n.startswith("sweep:") for n in names) == 3
-    assert rep.n_serves == 1 + 3 + 2 + 2 + 20 and rep.n_random == 20
+    assert rep.n_serves == 1 + 3 + 2 + 2 + 20
+    assert rep.n_random == 20
     off = next(c for c in rep.checks if "contact_offset" in c.name)
     assert off.margin == pytest.approx(off.limit - abs(off.value))
     assert off.value == pytest.approx(rep.nominal["contact_offset_m"])
     lo, hi = rep.success_interval
     assert lo <= rep.success_rate <= hi
-    assert rep.worst is not None and rep.worst_result is not None
+    assert rep.worst is not None
+    assert rep.worst_result is not None
     # the worst case is the serve with the smallest margin, and runs again identically
     assert rep.worst_result.score.contact_offset_m == rep.worst["contact_offset_m"]
     assert rep.passed == all(c.passed for c in rep.checks)
@@ -109,7 +113,8 @@ def test_drive_bound_violation_fails(tmp_path: Path) -> None:
     )
     assert not rep.passed
     bound = rep.checks[0]
-    assert not bound.passed and bound.margin == pytest.approx(-0.1)
+    assert not bound.passed
+    assert bound.margin == pytest.approx(-0.1)
     safety = next(c for c in rep.checks if c.name.startswith("safety"))
     assert not safety.passed
 
@@ -124,17 +129,20 @@ def test_cli_exit_codes_and_export_round_trip(tmp_path: Path, capsys: pytest.Cap
     out = json.loads(capsys.readouterr().out)
     assert code == (0 if out["passed"] else 1)
     if not out["passed"]:
-        assert out["exported"] is None and not (tmp_path / "x").exists()
+        assert out["exported"] is None
+        assert not (tmp_path / "x").exists()
     # passes loose tolerances: exit 0, exported, recorded
     rrd = tmp_path / "w.rrd"
     code = main(
         ["validate", "--config", str(loose), "--json", "--rrd", str(rrd), "--export", str(tmp_path / "e")]
     )
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out["passed"], [c for c in out["checks"] if not c["passed"]]
+    assert code == 0
+    assert out["passed"], [c for c in out["checks"] if not c["passed"]]
     assert rrd.stat().st_size > 10_000
     meta = json.loads((tmp_path / "e" / "controller.json").read_text())
-    assert meta["kind"] == "open_loop_profile" and meta["validation"]["passed"]
+    assert meta["kind"] == "open_loop_profile"
+    assert meta["validation"]["passed"]
     assert meta["validation"]["settings"]["tolerances"]["max_contact_offset_m"] == 0.1
     prof = load_exported(tmp_path / "e")
     from badminton_twin.controllers import build_controller
@@ -142,7 +150,8 @@ def test_cli_exit_codes_and_export_round_trip(tmp_path: Path, capsys: pytest.Cap
 
     ref = build_controller("bangbang", Twin(), ServeTask())
     assert np.array_equal(prof.voltages_v, ref.voltages_v)
-    assert prof.motion_time_s == ref.motion_time_s and prof.control_dt_s == ref.control_dt_s
+    assert prof.motion_time_s == ref.motion_time_s
+    assert prof.control_dt_s == ref.control_dt_s
     header = (tmp_path / "e" / "profile.csv").read_text().splitlines()[0]
     assert header == "k,t_s,u_v"  # the same CSV as `badminton plan --out`, so `serve --plan` reads it
     # an exported controller can be studied
@@ -165,7 +174,8 @@ def test_cli_exit_codes_and_export_round_trip(tmp_path: Path, capsys: pytest.Cap
 def test_cli_bad_input_exit_2(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["validate", "--no-rrd", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and needle in err[0]
+    assert len(err) == 1
+    assert needle in err[0]
 
 
 def test_bad_settings_file_names_the_key(tmp_path: Path) -> None:
@@ -191,7 +201,8 @@ def test_report_gives_the_validated_controller(tmp_path: Path) -> None:
     )
     ctrl = rep.validated_controller
     ref = build_controller("bangbang", Twin(), ServeTask())
-    assert np.array_equal(ctrl.voltages_v, ref.voltages_v) and ctrl.motion_time_s == ref.motion_time_s
+    assert np.array_equal(ctrl.voltages_v, ref.voltages_v)
+    assert ctrl.motion_time_s == ref.motion_time_s
     # it is the controller the nominal serve ran with: serving it again gives the nominal row
     again = ServeRunner(Twin()).run(ctrl, np.random.default_rng(0)).score
     assert again.contact_offset_m == pytest.approx(rep.nominal["contact_offset_m"])
@@ -227,7 +238,8 @@ def test_exported_policy_serves_in_a_study_as_its_policy(
     argv = ["validate", "--controller", "policy", "--policy", str(policy), "--config", str(config)]
     code = main([*argv, "--no-rrd", "--workers", "1", "--json", "--export", str(tmp_path / "ex")])
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out["passed"], [c for c in out["checks"] if not c["passed"]]
+    assert code == 0
+    assert out["passed"], [c for c in out["checks"] if not c["passed"]]
     assert json.loads((tmp_path / "ex" / "controller.json").read_text())["kind"] == "state_feedback_policy"
     study = tmp_path / "s.toml"
     study.write_text(
@@ -243,4 +255,5 @@ def test_exported_policy_serves_in_a_study_as_its_policy(
     strip = ("serve_id", "controller")
     pol = [{k: v for k, v in r.items() if k not in strip} for r in rows if r["controller"] == "policy"]
     exp = [{k: v for k, v in r.items() if k not in strip} for r in rows if r["controller"] == "exported"]
-    assert len(pol) == 3 and pol == exp
+    assert len(pol) == 3
+    assert pol == exp

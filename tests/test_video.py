@@ -43,7 +43,8 @@ def test_frames_are_slowed_down_around_the_hit_only(serve):
     near = np.abs(t[:-1] - serve.trace.t_hit_s) < cfg.slow_window_s
     assert step[near] == pytest.approx(1 / (20 * 8.0))
     assert step[~near] == pytest.approx(1 / 20)
-    assert t[0] == serve.trace.time_s[0] and t[-1] <= serve.trace.time_s[-1]
+    assert t[0] == serve.trace.time_s[0]
+    assert t[-1] <= serve.trace.time_s[-1]
     assert serve.trace.time_s[-1] - t[-1] < 1 / 20
     plain = frame_times(serve.trace, VideoConfig(fps=20, slow_factor=1.0))
     assert t.size > plain.size
@@ -55,7 +56,8 @@ def test_cli_writes_a_playable_mp4(gl, serve, tmp_path, capsys):
     assert f"Video: {out}" in capsys.readouterr().out
     frames = iio.imread(out)
     assert frames.shape[0] == frame_times(serve.trace, VideoConfig(fps=10)).size
-    assert frames.shape[3] == 3 and frames.dtype == np.uint8
+    assert frames.shape[3] == 3
+    assert frames.dtype == np.uint8
     assert iio.immeta(out)["fps"] == pytest.approx(10)
     assert not np.array_equal(frames[0], frames[len(frames) // 2])  # the serve moves
     assert [p.name for p in out.parent.iterdir()] == ["serve.mp4"]  # no partial file left

@@ -10,7 +10,7 @@ from badminton_twin.twin.controllers import (
     nominal_bang_bang,
 )
 from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
-from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.errors import TwinError, TwinWarning
 from badminton_twin.twin.model import Twin, TwinAddresses, load_model
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
@@ -40,6 +40,7 @@ __all__ = [
     "Twin",
     "TwinAddresses",
     "TwinError",
+    "TwinWarning",
     "VariationApplier",
     "bang_bang_controller",
     "bang_bang_double_integrator",

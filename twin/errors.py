@@ -16,6 +16,12 @@ class TwinError(ValueError):
     """Bad input to the twin: the message names the offending value and why."""
 
 
+class TwinWarning(UserWarning):
+    """Something the user should know that does not stop the work (a file made on a twin of
+    other physics, ...). Raised with :func:`warnings.warn`; the CLI prints it as one line
+    ``badminton: warning: ...``."""
+
+
 def require_finite(name: str, value: float, error: type[ValueError] = TwinError) -> float:
     """Return ``value`` as a float, or raise ``error`` if it is not a finite number."""
     try:

@@ -8,6 +8,7 @@ only finds things in it by name and reads them out in SI units, like dm_control'
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,8 +16,11 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin._assets import default_scene_path
-from badminton_twin.twin.errors import TwinError, require_finite
+from badminton_twin.twin.errors import TwinError, TwinWarning, require_finite
 from badminton_twin.twin.variation import ModelVariation
+
+#: (file, recorded, this twin) fingerprint mismatches already warned of in this process.
+_WARNED_FINGERPRINTS: set[tuple[str, str, str]] = set()
 
 #: Names the code relies on; a user's MJCF must define all of them.
 REQUIRED_NAMES: dict[str, tuple[str, ...]] = {
@@ -353,6 +357,25 @@ class Twin:
         ):
             h.update(np.ascontiguousarray(np.asarray(arr, dtype=float)).tobytes())
         return h.hexdigest()[:16]
+
+    def warn_if_other_physics(self, source: str | Path, recorded: object, made: str = "made") -> bool:
+        """Warn (:class:`TwinWarning`, once per file and twin per process) when ``recorded``, the
+        fingerprint a plan, policy or export file records, is not this twin's; files that record
+        none (``recorded`` not a string) pass silently. Returns whether the fingerprints differ."""
+        if not isinstance(recorded, str):
+            return False
+        mine = self.physics_fingerprint()
+        if recorded == mine:
+            return False
+        key = (str(source), recorded, mine)
+        if key not in _WARNED_FINGERPRINTS:
+            _WARNED_FINGERPRINTS.add(key)
+            warnings.warn(
+                f"{source} was {made} on a twin with other physics (fingerprint {recorded}, this twin {mine})",
+                TwinWarning,
+                stacklevel=2,
+            )
+        return True
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are non-zero (empty when all is well)."""

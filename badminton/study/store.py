@@ -135,5 +135,5 @@ def read_rows(path: str | Path) -> list[dict[str, Any]]:
 
         return pq.read_table(path).to_pylist()
     kinds = column_kinds()
-    with open(path, newline="", encoding="utf-8") as fh:
+    with Path(path).open(newline="", encoding="utf-8") as fh:
         return [{k: _typed(v, kinds.get(k, str)) for k, v in raw.items()} for raw in csv.DictReader(fh)]
