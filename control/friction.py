@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -212,7 +213,9 @@ def identify_friction(twin: Twin, config: FrictionConfig | None = None) -> Frict
 
 
 # ---------------------------------------------------------------------------- model correction
-def position_model_from_tf(num: np.ndarray, den: np.ndarray, metadata: dict | None = None) -> LtiModel:
+def position_model_from_tf(
+    num: np.ndarray, den: np.ndarray, metadata: dict[str, Any] | None = None
+) -> LtiModel:
     """Realize G(s) = num / den (u -> q, relative degree >= 2) with outputs (q, qdot = C_q A x)."""
     scale = float(den[0])
     a_n, b_n, c_n, d_n = scipy.signal.tf2ss(np.asarray(num) / scale, np.asarray(den) / scale)
@@ -256,11 +259,14 @@ def friction_pole(model: LtiModel) -> tuple[np.ndarray, np.ndarray, float, float
 
 def correct_friction_pole(model: LtiModel, friction: FrictionTerms) -> LtiModel:
     """The model with its friction pole replaced by the viscous one, sigma = b K (module doc)."""
-    require_positive("viscous friction", friction.viscous_v_s_rad)
+    viscous = friction.viscous_v_s_rad
+    if viscous is None:
+        raise ControlError("the friction block has no viscous term to correct the friction pole with")
+    require_positive("viscous friction", viscous)
     num, den, p_f, gain = friction_pole(model)
     if gain <= 0.0:
         raise ControlError(f"the model's rigid gain K = {gain:.3g} rad/s^2/V is not positive")
-    sigma = friction.viscous_v_s_rad * gain
+    sigma = viscous * gain
     poles = list(np.roots(den))
     poles[int(np.argmin(np.abs(np.asarray(poles) + p_f)))] = -sigma
     new_den = np.real(np.poly(poles)) * den[0]

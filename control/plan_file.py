@@ -39,8 +39,8 @@ class Profile:
     voltages_v: np.ndarray
     ts_s: float
     motion_time_s: float
-    start: tuple[float, float] | None  #: (q, qdot) the plan starts from (JSON files only)
-    target: tuple[float, float] | None
+    start: tuple[float, ...] | None  #: (q, qdot) the plan starts from (JSON files only)
+    target: tuple[float, ...] | None
     twin_fingerprint: str | None = None  #: the physics it was planned on (JSON files that record it)
 
 
@@ -134,7 +134,15 @@ def _profile_from_csv(text: str, p: Path) -> Profile:
     return _checked_profile(data[:, 2], ts, data.shape[0] * ts, None, None, p, None)
 
 
-def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | None) -> Profile:
+def _checked_profile(
+    u: np.ndarray,
+    ts: float,
+    motion: float,
+    start: tuple[float, ...] | None,
+    target: tuple[float, ...] | None,
+    p: Path,
+    fingerprint: str | None,
+) -> Profile:
     if u.ndim != 1 or u.size == 0:
         raise ControlError(f"malformed plan file {p}: voltages_v must be a non-empty list of numbers")
     vals = [ts, motion, *(start or ()), *(target or ())]

@@ -226,6 +226,8 @@ def _search(
                 fallbacks[0] += 1
                 return _cvxpy_feasible(pb, spec, n, method), None
             if status == "feasible":
+                assert u is not None  # a feasible solve returns its input
+                assert lam is not None  # and its multiplier
                 warm.append(lam)
                 found[n] = u
             return status == "feasible", None
@@ -242,7 +244,7 @@ def _search(
     return (*minimal_horizon(lambda n: (_cvxpy_feasible(pb, spec, n, method), None), n_max), None)
 
 
-def _cvxpy_problem(pb: _Problem, spec: PlanSpec, n: int, method: str, smoothing: Any) -> tuple:
+def _cvxpy_problem(pb: _Problem, spec: PlanSpec, n: int, method: str, smoothing: Any) -> tuple[Any, ...]:
     if method == "reference":
         return reference_problem(
             pb.ad, pb.bd, pb.c_t, pb.d_t, pb.x0, pb.y_t, spec.drive_limit_v, n, smoothing, pb.offset_v
@@ -328,7 +330,18 @@ def plan_paper(
     return plan_time_optimal(model.as_fitted(), spec, method, **kw)
 
 
-def _checked_result(model, spec, method, pb, n, u_val, final_solver, log, timings, t_all) -> PlanResult:
+def _checked_result(
+    model: LtiModel,
+    spec: PlanSpec,
+    method: str,
+    pb: _Problem,
+    n: int,
+    u_val: np.ndarray,
+    final_solver: str,
+    log: list[Any],
+    timings: dict[str, float],
+    t_all: float,
+) -> PlanResult:
     """Simulate the discrete model under the plan (not trusting the solver) and check it."""
     limit, y_t = spec.drive_limit_v, spec.y_target
     u_eff = u_val - pb.offset_v

@@ -20,6 +20,7 @@ from badminton_twin.control.lti import LtiModel, load_model_file
 from badminton_twin.control.model_cache import twin_model
 from badminton_twin.control.plan_file import load_profile, save_profile
 from badminton_twin.control.planner import PlanResult, PlanSpec, plan_paper, plan_time_optimal
+from badminton_twin.control.planner_spec import Method, Smoothing
 from badminton_twin.twin.controllers import OpenLoopProfile
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
@@ -109,8 +110,8 @@ class PlanRequest:
     target_angle_rad: float
     target_velocity_rad_s: float
     max_motion_time_s: float
-    method: str = "fast"
-    smoothing: str = "energy"
+    method: Method = "fast"
+    smoothing: Smoothing = "energy"
     ts_s: float | None = None
     drive_limit_v: float | None = None
     model_file: Path | None = None  #: plan on this model (default: the twin's identified model)

@@ -12,6 +12,7 @@ import contextlib
 import ctypes
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 _SYMBOLS = (  # (set, get) pairs of the OpenBLAS builds numpy and scipy wheels ship
     ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
@@ -20,13 +21,13 @@ _SYMBOLS = (  # (set, get) pairs of the OpenBLAS builds numpy and scipy wheels s
 )
 
 
-def _libraries() -> list[tuple[ctypes._CFuncPtr, ctypes._CFuncPtr]]:
+def _libraries() -> list[tuple[Any, Any]]:  # (set, get) ctypes functions
     import numpy
     import scipy
 
     found = []
     for pkg in (numpy, scipy):
-        libdir = Path(pkg.__file__).parent.parent / f"{pkg.__name__}.libs"
+        libdir = Path(str(pkg.__file__)).parent.parent / f"{pkg.__name__}.libs"
         for path in sorted(libdir.glob("*openblas*.so*")):
             try:
                 lib = ctypes.CDLL(str(path))  # a path-like name needs Python 3.12

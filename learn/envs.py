@@ -56,6 +56,8 @@ def observation_box(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The box the RBF grid covers: the override if given, else the observation space's bounds."""
     space = env.observation_space
+    if not isinstance(space, gym.spaces.Box):
+        raise LearnError(f"the observation space must be a Box, got {space}")
     lo = np.asarray(space.low if low is None else low, dtype=np.float64)
     hi = np.asarray(space.high if high is None else high, dtype=np.float64)
     if lo.shape != space.shape or hi.shape != space.shape:

@@ -31,7 +31,7 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -202,7 +202,7 @@ def save_checkpoint(path: Path, state: TrainState, **meta: Any) -> Path:
     for key in TrainState.HISTORY_KEYS:
         arrays[f"history_{key}"] = np.asarray(state.history[key], dtype=np.float64)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    np.savez(buf, **cast("dict[str, Any]", arrays))
     _write_atomic(Path(path), buf.getvalue())
     return Path(path)
 

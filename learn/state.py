@@ -85,7 +85,7 @@ def initial_state(
         b=np.zeros(n_critic),
         z=np.zeros(n_critic),
         w_prev=None,
-        rng_state=rng.bit_generator.state,
+        rng_state=dict(rng.bit_generator.state),
     )
 
 
@@ -124,7 +124,7 @@ def finish_episode(
     """Store the policy, advance the episode counter and generator state, record, call back."""
     state.theta, state.eta = policy.theta.copy(), policy.eta
     state.episode += 1
-    state.rng_state = rng.bit_generator.state
+    state.rng_state = dict(rng.bit_generator.state)
     row = state.record(ep, sigma, angle, updated)
     row["episode"] = state.episode
     if callback is not None:

@@ -75,7 +75,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -83,10 +83,11 @@ import numpy as np
 from gymnasium import spaces
 
 from badminton_twin.twin.errors import TwinError, require_positive
-from badminton_twin.twin.model import ModelVariation, Twin
+from badminton_twin.twin.model import Twin
 from badminton_twin.twin.render import CAMERAS, DEFAULT_HEIGHT, DEFAULT_WIDTH, FrameRenderer, WindowViewer
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
+from badminton_twin.twin.variation import ModelVariation
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
@@ -129,7 +130,8 @@ class HitEnvConfig:
 class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
     """The serve's hit motion on the MuJoCo twin. See the module docstring."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 100}
+    # gymnasium.Env declares metadata as a plain (instance-overridable) class attribute
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}  # noqa: RUF012
 
     def __init__(
         self,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -106,7 +107,7 @@ class WindowViewer:
     def __init__(self, model: mujoco.MjModel, *, camera: str = CAMERAS[0]) -> None:
         self.model = model
         self.camera = check_camera(model, camera)
-        self._handle = None
+        self._handle: Any = None  # mujoco.viewer.Handle once the window is open
 
     def show(self, data: mujoco.MjData) -> None:
         """Show ``data``'s state in the window; a TwinError if no window can be opened."""
