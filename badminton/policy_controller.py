@@ -12,7 +12,6 @@ load silently.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -39,22 +38,6 @@ def measure_motion_time(
     return float(ep.info["motion_time_s"]), ep.info
 
 
-def warn_if_other_physics(policy_file: str | Path, trained_on: object, twin) -> bool:
-    """Warn in one line on stderr (and return True) when ``trained_on``, the fingerprint a
-    policy file records, differs from ``twin``'s; silent when the file records none."""
-    if not isinstance(trained_on, str):
-        return False
-    serving_on = twin.physics_fingerprint()
-    if trained_on == serving_on:
-        return False
-    print(
-        f"badminton: warning: {policy_file} was trained on a twin with other physics "
-        f"(fingerprint {trained_on}, this twin {serving_on})",
-        file=sys.stderr,
-    )
-    return True
-
-
 def policy_controller(twin, task, *, policy_file: Path):
     """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz):
     a Gaussian RBF policy (mNAC, eNAC) or a switching-curve policy (``--algo switching``).
@@ -67,7 +50,7 @@ def policy_controller(twin, task, *, policy_file: Path):
     from badminton_twin.twin import StateFeedback
 
     pf = load_policy(Path(policy_file))
-    warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), twin)
+    twin.warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), made="trained")
     policy = pf.policy
     h = pf.control_dt_s if pf.control_dt_s is not None else 0.01
     limit = float(twin.drive_limit_v)

@@ -41,9 +41,10 @@ from __future__ import annotations
 import io
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -157,7 +158,10 @@ class SwitchingResult:
     policy: SwitchingPolicy  #: the last evaluated mean (the initial policy before one)
 
 
-def _policy_factory(env: gym.Env, config: SwitchingConfig):
+PolicyFactory = Callable[[np.ndarray], SwitchingPolicy]
+
+
+def _policy_factory(env: gym.Env, config: SwitchingConfig) -> PolicyFactory:
     lo, hi = action_bounds(env)
     obs = env.observation_space
     if not isinstance(obs, gym.spaces.Box) or len(obs.shape) != 1:
@@ -174,7 +178,7 @@ def _policy_factory(env: gym.Env, config: SwitchingConfig):
     return lambda x: SwitchingPolicy.from_search(x, **fixed)
 
 
-def _make_es(config: SwitchingConfig, seed: int):
+def _make_es(config: SwitchingConfig, seed: int) -> Any:
     import cma
 
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31,)))
@@ -235,7 +239,14 @@ def _record(
 class _Episodes:
     """Runs episode i live, or replays it from the state when the state already has it."""
 
-    def __init__(self, env, config, state, make_policy, callback) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        config: SwitchingConfig,
+        state: SwitchingState,
+        make_policy: PolicyFactory,
+        callback: EpisodeCallback | None,
+    ) -> None:
         self.env, self.state, self.make_policy, self.callback = env, state, make_policy, callback
         self.logged = state.episode
         self.max_steps = episode_step_limit(env, config.max_episode_steps)
@@ -263,7 +274,7 @@ class _Episodes:
         row = _record(st, x, ep, sigma, is_mean)
         row["episode"] = st.episode
         if self.callback is not None:
-            self.callback(st, row)  # type: ignore[arg-type]
+            self.callback(st, row)  # type: ignore[arg-type]  # the shared callback type names TrainState
         return row["total_reward"]
 
 
@@ -301,8 +312,8 @@ def train_switching(
         if i < episodes:
             runner.run(i, np.asarray(es.mean, dtype=np.float64), float(es.sigma), True)
             i += 1
-    x = state.policy_x
-    return SwitchingResult(state=state, policy=make_policy(config.x0() if x is None else x))
+    x_policy = state.policy_x
+    return SwitchingResult(state=state, policy=make_policy(config.x0() if x_policy is None else x_policy))
 
 
 # ---------------------------------------------------------------------- checkpoints (npz, no pickle)
@@ -327,7 +338,7 @@ def save_switching_checkpoint(path: Path, state: SwitchingState, **meta: Any) ->
     for key in HISTORY_KEYS:
         arrays[f"history_{key}"] = np.asarray(state.history[key], dtype=np.float64)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    np.savez(buf, **cast("dict[str, Any]", arrays))
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_bytes_atomic(Path(path), buf.getvalue())
     return Path(path)

@@ -33,9 +33,11 @@ def _switching(accel: float, v_end: float = 2.6, gain: float = 0.8):
 
 
 def test_registered_beside_the_eq9_env_with_the_same_spaces() -> None:
-    assert twin.ENV_ID in gym.registry and twin.MIN_TIME_ENV_ID in gym.registry
+    assert twin.ENV_ID in gym.registry
+    assert twin.MIN_TIME_ENV_ID in gym.registry
     a, b = gym.make(twin.ENV_ID), gym.make(f"badminton_twin.twin:{twin.MIN_TIME_ENV_ID}")
-    assert a.observation_space == b.observation_space and a.action_space == b.action_space
+    assert a.observation_space == b.observation_space
+    assert a.action_space == b.action_space
     assert b.spec.max_episode_steps == a.spec.max_episode_steps == 300
     a.reset(seed=0)
     info = a.step(np.array([0.1]))[4]
@@ -46,7 +48,8 @@ def test_terms_sum_to_the_reward_and_price_time_and_hit_velocity() -> None:
     env = gym.make(twin.MIN_TIME_ENV_ID)
     total, infos, term, _ = _episode(env, _switching(38.0))
     last = infos[-1]
-    assert term and last["target_reached"]
+    assert term
+    assert last["target_reached"]
     T, ev = last["motion_time_s"], last["hit_velocity_error_rad_s"]
     # -10 per 10 ms step, the fraction of the last: -1000 per second of motion
     assert sum(i["reward_time"] for i in infos) == pytest.approx(-1000.0 * T, abs=1e-9)
@@ -64,12 +67,17 @@ def test_terms_sum_to_the_reward_and_price_time_and_hit_velocity() -> None:
 def test_buffer_entry_and_time_out_are_penalised_not_free() -> None:
     env = gym.make(twin.MIN_TIME_ENV_ID)
     back, infos, term, _ = _episode(env, lambda x: -0.2)
-    assert term and infos[-1]["buffer_entered"]
-    assert [i["reward_failure"] for i in infos].count(-500.0) == 1 and infos[-1]["reward_failure"] == -500.0
+    assert term
+    assert infos[-1]["buffer_entered"]
+    assert [i["reward_failure"] for i in infos].count(-500.0) == 1
+    assert infos[-1]["reward_failure"] == -500.0
     hit, *_ = _episode(env, _switching(38.0))
     assert back < hit - 250.0  # ending in a buffer is much worse than any sensible hit
     idle, infos, term, trunc = _episode(env, lambda x: 0.0)
-    assert trunc and not term and infos[-1]["timed_out"] and infos[-1]["reward_failure"] == -500.0
+    assert trunc
+    assert not term
+    assert infos[-1]["timed_out"]
+    assert infos[-1]["reward_failure"] == -500.0
     assert idle == pytest.approx(-10.0 * 300 - 500.0)
 
 

@@ -159,7 +159,8 @@ def test_killed_switching_run_resumes_to_the_uninterrupted_result(tmp_path: Path
     assert resumed.returncode == 0, err
     again = json.loads(out)
     assert again["final_total_reward"] == reference["final_total_reward"]
-    assert again["motion_time_s"] == reference["motion_time_s"] and again["episodes"] == episodes
+    assert again["motion_time_s"] == reference["motion_time_s"]
+    assert again["episodes"] == episodes
     a = load_policy(tmp_path / "full" / "policy.json").policy
     b = load_policy(tmp_path / "killed" / "policy.json").policy
     assert a == b
@@ -180,7 +181,8 @@ def test_switching_policy_file_serves_and_validates(tmp_path: Path, capsys) -> N
     assert isinstance(load_policy(policy).policy, SwitchingPolicy)
     assert main(["serve", "--controller", "policy", "--policy", str(policy), "--json"]) == 0
     score = json.loads(capsys.readouterr().out)
-    assert score["intercepted"] and score["peak_abs_u_v"] <= 0.2
+    assert score["intercepted"]
+    assert score["peak_abs_u_v"] <= 0.2
     assert score["motion_time_s"] == pytest.approx(summary["motion_time_s"])
     rc = main(
         [
@@ -198,7 +200,8 @@ def test_switching_policy_file_serves_and_validates(tmp_path: Path, capsys) -> N
         ]
     )
     report = json.loads(capsys.readouterr().out)
-    assert rc in (0, 1) and all(c["passed"] for c in report["checks"] if c["name"].startswith("nominal"))
+    assert rc in (0, 1)
+    assert all(c["passed"] for c in report["checks"] if c["name"].startswith("nominal"))
 
 
 def test_init_policy_starts_from_the_file_and_refuses_another_grid(tmp_path: Path, capsys) -> None:
@@ -232,7 +235,10 @@ def test_init_policy_starts_from_the_file_and_refuses_another_grid(tmp_path: Pat
         ]
     )
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "feature grid" in err[0] and "5x7" in err[0]
+    assert rc == 2
+    assert len(err) == 1
+    assert "feature grid" in err[0]
+    assert "5x7" in err[0]
     # same grid: the run starts from the file's policy (one episode: no actor update yet)
     same = tmp_path / "same"
     argv = ["--policy-centres", "5x7", "--value-centres", "5x7", "--out", str(same)]
