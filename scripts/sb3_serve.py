@@ -6,6 +6,10 @@ drive's ``Box(-0.2, 0.2)`` volts; SAC squashes its actions into it, PPO clips th
 mNAC (Algorithm 1 of the paper, ``badminton train``'s learner) trains on the same
 environment with its default settings.
 
+``--env`` picks the task: ``BadmintonHit-v0`` (eq. 9, the default) or
+``BadmintonHitMinTime-v0`` (the time-optimal task: -10 per step, -100 (qdot_hit - 3)^2,
+-500 on a buffer or time-out); ``env_total_reward`` is then that task's return.
+
 For each learner the final policy's deterministic action is then measured twice:
 
 * in the environment (nominal twin, from x_0): motion time T to q = 0, the eq. (9) total
@@ -17,7 +21,7 @@ For each learner the final policy's deterministic action is then measured twice:
 Needs the optional extra ``[sb3]`` (stable-baselines3, which pulls torch)::
 
     pip install -e ".[sb3]"
-    python scripts/sb3_serve.py [--steps 20000] [--mnac-episodes 200] [--seed 0] [--json]
+    python scripts/sb3_serve.py [--env BadmintonHitMinTime-v0] [--steps 20000] [--mnac-episodes 200] [--seed 0] [--json]
 """
 
 from __future__ import annotations
@@ -38,9 +42,12 @@ from badminton_twin.twin import ServeRunner, StateFeedback, Twin, TwinError
 Act = Callable[[np.ndarray], float]
 
 
-def env_episode(act: Act, max_steps: int = 300) -> dict[str, Any]:
-    """One deterministic episode of ``act`` on the nominal twin: T, eq. (9) total, reached."""
-    env = gym.make(twin.ENV_ID)
+ENV_IDS = (twin.ENV_ID, twin.MIN_TIME_ENV_ID)
+
+
+def env_episode(act: Act, env_id: str, max_steps: int = 300) -> dict[str, Any]:
+    """One deterministic episode of ``act`` on the nominal twin: T, the task's total, reached."""
+    env = gym.make(env_id)
     obs, _ = env.reset(seed=0)
     total, info, steps = 0.0, {}, 0
     for steps in range(1, max_steps + 1):  # noqa: B007 (steps is reported)
@@ -85,11 +92,11 @@ def serve(act: Act, name: str, motion_time_s: float | None) -> dict[str, Any]:
     }
 
 
-def train_mnac(episodes: int, seed: int) -> tuple[Act, dict[str, Any]]:
+def train_mnac(episodes: int, seed: int, env_id: str) -> tuple[Act, dict[str, Any]]:
     from badminton_twin.learn import MNACConfig, make_env, train_mnac
     from badminton_twin.learn.blas import single_threaded_blas
 
-    env = make_env(f"badminton_twin.twin:{twin.ENV_ID}")
+    env = make_env(f"badminton_twin.twin:{env_id}")
     steps = [0]
 
     def count(_state: Any, row: dict[str, Any]) -> None:
@@ -108,11 +115,11 @@ def train_mnac(episodes: int, seed: int) -> tuple[Act, dict[str, Any]]:
     return act, {"budget": f"{episodes} episodes", "train_steps": steps[0], "train_wall_s": wall}
 
 
-def train_sb3(algo: str, steps: int, seed: int) -> tuple[Act, dict[str, Any]]:
+def train_sb3(algo: str, steps: int, seed: int, env_id: str) -> tuple[Act, dict[str, Any]]:
     import stable_baselines3 as sb3
 
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC}[algo]
-    env = gym.make(twin.ENV_ID)
+    env = gym.make(env_id)
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
@@ -126,8 +133,8 @@ def train_sb3(algo: str, steps: int, seed: int) -> tuple[Act, dict[str, Any]]:
     return act, {"budget": f"{steps} steps", "train_steps": steps, "train_wall_s": wall}
 
 
-def measure(name: str, act: Act, train_info: dict[str, Any]) -> dict[str, Any]:
-    row = {"learner": name, **train_info, **env_episode(act)}
+def measure(name: str, act: Act, train_info: dict[str, Any], env_id: str) -> dict[str, Any]:
+    row = {"learner": name, **train_info, **env_episode(act, env_id)}
     row.update(serve(act, name, row["motion_time_s"]))
     return row
 
@@ -163,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--algos", nargs="+", default=["mnac", "ppo", "sac"], choices=["mnac", "ppo", "sac"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--env", default=twin.ENV_ID, choices=ENV_IDS, help=f"the task (default {twin.ENV_ID})")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON object")
     args = ap.parse_args(argv)
@@ -179,14 +187,20 @@ def main(argv: list[str] | None = None) -> int:
     for algo in args.algos:
         print(f"sb3_serve: training {algo} ...", file=sys.stderr)
         if algo == "mnac":
-            act, info = train_mnac(args.mnac_episodes, args.seed)
+            act, info = train_mnac(args.mnac_episodes, args.seed, args.env)
         else:
-            act, info = train_sb3(algo, args.steps, args.seed)
-        rows.append(measure(algo, act, info))
+            act, info = train_sb3(algo, args.steps, args.seed, args.env)
+        rows.append(measure(algo, act, info, args.env))
         print(f"sb3_serve: {json.dumps(rows[-1])}", file=sys.stderr, flush=True)  # each as it is done
     if args.json:
-        print(json.dumps({"seed": args.seed, "rows": rows}, default=lambda o: None if o is None else str(o)))
+        print(
+            json.dumps(
+                {"seed": args.seed, "env": args.env, "rows": rows},
+                default=lambda o: None if o is None else str(o),
+            )
+        )
     else:
+        print(f"task: {args.env}")
         print(table(rows))
     return 0
 
