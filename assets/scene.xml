@@ -1,40 +1,49 @@
 <!--
-  Serve scene: the badminton robot (badminton_robot.xml), the floor, the drop
-  mechanism above the hit point and the shuttle (Figure 3 of the paper).
-  Physical values carry their source as in badminton_robot.xml.
+  Serve scene: the robot (badminton_robot.xml), the floor, the drop mechanism above the hit
+  point and the shuttle (Figure 3 of the paper). Derivations and sources: assets/README.md.
+  The shuttle's aerodynamics are a passive force at its centre of pressure applied by
+  twin/aero.py, so MuJoCo's fluid model is off (density 0).
 -->
 <mujoco model="badminton_serve">
   <include file="badminton_robot.xml"/>
 
-  <!-- 1 ms physics step: 100 steps per period of the 10 Hz racket mode, and a falling
-       shuttle (about 4 m/s) moves 4 mm per step against a 6 mm string bed [design].
-       Air at 20 C: density 1.204 kg/m^3 [ISA]; viscosity 0, as at Reynolds numbers of
-       about 1e4 drag is quadratic (the shuttle's drag coefficient below).
-       Euler integration (MuJoCo's Euler is implicit in joint damping): the fluid force
-       derivatives of implicitfast cost 4 us a step (measured, 2.5x the step), and the
-       explicit forces, the shuttle's drag, the racket's throat spring (omega dt = 0.06)
-       and the rail and roll servos (omega dt = 0.02), are far from the stability
-       limit [design]. -->
-  <option timestep="0.001" integrator="Euler" density="1.204" viscosity="0"
-          cone="elliptic"/>
+  <!-- 1 ms step, Euler; contacts of the shuttle are integrated at 0.1 ms by the twin [README 8]. -->
+  <option timestep="0.001" integrator="Euler" density="0" viscosity="0" cone="elliptic"/>
 
   <visual>
     <global offwidth="1280" offheight="720"/>
   </visual>
 
+  <asset>
+    <!-- Truncated cone of the feather skirt: 16 feathers, base 22 mm, tip circle 64 mm [BWF Law 2; README 1]. -->
+    <mesh name="shuttle_skirt" vertex="
+      0.01100 0.00000 -0.004  0.01016 0.00421 -0.004  0.00778 0.00778 -0.004  0.00421 0.01016 -0.004
+      0.00000 0.01100 -0.004  -0.00421 0.01016 -0.004  -0.00778 0.00778 -0.004  -0.01016 0.00421 -0.004
+      -0.01100 0.00000 -0.004  -0.01016 -0.00421 -0.004  -0.00778 -0.00778 -0.004  -0.00421 -0.01016 -0.004
+      0.00000 -0.01100 -0.004  0.00421 -0.01016 -0.004  0.00778 -0.00778 -0.004  0.01016 -0.00421 -0.004
+      0.03200 0.00000 0.061  0.02956 0.01225 0.061  0.02263 0.02263 0.061  0.01225 0.02956 0.061
+      0.00000 0.03200 0.061  -0.01225 0.02956 0.061  -0.02263 0.02263 0.061  -0.02956 0.01225 0.061
+      -0.03200 0.00000 0.061  -0.02956 -0.01225 0.061  -0.02263 -0.02263 0.061  -0.01225 -0.02956 0.061
+      0.00000 -0.03200 0.061  0.01225 -0.02956 0.061  0.02263 -0.02263 0.061  0.02956 -0.01225 0.061"/>
+  </asset>
+
   <default>
     <default class="shuttle">
-      <!-- The shuttle collides only through the explicit pairs below, which carry their
-           own contact parameters (a pair ignores its geoms' solref and friction). -->
-      <geom contype="0" conaffinity="0" group="0"/>
+      <default class="shuttle_visual">
+        <geom contype="0" conaffinity="0" group="2"/>
+      </default>
+      <default class="shuttle_collision">
+        <geom contype="0" conaffinity="0" group="3" rgba="0.9 0.3 0.3 0.3"/>
+      </default>
     </default>
-    <default class="strings_contact">
-      <!-- Strings against the shuttle: stiff (4 ms time constant, the 2 dt floor of a
-           1 ms step is 2 ms) and lightly damped (ratio 0.3), so the string bed returns
-           the shuttle instead of swallowing it; friction 0.5 (feathers and cork on
-           nylon strings) [design]. -->
-      <pair condim="3" friction="0.5 0.5 0.005 0.0001 0.0001" solref="0.004 0.3"
+    <default class="cork_contact">
+      <!-- Cork on strings: ~1 ms, restitution ~0.55, friction 0.4 [Cohen 2015; README 7]. -->
+      <pair condim="3" friction="0.4 0.4 0.005 0.0001 0.0001" solref="0.00167 0.187"
             solimp="0.95 0.99 0.001"/>
+    </default>
+    <default class="feather_contact">
+      <!-- Feathers on strings: soft and critically damped, friction 0.3 [design; README 7]. -->
+      <pair condim="3" friction="0.3 0.3 0.005 0.0001 0.0001" solref="0.004 1" solimp="0.9 0.95 0.002"/>
     </default>
     <default class="floor_contact">
       <pair condim="3" friction="0.8 0.8 0.005 0.0001 0.0001" solref="0.01 1"/>
@@ -43,70 +52,55 @@
 
   <worldbody>
     <light name="sun" pos="0 -1 4" dir="0 0.3 -1" directional="true"/>
-    <geom name="floor" type="plane" size="4 4 0.05" rgba="0.3 0.45 0.3 1"
-          contype="0" conaffinity="0"/>
+    <geom name="floor" type="plane" size="4 4 0.05" rgba="0.3 0.45 0.3 1" contype="0" conaffinity="0"/>
+    <camera name="side" pos="0.45 -1.6 1.25" xyaxes="1 0 0 0 0 1" fovy="40"/>
+    <camera name="shuttle_fall" pos="0.54 0.0145 3.2" xyaxes="1 0 0 0 1 0" fovy="30"/>
 
-    <!-- Drop mechanism, fixed above the hit point [paper, Figure 3]: the shuttle's skirt
-         centre is released 1.0 m above the sweet spot at q = 0 (sweet spot at
-         (0.500, 0.003, 1.140)), offset along +y by the skirt radius so the skirt just
-         touches the front of the string bed when the racket passes q = 0 [design]. -->
-    <body name="drop_mechanism" pos="0.5 0.033 2.26">
-      <geom name="drop_clamp" type="box" size="0.04 0.04 0.02" contype="0" conaffinity="0"
-            rgba="0.8 0.6 0.1 1" fluidshape="ellipsoid" fluidcoef="0 0 0 0 0"/>
-      <site name="release_point" pos="0 0 -0.09" size="0.005"/>
+    <!-- Drop mechanism: the cork centre is released 1.0 m above its place at the hit [paper Fig. 3; README 10]. -->
+    <body name="drop_mechanism" pos="0.54 0.0145 2.2828">
+      <geom name="drop_clamp" type="box" size="0.04 0.04 0.02" contype="0" conaffinity="0" group="2"
+            rgba="0.8 0.6 0.1 1"/>
+      <site name="release_point" pos="0 0 -0.12" size="0.005"/>
     </body>
 
-    <!-- Shuttle: 5.0 g in all (BWF: 4.74-5.50 g) [BWF Law 2]; cork of 25 mm diameter
-         [BWF Law 2], the feather skirt as a 60 mm sphere for collision and drag.
-         Drag F = 1/2 rho S C_D |v| v with S = pi (0.030 m)^2 = 28.3 cm^2 and
-         C_D = 0.62 [issue; Cooke 1999, "Shuttlecock aerodynamics"]: MuJoCo's ellipsoid
-         fluid model with only the blunt-drag coefficient set. MuJoCo's blunt drag is C rho A |v| v, without
-         the 1/2, so its coefficient is C_D / 2 = 0.31 (tests/test_physics.py measures the
-         terminal velocity against the closed form). Terminal velocity
-         sqrt(2 m g / (rho S C_D)) = 6.82 m/s. The ellipsoid model also adds the skirt's
-         added mass (0.5 rho V = 0.07 g, 1.4 % of the shuttle) and, for a spinning
-         shuttle after the hit, a small v x omega force of its own (a few mN); no buoyancy. The body frame is at the cork centre, cork
-         down. -->
-    <body name="shuttle" pos="0.5 0.033 2.11">
+    <!-- Shuttle, 5.0 g, frame at the centre of mass, axis +z towards the skirt, cork down [BWF Law 2; Cohen 2015; README 1]. -->
+    <body name="shuttle" pos="0.54 0.0145 2.1628" childclass="shuttle">
       <freejoint name="shuttle_free"/>
-      <inertial pos="0 0 0.009" mass="0.0050" diaginertia="1.6e-6 1.6e-6 1.1e-6"/>
-      <geom name="shuttle_cork" class="shuttle" type="sphere" size="0.0125" rgba="0.95 0.95 0.9 1"/>
-      <geom name="shuttle_skirt" class="shuttle" type="sphere" size="0.030" pos="0 0 0.03"
-            rgba="1 1 1 0.5" fluidshape="ellipsoid" fluidcoef="0.31 0 0 0 0"/>
-      <site name="shuttle_cork" pos="0 0 0" size="0.004"/>
-      <site name="shuttle_centre" pos="0 0 0.03" size="0.004"/>
+      <inertial pos="0 0 0" mass="0.0050" diaginertia="3.0e-6 3.0e-6 1.5e-6"/>
+      <geom name="shuttle_cork" class="shuttle_collision" type="sphere" size="0.013" pos="0 0 -0.016"/>
+      <geom name="shuttle_skirt" class="shuttle_collision" type="mesh" mesh="shuttle_skirt"/>
+      <geom name="shuttle_cork_visual" class="shuttle_visual" type="sphere" size="0.013" pos="0 0 -0.016"
+            rgba="0.95 0.95 0.9 1"/>
+      <geom name="shuttle_skirt_visual" class="shuttle_visual" type="mesh" mesh="shuttle_skirt"
+            rgba="1 1 1 0.5"/>
+      <site name="shuttle_centre" pos="0 0 0" size="0.004"/>
+      <site name="shuttle_cork" pos="0 0 -0.016" size="0.004"/>
+      <site name="shuttle_pressure" pos="0 0 0.030" size="0.003"/>
     </body>
   </worldbody>
 
   <contact>
-    <!-- The only collisions in the scene: the shuttle against the racket's string bed and
-         against the floor. Explicit pairs skip MuJoCo's broad phase (0.8 us of a 5.5 us
-         step, measured). -->
-    <pair name="strings_skirt" class="strings_contact" geom1="string_bed" geom2="shuttle_skirt"/>
-    <pair name="strings_cork" class="strings_contact" geom1="string_bed" geom2="shuttle_cork"/>
-    <pair name="floor_skirt" class="floor_contact" geom1="floor" geom2="shuttle_skirt"/>
+    <!-- The only collisions: explicit pairs (no broad phase) [README 9]. -->
+    <pair name="strings_cork" class="cork_contact" geom1="string_bed" geom2="shuttle_cork"/>
+    <pair name="strings_skirt" class="feather_contact" geom1="string_bed" geom2="shuttle_skirt"/>
     <pair name="floor_cork" class="floor_contact" geom1="floor" geom2="shuttle_cork"/>
+    <pair name="floor_skirt" class="floor_contact" geom1="floor" geom2="shuttle_skirt"/>
   </contact>
 
   <equality>
-    <!-- The drop mechanism holds the shuttle until release (deactivated at t_r). -->
+    <!-- The drop mechanism holds the shuttle until release. -->
     <weld name="shuttle_hold" body1="shuttle" body2="drop_mechanism"/>
   </equality>
 
   <sensor>
-    <framepos name="shuttle_position" objtype="site" objname="shuttle_centre"/>
-    <framelinvel name="shuttle_velocity" objtype="site" objname="shuttle_centre"/>
-    <!-- Racket-shuttle contact, the basis of the interception score: whether there is
-         one, and the point of the deepest contact (world frame). -->
-    <contact name="racket_shuttle_contact" body1="racket_head" body2="shuttle"
-             data="found pos" reduce="mindist" num="1"/>
+    <!-- Racket-shuttle contact: found, and the deepest point (world). -->
+    <contact name="racket_shuttle_contact" body1="racket_head" body2="shuttle" data="found pos"
+             reduce="mindist" num="1"/>
   </sensor>
 
   <keyframe>
-    <!-- Rest stance of eq. (1): q = -pi/4, at rest; the shuttle held in the mechanism.
-         qpos: rail, roll, hit, racket_flex, shuttle (x y z qw qx qy qz). -->
-    <key name="serve_ready" qpos="0 0 -0.7853982 0 0.5 0.033 2.11 1 0 0 0"/>
-    <!-- The hit pose of eq. (2): q = 0. -->
-    <key name="hit_pose" qpos="0 0 0 0 0.5 0.033 2.11 1 0 0 0"/>
+    <!-- qpos: rail, roll, hit, racket_flex, shuttle (x y z qw qx qy qz); ctrl: rail, roll, hit. -->
+    <key name="serve_ready" qpos="0 0 -0.7853982 0 0.54 0.0145 2.1628 1 0 0 0" ctrl="0 0 0"/>
+    <key name="hit_pose" qpos="0 0 0 0 0.54 0.0145 2.1628 1 0 0 0" ctrl="0 0 0"/>
   </keyframe>
 </mujoco>

@@ -90,6 +90,14 @@ def _geom_archetype(m: mujoco.MjModel, g: int) -> Any | None:
             colors=[color],
             fill_mode="solid",
         )
+    if gtype == mujoco.mjtGeom.mjGEOM_MESH:
+        mid = m.geom_dataid[g]
+        v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+        f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+        verts = m.mesh_vert[v0 : v0 + nv] @ rot.reshape(3, 3).T + pos
+        return rr.Mesh3D(vertex_positions=verts, triangle_indices=m.mesh_face[f0 : f0 + nf], albedo_factor=color)
     return None
 
 

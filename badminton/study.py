@@ -1288,7 +1288,9 @@ def _column_kinds() -> dict[str, type]:
         if f.name in _SCORE_SKIP:
             continue
         t = str(f.type)
-        kinds[f.name] = bool if t.startswith("bool") else (int if t.startswith("int") else float)
+        kinds[f.name] = (
+            bool if t.startswith("bool") else int if t.startswith("int") else str if t.startswith("str") else float
+        )
     for c in columns():
         if c.startswith("check_"):
             kinds[c] = bool

@@ -8,6 +8,7 @@ only finds things in it by name and reads them out in SI units, like dm_control'
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -15,22 +16,26 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin._assets import default_scene_path
+from badminton_twin.twin.aero import AeroConfig
 from badminton_twin.twin.errors import TwinError, require_finite, require_positive
+from badminton_twin.twin.stepping import ContactLog, RacketContact, ShuttleStepper
 
 #: Names the code relies on; a user's MJCF must define all of them.
 REQUIRED_NAMES: dict[str, tuple[str, ...]] = {
     "joint": ("rail", "roll", "hit", "racket_flex", "shuttle_free"),
     "body": ("racket_hub", "racket_shaft", "racket_head", "shuttle", "drop_mechanism"),
-    "site": ("sweet_spot", "shuttle_cork", "shuttle_centre", "release_point"),
+    "geom": ("string_bed", "shuttle_cork", "shuttle_skirt"),
+    "site": ("sweet_spot", "shuttle_cork", "shuttle_centre", "shuttle_pressure", "release_point"),
     "actuator": ("rail_motor", "roll_motor", "hit_motor"),
     "equality": ("lock_rail", "lock_roll", "shuttle_hold"),
-    "sensor": ("hit_angle", "hit_velocity", "racket_shuttle_contact"),
+    "sensor": ("racket_shuttle_contact",),
     "key": ("serve_ready",),
 }
 
 _OBJ = {
     "joint": mujoco.mjtObj.mjOBJ_JOINT,
     "body": mujoco.mjtObj.mjOBJ_BODY,
+    "geom": mujoco.mjtObj.mjOBJ_GEOM,
     "site": mujoco.mjtObj.mjOBJ_SITE,
     "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
     "equality": mujoco.mjtObj.mjOBJ_EQUALITY,
@@ -62,6 +67,15 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     if missing:
         raise TwinError(f"MJCF {scene} lacks {', '.join(missing)}")
     return model
+
+
+def _tilt(quat: np.ndarray, tilt_deg: float) -> None:
+    """Turn the orientation ``quat`` (a view, w x y z) by ``tilt_deg`` about world -x, in place."""
+    if tilt_deg:
+        half = math.radians(tilt_deg) / 2
+        out = np.zeros(4)
+        mujoco.mju_mulQuat(out, np.array([math.cos(half), -math.sin(half), 0.0, 0.0]), quat.copy())
+        quat[:] = out
 
 
 @dataclass(frozen=True)
@@ -113,12 +127,18 @@ class Twin:
         *,
         scene_path: str | Path | None = None,
         variation: ModelVariation | None = None,
+        aero: AeroConfig | None = None,
+        contact_substeps: int = 10,
     ) -> None:
         self.model = model if model is not None else load_model(scene_path)
         if variation is not None:
             variation.apply(self.model)
         self.data = mujoco.MjData(self.model)
         m = self.model
+        #: steps with the shuttle's aerodynamics and fine substeps around racket contacts
+        self.stepper = ShuttleStepper(m, self.data, aero, substeps=contact_substeps)
+        #: string-bed contacts since the last reset
+        self.contacts = ContactLog()
         self._hit_qadr = int(m.joint("hit").qposadr[0])
         self._hit_vadr = int(m.joint("hit").dofadr[0])
         self._flex_qadr = int(m.joint("racket_flex").qposadr[0])
@@ -135,6 +155,8 @@ class Twin:
         self._sweet_site = int(m.site("sweet_spot").id)
         self._shuttle_site = int(m.site("shuttle_centre").id)
         self._cork_site = int(m.site("shuttle_cork").id)
+        self._bed_geom = int(m.geom("string_bed").id)
+        self._cork_geom = int(m.geom("shuttle_cork").id)
         sens = m.sensor("racket_shuttle_contact")
         self._contact_adr = int(sens.adr[0])
         self._key_ready = int(m.key("serve_ready").id)
@@ -144,12 +166,15 @@ class Twin:
         self.hit_range_rad: tuple[float, float] = (float(lo), float(hi))
         self._scratch = mujoco.MjData(m)
         self._hit_point: np.ndarray | None = None
+        self._cork_hit: np.ndarray | None = None
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self, hit_angle_rad: float | None = None) -> None:
         """Reset to the ``serve_ready`` keyframe (eq. 1), shuttle held, axes locked."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._key_ready)
+        self.contacts.clear()
+        self.stepper.reset()
         if hit_angle_rad is not None:
             q = require_finite("hit_angle_rad", hit_angle_rad)
             lo, hi = self.hit_range_rad
@@ -159,7 +184,8 @@ class Twin:
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, nstep: int = 1) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        """Advance ``nstep`` physics steps (aerodynamics and contact substeps included)."""
+        self.stepper.step(nstep, self.contacts)
 
     @property
     def timestep_s(self) -> float:
@@ -252,14 +278,14 @@ class Twin:
 
     # ------------------------------------------------------------------ shuttle
     def shuttle_position(self) -> np.ndarray:
-        """Centre of the shuttle's skirt, m (world)."""
+        """The shuttle's centre of mass, m (world)."""
         return self.data.site_xpos[self._shuttle_site].copy()
 
     def shuttle_cork_position(self) -> np.ndarray:
         return self.data.site_xpos[self._cork_site].copy()
 
     def shuttle_velocity(self) -> np.ndarray:
-        """Linear velocity of the shuttle's skirt centre, m/s (world)."""
+        """Linear velocity of the shuttle's centre of mass (the ``shuttle_centre`` site), m/s (world)."""
         vel = np.zeros(6)
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._shuttle_site, vel, 0)
         return vel[3:].copy()
@@ -278,19 +304,75 @@ class Twin:
     def shuttle_mass_kg(self) -> float:
         return float(self.model.body_subtreemass[self._shuttle_body])
 
-    def release_shuttle(self, offset_m: np.ndarray | None = None) -> None:
+    def shuttle_axis(self) -> np.ndarray:
+        """Unit vector from the cork towards the skirt (world); (0, 0, 1) when held cork-down."""
+        return self.data.xmat[self._shuttle_body].reshape(3, 3)[:, 2].copy()
+
+    def cork_hit_position(self) -> np.ndarray:
+        """Where the cork centre is when it touches the sweet spot of the racket at q = 0."""
+        if self._cork_hit is None:
+            d = self._scratch
+            mujoco.mj_resetDataKeyframe(self.model, d, self._key_ready)
+            d.qpos[self._hit_qadr] = 0.0
+            d.qpos[self._flex_qadr] = 0.0
+            mujoco.mj_kinematics(self.model, d)
+            normal = d.geom_xmat[self._bed_geom].reshape(3, 3)[:, 1]
+            radius = float(self.model.geom_size[self._cork_geom][0])
+            self._cork_hit = d.site_xpos[self._sweet_site] + radius * normal
+        return self._cork_hit.copy()
+
+    def release_shuttle(self, offset_m: np.ndarray | None = None, tilt_deg: float = 0.0) -> None:
         """Open the drop mechanism: the shuttle falls from rest.
 
-        ``offset_m`` (3,) moves the point of release, for studies of release jitter.
+        ``offset_m`` (3,) moves the point of release, for studies of release jitter;
+        ``tilt_deg`` tilts the shuttle's axis about its centre of mass and the world x axis
+        (the racket's length at the hit), the skirt leaning towards +y (away from the racket).
         """
+        q = self.data.qpos
+        a = self._shuttle_qadr
         if offset_m is not None:
             off = np.asarray(offset_m, dtype=float)
             if off.shape != (3,) or not np.all(np.isfinite(off)):
                 raise TwinError(f"release offset must be 3 finite numbers in m, got {offset_m!r}")
-            self.data.qpos[self._shuttle_qadr : self._shuttle_qadr + 3] += off
+            q[a : a + 3] += off
+        _tilt(q[a + 3 : a + 7], require_finite("tilt_deg", tilt_deg))
         self.data.qvel[self._shuttle_vadr : self._shuttle_vadr + 6] = 0.0
         self.data.eq_active[self._hold_eq] = 0
+        self.contacts.clear()
+        self.stepper.reset()
         mujoco.mj_forward(self.model, self.data)
+
+    def first_racket_contact(self) -> RacketContact | None:
+        """The first string-bed contact since the last reset or release (or None)."""
+        return self.contacts.first
+
+    def drop_time_s(self, tilt_deg: float = 0.0) -> float:
+        """T_drop: from release until the cork centre falls to :meth:`cork_hit_position`'s height.
+
+        Simulated on a scratch copy (racket at rest at the start angle), interpolated between
+        physics steps.
+        """
+        m = self.model
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, self._key_ready)
+        _tilt(d.qpos[self._shuttle_qadr + 3 : self._shuttle_qadr + 7], tilt_deg)
+        d.eq_active[self._hold_eq] = 0
+        mujoco.mj_forward(m, d)
+        z_hit = float(self.cork_hit_position()[2])
+        z_prev = float(d.site_xpos[self._cork_site, 2])
+        if z_prev <= z_hit:
+            raise TwinError("the shuttle is released below the hit point: check the drop mechanism")
+        t_prev = float(d.time)
+        stepper = self.stepper.for_data(d)
+        for _ in range(int(5.0 / m.opt.timestep)):
+            stepper.step()
+            mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step
+            z = float(d.site_xpos[self._cork_site, 2])
+            if z <= z_hit:
+                frac = (z_prev - z_hit) / (z_prev - z)
+                return t_prev + frac * (float(d.time) - t_prev)
+            z_prev, t_prev = z, float(d.time)
+        raise TwinError("the shuttle did not reach the hit point within 5 s of release")
 
     def shuttle_held(self) -> bool:
         return bool(self.data.eq_active[self._hold_eq])

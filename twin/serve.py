@@ -43,6 +43,7 @@ class ServeConfig:
     start_delay_s: float = 0.0  #: extra delay of the controller start (a timing error)
     drive_delay_s: float = 0.0  #: transport delay from the controller to the drive
     release_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: jitter of the release point
+    release_tilt_deg: float = 0.0  #: the shuttle's tilt at release (Twin.release_shuttle)
     brake_delay_s: float = 0.03  #: from the hit to the post-hit brake
     follow_through_s: float = 0.10  #: simulated after the later of t_h and the hit
     reward_dt_s: float = 0.01  #: sampling time h at which eq. (9) is summed [paper, IV-B]
@@ -54,6 +55,7 @@ class ServeConfig:
         if self.assumed_sensor_latency_s is not None:
             require_non_negative("assumed_sensor_latency_s", self.assumed_sensor_latency_s)
         require_finite("start_delay_s", self.start_delay_s)
+        require_finite("release_tilt_deg", self.release_tilt_deg)
         require_non_negative("drive_delay_s", self.drive_delay_s)
         require_non_negative("brake_delay_s", self.brake_delay_s)
         require_positive("follow_through_s", self.follow_through_s)
@@ -83,6 +85,7 @@ class ServeScore:
     contact_offset_m: float | None  #: |contact point - sweet spot| at first contact
     contact_offset_vertical_m: float | None  #: its vertical component (+ above the sweet spot)
     racket_speed_at_contact_m_s: float | None  #: sweet-spot speed at first contact
+    first_contact_part: str | None  #: "cork" or "skirt": what met the strings first
     shuttle_velocity_after_hit_m_s: (
         list[float] | None
     )  #: of its centre of mass, 20 ms after the first contact (later if still touching)
@@ -136,32 +139,9 @@ class ServeResult:
     trace: ServeTrace
 
 
-def measure_drop_time(twin: Twin) -> float:
-    """T_drop: time from release until the shuttle's centre falls to the hit point height.
-
-    Simulated on a scratch copy of the twin's data (the racket at rest), interpolated
-    between physics steps.
-    """
-    m = twin.model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key("serve_ready").id)
-    d.eq_active[m.equality("shuttle_hold").id] = 0
-    mujoco.mj_forward(m, d)
-    site = m.site("shuttle_centre").id
-    z_hit = float(twin.hit_point()[2])
-    z_prev = float(d.site_xpos[site, 2])
-    if z_prev <= z_hit:
-        raise TwinError("the shuttle is released below the hit point: check the drop mechanism")
-    t_prev = float(d.time)
-    for _ in range(int(5.0 / m.opt.timestep)):
-        mujoco.mj_step(m, d)
-        mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step (mj_step leaves the one before)
-        z = float(d.site_xpos[site, 2])
-        if z <= z_hit:
-            frac = (z_prev - z_hit) / (z_prev - z)
-            return t_prev + frac * (float(d.time) - t_prev)
-        z_prev, t_prev = z, float(d.time)
-    raise TwinError("the shuttle did not reach the hit point within 5 s of release")
+def measure_drop_time(twin: Twin, tilt_deg: float = 0.0) -> float:
+    """T_drop: from release until the cork reaches its place at the hit (:meth:`Twin.drop_time_s`)."""
+    return twin.drop_time_s(tilt_deg)
 
 
 _WAIT, _MOTION, _AFTER = 0, 1, 2
@@ -178,7 +158,7 @@ class ServeRunner:
         for name, q in (("start", task.start_angle_rad), ("hit", task.hit_angle_rad)):
             if not lo <= q <= hi:
                 raise TwinError(f"{name} angle {q:.4f} rad outside the hit joint range [{lo:.4f}, {hi:.4f}]")
-        self.drop_time_s = measure_drop_time(twin)
+        self.drop_time_s = measure_drop_time(twin, self.config.release_tilt_deg)
 
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
@@ -222,8 +202,8 @@ class ServeRunner:
         encoder = Encoder(cfg.encoder, rng, controller.control_dt_s)
 
         hq, hv, fq, act = twin._hit_qadr, twin._hit_vadr, twin._flex_qadr, twin._hit_act
-        cadr = twin._contact_adr
-        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        contacts = twin.contacts
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         limit = twin.drive_limit_v
         q_hit = task.hit_angle_rad
         brake_gain = limit / 0.5  # saturates above 0.5 rad/s
@@ -244,8 +224,8 @@ class ServeRunner:
         ctrl[act] = 0.0
         while i < i_start:
             if i == i_release:
-                twin.release_shuttle(np.asarray(cfg.release_offset_m))
-            mujoco.mj_step(m, d)
+                twin.release_shuttle(np.asarray(cfg.release_offset_m), cfg.release_tilt_deg)
+            twin.step()
             i += 1
             rec_qpos[i] = qpos
             rec_qd[i] = qvel[hv]
@@ -262,9 +242,6 @@ class ServeRunner:
         buffer_after_hit = False  # by the follow-through, after the hit
         t_buffer = None
         contact_i = -1
-        contact_pos = None
-        sweet_at_contact = None
-        racket_speed = None
         shuttle_after = None
         spin_after = None
         i_end = n_max
@@ -292,7 +269,7 @@ class ServeRunner:
             ctrl[act] = u_drive
             rec_ucmd[i] = u_cmd  # applied during [t_i, t_i + dt)
             rec_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
-            mujoco.mj_step(m, d)
+            twin.step()
             i += 1
             rec_qpos[i] = qpos
             rec_qd[i] = vel = qvel[hv]
@@ -313,15 +290,11 @@ class ServeRunner:
                     i_end = min(n_max, max(i, round(t_h / dt)) + n_follow)
             elif not buffer_after_hit and in_buffer(q):
                 buffer_after_hit = True
-            # mj_step leaves sensors, site positions and velocities of the state it started
-            # from (index i - 1): the contact is labelled with that state.
-            if sdata[cadr] > 0.0:
-                if contact_i < 0:
-                    contact_i = i - 1
-                    contact_pos = sdata[cadr + 1 : cadr + 4].copy()
-                    sweet_at_contact = twin.sweet_spot_position()
-                    racket_speed = float(np.linalg.norm(twin.sweet_spot_velocity()))
-            elif contact_i >= 0 and shuttle_after is None and i - 1 - contact_i >= n_settle:
+            # the twin logs string-bed contacts at every substep (a 1 ms contact falls
+            # between two samples); the first is labelled with the sample before it.
+            if contacts.first is not None and contact_i < 0:
+                contact_i = min(i - 1, math.floor(contacts.first.time_s / dt + 1e-9))
+            if not contacts.touching and contact_i >= 0 and shuttle_after is None and i - 1 - contact_i >= n_settle:
                 # 20 ms after the first contact and not touching: a hit can be several
                 # impacts while the racket still accelerates
                 shuttle_after, spin_after = twin.shuttle_com_velocity(), twin.shuttle_spin_rad_s()
@@ -359,10 +332,13 @@ class ServeRunner:
 
         u_motion = rec_ucmd[i_start : (i_after if i_after >= 0 else n)]
         i_h = min(n - 1, max(0, round((t_h - t[0]) / dt)))
-        cp = contact_pos
-        offset = None if cp is None else float(np.linalg.norm(cp - sweet_at_contact))
-        offset_z = None if cp is None else float(cp[2] - sweet_at_contact[2])
-        contact_t = None if contact_i < 0 else float(t[contact_i])
+        first = contacts.first
+        cp = None if first is None else first.point_m
+        contact_pos = cp
+        offset = None if first is None else float(np.linalg.norm(first.point_m - first.sweet_spot_m))
+        offset_z = None if first is None else float(first.point_m[2] - first.sweet_spot_m[2])
+        contact_t = None if first is None else first.time_s
+        racket_speed = None if first is None else first.racket_speed_m_s
         score = ServeScore(
             controller=controller.name,
             intercepted=contact_i >= 0,
@@ -379,6 +355,7 @@ class ServeRunner:
             contact_offset_m=offset,
             contact_offset_vertical_m=offset_z,
             racket_speed_at_contact_m_s=racket_speed,
+            first_contact_part=None if first is None else first.part,
             shuttle_velocity_after_hit_m_s=None
             if shuttle_after is None
             else [float(x) for x in shuttle_after],

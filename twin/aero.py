@@ -1,0 +1,123 @@
+"""The shuttle's aerodynamics: a passive force at its centre of pressure (assets/README.md, step 2).
+
+MuJoCo's ellipsoid fluid model applies its drag at the skirt geom's centre and adds an
+added-mass term that destabilises an offset body, so the scene has no fluid (density 0) and
+this module applies, before every physics step, through ``data.xfrc_applied``:
+
+* drag along the velocity of the centre of pressure P, ``F_D = -q S C_D |v_P| v_P``;
+* a cross-flow (normal) force against the velocity component across the axis,
+  ``F_N = -q S C_N |v_P| v_P,perp`` (zero when flying along the axis: it leaves the
+  terminal velocity alone and only sets how hard the shuttle weathervanes);
+* a pitch-damping torque ``tau = -C_q q S l^2 |v_P| omega_perp`` (the feathers' resistance
+  to turning, which sets how fast the flip oscillation dies out);
+
+with ``q = rho / 2``, l = |P - CoM|, both forces applied at P (their moment about the
+centre of mass turns the cork into the wind). Coefficients: C_D from Cohen 2015 (S = 28 cm^2,
+C_D = 0.6); C_N and C_q fitted to Cohen's flip and stabilisation times (tests/test_shuttle.py).
+Plain float arithmetic: about 4 us a call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.errors import TwinError, require_non_negative, require_positive
+
+
+@dataclass(frozen=True)
+class AeroConfig:
+    """Aerodynamic coefficients of the shuttle (SI)."""
+
+    air_density_kg_m3: float = 1.204  #: air at 20 C [ISA]
+    area_m2: float = 28e-4  #: S, the skirt's cross-section [Cohen 2015]
+    drag_coefficient: float = 0.62  #: C_D: Cohen 2015 (~0.6), 0.62 puts v_t at 6.85 m/s (Cooke 1999)
+    crossflow_coefficient: float = 6.0  #: C_N, fitted to the flip times [Cohen 2015, Fig. 3]
+    pitch_damping_coefficient: float = 1.0  #: C_q, fitted to the ~80 ms stabilisation [Cohen 2015]
+
+    def __post_init__(self) -> None:
+        require_non_negative("air_density_kg_m3", self.air_density_kg_m3)
+        require_positive("area_m2", self.area_m2)
+        require_non_negative("drag_coefficient", self.drag_coefficient)
+        require_non_negative("crossflow_coefficient", self.crossflow_coefficient)
+        require_non_negative("pitch_damping_coefficient", self.pitch_damping_coefficient)
+
+    def terminal_velocity_m_s(self, mass_kg: float) -> float:
+        """sqrt(2 m g / (rho S C_D)), flying along the axis."""
+        return math.sqrt(2.0 * mass_kg * 9.81 / (self.air_density_kg_m3 * self.area_m2 * self.drag_coefficient))
+
+
+class ShuttleAero:
+    """Applies :class:`AeroConfig`'s forces to the ``shuttle`` body of a model.
+
+    The centre of pressure is the ``shuttle_pressure`` site; the body must hang on a free
+    joint (``shuttle_free``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, config: AeroConfig | None = None) -> None:
+        self.config = config if config is not None else AeroConfig()
+        c = self.config
+        self.body = int(model.body("shuttle").id)
+        jnt = model.joint("shuttle_free")
+        if model.jnt_type[jnt.id] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_bodyid[jnt.id] != self.body:
+            raise TwinError("shuttle_free must be the free joint of the shuttle body")
+        self._qadr = int(jnt.qposadr[0])
+        self._vadr = int(jnt.dofadr[0])
+        site = model.site("shuttle_pressure")
+        if model.site_bodyid[site.id] != self.body:
+            raise TwinError("the shuttle_pressure site must belong to the shuttle body")
+        ipos = np.asarray(model.body_ipos[self.body], dtype=float)
+        # body frame -> centre of mass and centre of pressure, in body coordinates
+        self._ipos = tuple(float(v) for v in ipos)
+        self._cop = tuple(float(v) for v in np.asarray(model.site_pos[site.id]) - ipos)
+        self.lever_m = float(np.linalg.norm(self._cop))
+        q = 0.5 * c.air_density_kg_m3 * c.area_m2
+        self._kd = q * c.drag_coefficient
+        self._kn = q * c.crossflow_coefficient
+        self._kq = q * c.pitch_damping_coefficient * self.lever_m**2
+
+    def wrench(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[float, float, float, float, float, float]:
+        """(force, torque about the centre of mass), world frame, for the free joint's state."""
+        a, b = self._qadr, self._vadr
+        w, x, y, z = qpos[a + 3 : a + 7].tolist()
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        vx, vy, vz, lx, ly, lz = qvel[b : b + 6].tolist()  # origin velocity (world), spin (body)
+        ox = r00 * lx + r01 * ly + r02 * lz
+        oy = r10 * lx + r11 * ly + r12 * lz
+        oz = r20 * lx + r21 * ly + r22 * lz
+        ix, iy, iz = self._ipos
+        if ix or iy or iz:  # velocity of the centre of mass
+            px, py, pz = r00 * ix + r01 * iy + r02 * iz, r10 * ix + r11 * iy + r12 * iz, r20 * ix + r21 * iy + r22 * iz
+            vx, vy, vz = vx + oy * pz - oz * py, vy + oz * px - ox * pz, vz + ox * py - oy * px
+        cx, cy, cz = self._cop
+        rx = r00 * cx + r01 * cy + r02 * cz  # CoM -> centre of pressure, world
+        ry = r10 * cx + r11 * cy + r12 * cz
+        rz = r20 * cx + r21 * cy + r22 * cz
+        ux, uy, uz = vx + oy * rz - oz * ry, vy + oz * rx - ox * rz, vz + ox * ry - oy * rx
+        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if speed == 0.0:
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        ax, ay, az = r02, r12, r22  # the shuttle's axis
+        along = ux * ax + uy * ay + uz * az
+        kd, kn = self._kd * speed, self._kn * speed
+        fx = -kd * ux - kn * (ux - along * ax)
+        fy = -kd * uy - kn * (uy - along * ay)
+        fz = -kd * uz - kn * (uz - along * az)
+        spin = ox * ax + oy * ay + oz * az
+        kq = self._kq * speed
+        tx = ry * fz - rz * fy - kq * (ox - spin * ax)
+        ty = rz * fx - rx * fz - kq * (oy - spin * ay)
+        tz = rx * fy - ry * fx - kq * (oz - spin * az)
+        return (fx, fy, fz, tx, ty, tz)
+
+    def apply(self, data: mujoco.MjData) -> None:
+        """Write the wrench of the current state into ``data.xfrc_applied`` of the shuttle."""
+        data.xfrc_applied[self.body] = self.wrench(data.qpos, data.qvel)
+
+    def clear(self, data: mujoco.MjData) -> None:
+        data.xfrc_applied[self.body] = 0.0

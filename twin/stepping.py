@@ -1,0 +1,202 @@
+"""Physics stepping of the serve scene: the shuttle's aerodynamics and contact substeps.
+
+Every physics step of a free shuttle first writes its aerodynamic wrench
+(:mod:`badminton_twin.twin.aero`). While the shuttle is within ``guard_m`` of the string
+bed, the step is split into ``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time
+step change between steps): the lively cork-on-strings contact lasts about 1 ms, which a
+1 ms step cannot resolve (assets/README.md, step 8). Everywhere else the step is the
+model's own, so the serve keeps its speed.
+
+Contacts between the string bed and the shuttle are logged at every (sub)step, so none is
+missed between the 1 ms samples the serve records.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+
+
+@dataclass(frozen=True)
+class RacketContact:
+    """The first string-bed contact of a serve."""
+
+    time_s: float  #: of the state in contact
+    point_m: np.ndarray  #: (3,) world
+    part: str  #: "cork" or "skirt": the shuttle part touching (the deeper one if both)
+    sweet_spot_m: np.ndarray  #: (3,) the sweet spot then
+    racket_speed_m_s: float  #: the sweet spot's speed then
+
+
+@dataclass
+class ContactLog:
+    """String-bed contacts seen while stepping (reset per serve)."""
+
+    first: RacketContact | None = None
+    touching: bool = False  #: in contact at the last (sub)step
+    last_time_s: float | None = None  #: the last state in contact
+    substeps_taken: int = 0  #: fine substeps (for the benchmark)
+    parts: set[str] = field(default_factory=set)
+
+    def clear(self) -> None:
+        self.first = None
+        self.touching = False
+        self.last_time_s = None
+        self.substeps_taken = 0
+        self.parts = set()
+
+
+class ShuttleStepper:
+    """Steps one MjData of a model with the shuttle's aerodynamics and fine contact substeps."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        aero: AeroConfig | ShuttleAero | None = None,
+        *,
+        substeps: int = 10,
+        guard_m: float = 0.002,
+        guard_steps: float = 3.0,
+    ) -> None:
+        self.model = model
+        self.data = data
+        self.aero = aero if isinstance(aero, ShuttleAero) else ShuttleAero(model, aero)
+        self.substeps = int(substeps)
+        self.guard_m = float(guard_m)
+        self.guard_steps = float(guard_steps)
+        self._gap_prev = math.inf
+        self._hold = int(model.equality("shuttle_hold").id)
+        self._bed = int(model.geom("string_bed").id)
+        self._cork = int(model.geom("shuttle_cork").id)
+        self._skirt = int(model.geom("shuttle_skirt").id)
+        self._sweet = int(model.site("sweet_spot").id)
+        self._bed_half = tuple(float(v) for v in model.geom_size[self._bed])
+        self._qadr = int(model.joint("shuttle_free").qposadr[0])
+        # the shuttle's extent: cork centre and radius, skirt circles (body frame, from the CoM)
+        ipos = np.asarray(model.body_ipos[self.aero.body])
+        self._cork_c = float(model.geom_pos[self._cork][2] - ipos[2])
+        self._cork_r = float(model.geom_size[self._cork][0])
+        mesh = int(model.geom_dataid[self._skirt])
+        vert = model.mesh_vert[model.mesh_vertadr[mesh] : model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+        # mesh vertices are stored in the geom frame; back to the body frame (the skirt's axis is z)
+        zb = vert[:, 2] + model.geom_pos[self._skirt][2] - ipos[2]
+        rb = np.hypot(vert[:, 0], vert[:, 1])
+        self._circles = tuple((float(z), float(rb[np.isclose(zb, z)].max())) for z in (zb.min(), zb.max()))
+        self._vel = np.zeros(6)
+        # views into data (cheap to read every step)
+        self._q = data.qpos
+        self._eq = data.eq_active
+        self._bed_pos = data.geom_xpos[self._bed]
+        self._bed_mat = data.geom_xmat[self._bed]
+        self._xfrc = data.xfrc_applied[self.aero.body]
+
+    def reset(self) -> None:
+        """Forget the previous gap (after a reset of the data)."""
+        self._gap_prev = math.inf
+
+    def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
+        """The same stepper bound to another MjData of the model."""
+        return ShuttleStepper(self.model, data, self.aero, substeps=self.substeps, guard_m=self.guard_m)
+
+    # ------------------------------------------------------------------ geometry
+    def gap_m(self) -> float:
+        """Lower bound of the distance between the shuttle and the string bed (from the last
+        kinematics of the bed and the current shuttle pose); +inf outside the bed's extent."""
+        a = self._qadr
+        px, py, pz, w, x, y, z = self._q[a : a + 7].tolist()
+        ax, ay, az = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        gx, gy, gz = self._bed_pos.tolist()
+        r = self._bed_mat.tolist()
+        dx, dy, dz = px - gx, py - gy, pz - gz
+        sx, sy, sz = self._bed_half
+        lx = r[0] * dx + r[3] * dy + r[6] * dz
+        lz = r[2] * dx + r[5] * dy + r[8] * dz
+        reach = 0.1  # beyond any point of the shuttle from its centre of mass
+        if abs(lx) > sx + reach or abs(lz) > sz + reach:
+            return math.inf
+        nx, ny, nz = r[1], r[4], r[7]  # the bed's normal
+        side = 1.0 if nx * dx + ny * dy + nz * dz >= 0.0 else -1.0
+        nx, ny, nz = side * nx, side * ny, side * nz
+        h = nx * dx + ny * dy + nz * dz - sy  # CoM height above the face
+        na = nx * ax + ny * ay + nz * az
+        across = math.sqrt(max(0.0, 1.0 - na * na))
+        gap = h + na * self._cork_c - self._cork_r
+        for zc, rc in self._circles:
+            gap = min(gap, h + na * zc - rc * across)
+        return gap
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
+        m, data = self.model, self.data
+        wrench = self.aero.wrench
+        for _ in range(nstep):
+            if self._eq[self._hold]:
+                mujoco.mj_step(m, data)
+                continue
+            if self.substeps > 1:
+                gap = self.gap_m()
+                closing = max(0.0, self._gap_prev - gap) if self._gap_prev < math.inf else 0.0
+                self._gap_prev = gap
+                if gap < self.guard_m + self.guard_steps * closing:
+                    self._fine_step(data, log)
+                    continue
+            self._xfrc[:] = wrench(self._q, data.qvel)
+            mujoco.mj_step(m, data)
+            if log is not None:
+                self._note(data, m.opt.timestep, log)
+
+    def _fine_step(self, data: mujoco.MjData, log: ContactLog | None) -> None:
+        m = self.model
+        dt = m.opt.timestep
+        wrench = self.aero.wrench
+        t_end = data.time + dt
+        h = dt / self.substeps
+        m.opt.timestep = h
+        try:
+            for _ in range(self.substeps):
+                self._xfrc[:] = wrench(self._q, data.qvel)
+                mujoco.mj_step(m, data)
+                if log is not None:
+                    log.substeps_taken += 1
+                    self._note(data, h, log)
+        finally:
+            m.opt.timestep = dt
+        data.time = t_end
+
+    def _note(self, data: mujoco.MjData, h: float, log: ContactLog) -> None:
+        """Log string-bed contacts of the state the last mj_step started from."""
+        if not data.ncon:
+            log.touching = False
+            return
+        touching = False
+        best = math.inf
+        best_i = -1
+        con = data.contact
+        for i in range(data.ncon):
+            if con.geom1[i] == self._bed or con.geom2[i] == self._bed:
+                touching = True
+                if con.dist[i] < best:
+                    best, best_i = float(con.dist[i]), i
+        log.touching = touching
+        if not touching:
+            return
+        t = data.time - h
+        log.last_time_s = t
+        other = con.geom2[best_i] if con.geom1[best_i] == self._bed else con.geom1[best_i]
+        part = "cork" if other == self._cork else "skirt"
+        log.parts.add(part)
+        if log.first is None:
+            mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, self._sweet, self._vel, 0)
+            log.first = RacketContact(
+                time_s=t,
+                point_m=con.pos[best_i].copy(),
+                part=part,
+                sweet_spot_m=data.site_xpos[self._sweet].copy(),
+                racket_speed_m_s=float(np.linalg.norm(self._vel[3:])),
+            )
