@@ -56,7 +56,7 @@
               <inertial pos="0.144 0 0" mass="0.050" diaginertia="3.5e-6 5.68e-4 5.68e-4"/>
               <!-- Compliant clamp: 10 Hz resonance, 4 % damping [paper III, Fig. 4; scripts/tune_flex.py]. -->
               <joint name="racket_flex" type="hinge" axis="0 0 1" range="-0.3 0.3"
-                     stiffness="49.7" damping="0.063"/>
+                     stiffness="49.73" damping="0.0633"/>
               <geom name="handle" class="visual" type="capsule" fromto="0.0 0 0 0.20 0 0" size="0.013"
                     rgba="0.15 0.15 0.15 1"/>
               <geom name="shaft" class="visual" type="capsule" fromto="0.20 0 0 0.44 0 0" size="0.004"

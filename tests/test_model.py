@@ -64,8 +64,41 @@ def test_unlocked_axes_do_move_under_the_same_serve(runner, baseline):
     assert moved > 1e-6
 
 
-def test_nominal_acceleration_is_the_papers_47_rad_s2(twin):
-    assert twin.nominal_acceleration_rad_s2() == pytest.approx(47.0, abs=0.5)
+def test_rigid_time_optimal_serve_leaves_room_for_friction_within_the_papers_0_21_s(twin):
+    """Bang-bang from (-pi/4, 0) to (0, 3 rad/s) at the nominal acceleration a (rigid, no
+    friction): v_peak^2 = a pi/4 + v_f^2 / 2, T = (2 v_peak - v_f) / a. The drive is sized so
+    that friction and flex bring the identified model's optimum to the paper's 0.21 s: the
+    rigid optimum is a few per cent shorter, never longer."""
+    a = twin.nominal_acceleration_rad_s2()
+    v_f = 3.0
+    v_peak = math.sqrt(a * math.pi / 4 + v_f**2 / 2)
+    t_rigid = (2 * v_peak - v_f) / a
+    assert 0.97 * 0.21 <= t_rigid < 0.21
+
+
+def test_hit_axis_inertia_is_the_designs_with_a_real_racket(twin):
+    """0.1175 kg m^2 on the hit axis; the racket 80-100 g [BWF Law 4 and practice]."""
+    assert twin.hit_inertia_kg_m2() == pytest.approx(0.1175, rel=2e-3)
+    m = twin.model
+    racket = sum(m.body_mass[m.body(n).id] for n in ("racket_shaft", "racket_head"))
+    assert 0.080 <= racket <= 0.100
+
+
+def test_visual_geoms_do_not_collide_and_collision_geoms_are_in_group_3(twin):
+    m = twin.model
+    pair_geoms = set(m.pair_geom1) | set(m.pair_geom2)
+    for g in range(m.ngeom):
+        if m.geom_group[g] == 2:
+            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0, m.geom(g).name
+            assert g not in pair_geoms, m.geom(g).name
+    for name in ("string_bed", "shuttle_cork", "shuttle_skirt"):
+        assert m.geom_group[m.geom(name).id] == 3
+
+
+def test_keyframes_carry_ctrl_and_the_scene_has_no_fluid(twin):
+    m = twin.model
+    assert m.key_ctrl.shape == (m.nkey, m.nu)
+    assert m.opt.density == 0.0 and m.opt.viscosity == 0.0
 
 
 def test_hit_joint_range_is_the_papers(twin):

@@ -11,8 +11,8 @@ from scipy import signal
 from badminton_twin.twin import Twin
 
 RHO = 1.204  # air, kg/m^3
-CD = 0.62  # the shuttle's drag coefficient stated in scene.xml
-AREA = math.pi * 0.030**2  # skirt cross-section, m^2
+CD = 0.62  # the shuttle's drag coefficient (twin/aero.py, assets/README.md step 2)
+AREA = 28e-4  # the skirt's cross-section S [Cohen 2015], m^2
 G = 9.81
 
 
@@ -32,10 +32,11 @@ def test_shuttle_terminal_velocity_matches_quadratic_drag():
 
 
 def test_drop_time_matches_the_closed_form_fall_with_quadratic_drag(runner):
-    """Fall from rest with drag: t = (v_t/g) arccosh(exp(g h / v_t^2))."""
+    """Fall from rest with drag: t = (v_t/g) arccosh(exp(g h / v_t^2)), h the cork's fall to its
+    place at the hit (cork-down, the shuttle flies along its axis all the way)."""
     tw = runner.twin
     tw.reset()
-    height = tw.shuttle_position()[2] - tw.hit_point()[2]
+    height = tw.shuttle_cork_position()[2] - tw.cork_hit_position()[2]
     vt = math.sqrt(2 * tw.shuttle_mass_kg() * G / (RHO * AREA * CD))
     t = vt / G * math.acosh(math.exp(G * height / vt**2))
     assert runner.drop_time_s == pytest.approx(t, abs=2e-3)

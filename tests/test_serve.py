@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -59,10 +60,30 @@ def test_hit_detection_comes_from_contacts_not_the_angle(runner, baseline):
 
 
 def test_late_start_hits_the_shuttle_lower_on_the_string_bed(runner, baseline, baseline_serve):
-    late = ServeRunner(runner.twin, dataclasses.replace(runner.config, start_delay_s=0.01)).run(baseline)
+    delay = 0.01
+    late = ServeRunner(runner.twin, dataclasses.replace(runner.config, start_delay_s=delay)).run(baseline)
     assert late.score.intercepted
-    # the shuttle has fallen further by the time the racket arrives
-    assert late.score.contact_offset_vertical_m < baseline_serve.score.contact_offset_vertical_m - 0.02
+    # The shuttle falls further before the racket arrives. The face is open by beta (its normal
+    # n tilted up), so it closes on the falling cork at v_s sin(beta) + v_n and catches it after
+    # an extra fall of v_s delay v_n / (v_s sin(beta) + v_n), v_n the face's normal speed.
+    tw = runner.twin
+    m = tw.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("hit_pose").id)
+    mujoco.mj_kinematics(m, d)
+    n = d.geom_xmat[m.geom("string_bed").id].reshape(3, 3)[:, 1]
+    sin_beta = n[2]
+    v_s = _fall_speed(tw, baseline_serve.score.drop_time_s)
+    v_n = baseline_serve.score.racket_speed_at_contact_m_s * math.sqrt(1 - sin_beta**2)
+    expected = v_s * delay * v_n / (v_s * sin_beta + v_n)
+    lower = baseline_serve.score.contact_offset_vertical_m - late.score.contact_offset_vertical_m
+    assert lower == pytest.approx(expected, rel=0.5)
+
+
+def _fall_speed(tw, t_s: float) -> float:
+    """Speed of a drag-limited fall from rest after t_s: v_t tanh(g t / v_t)."""
+    vt = tw.stepper.aero.config.terminal_velocity_m_s(tw.shuttle_mass_kg())
+    return vt * math.tanh(9.81 * t_s / vt)
 
 
 def test_same_seed_gives_identical_serves_with_sensor_noise(runner):
@@ -178,22 +199,20 @@ def test_string_bed_returns_the_shuttle_without_swallowing_it(runner):
 
 
 def test_drop_time_is_when_the_shuttle_reaches_the_hit_point(runner):
-    """Racket still: the shuttle's centre crosses the sweet spot's height at t_h (+-0.1 ms)."""
-    import mujoco
-
+    """Racket still: the cork centre crosses the height of its place at the hit at t_h (+-0.1 ms)."""
     still = OpenLoopProfile(np.zeros(5), 0.001, motion_time_s=0.2)
     res = runner.run(still)
     tw = runner.twin
     m = tw.model
     d = mujoco.MjData(m)
-    site = m.site("shuttle_centre").id
+    site = m.site("shuttle_cork").id
     z = []
     for qp in res.trace.qpos:
         d.qpos[:] = qp
         mujoco.mj_kinematics(m, d)
         z.append(d.site_xpos[site, 2])
     z = np.array(z)
-    z_hit = tw.hit_point()[2]
+    z_hit = tw.cork_hit_position()[2]
     i = int(np.argmax(z <= z_hit))
     t = res.trace.time_s
     t_cross = t[i - 1] + (z[i - 1] - z_hit) / (z[i - 1] - z[i]) * (t[i] - t[i - 1])

@@ -1,0 +1,152 @@
+"""The shuttle's flight and its contact with the strings, measured against published physics.
+
+Sources: BWF Laws of Badminton, Law 2; Cohen, Darbois Texier, Quere, Clanet, "The physics of
+badminton", New J. Phys. 17 (2015) 063001 (flip and stabilisation times, 1 ms racket contact).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.stats import qmc
+
+from badminton_twin.twin import Twin
+
+G = 9.81
+
+
+def _angle_to_velocity_deg(tw: Twin) -> float:
+    """Angle between the shuttle's nose direction (cork ahead) and its velocity."""
+    nose = -tw.shuttle_axis()
+    v = tw.shuttle_com_velocity()
+    return math.degrees(math.acos(float(np.clip(nose @ v / np.linalg.norm(v), -1.0, 1.0))))
+
+
+def test_terminal_velocity_is_the_published_6_7_to_6_9_m_s():
+    tw = Twin()
+    tw.release_shuttle(np.array([0.0, 0.0, 200.0]))
+    tw.step(8000)  # 8 s: many time constants v_t / g = 0.7 s
+    v = -tw.shuttle_com_velocity()[2]
+    assert 6.7 <= v <= 6.9
+    assert _angle_to_velocity_deg(tw) < 0.5  # it flies cork first
+
+
+@pytest.mark.parametrize("tilt_deg", [30.0, 90.0])
+def test_a_tilted_release_turns_cork_down(tilt_deg):
+    tw = Twin()
+    tw.release_shuttle(np.array([0.0, 0.0, 20.0]), tilt_deg=tilt_deg)
+    tw.step(10)
+    assert _angle_to_velocity_deg(tw) > tilt_deg - 5  # released tilted
+    tw.step(1500)
+    assert _angle_to_velocity_deg(tw) < 3.0
+    assert tw.shuttle_axis()[2] > math.cos(math.radians(3.0))  # skirt up, cork down
+
+
+def _flip_time_s(speed_m_s: float, spin_rad_s: float) -> float:
+    """Launch skirt first (velocity along the axis, towards the skirt) with a pitch rate; time
+    until the nose is within 90 deg of the velocity. 0.1 ms steps to resolve it."""
+    tw = Twin()
+    tw.release_shuttle(np.array([0.0, 0.0, 5.0]))
+    m, d = tw.model, tw.data
+    m.opt.timestep = 1e-4
+    v = tw._shuttle_vadr
+    d.qvel[v : v + 3] = speed_m_s * tw.shuttle_axis()
+    d.qvel[v + 3 : v + 6] = [spin_rad_s, 0.0, 0.0]  # body frame: about an axis across the shuttle
+    mujoco.mj_forward(m, d)
+    t0 = d.time
+    for _ in range(5000):
+        tw.step()
+        mujoco.mj_kinematics(m, d)
+        if _angle_to_velocity_deg(tw) < 90.0:
+            return d.time - t0
+    raise AssertionError("the shuttle did not flip within 0.5 s")
+
+
+@pytest.mark.parametrize(
+    ("speed_m_s", "published_s", "tolerance"),
+    [(18.6, 0.015, 0.5), (10.4, 0.042, 0.3)],  # Cohen 2015, Fig. 3 (a) and (b)
+)
+def test_flip_time_after_a_skirt_first_launch_is_cohens(speed_m_s, published_s, tolerance):
+    t = _flip_time_s(speed_m_s, 28.0)
+    assert t == pytest.approx(published_s, rel=tolerance)
+
+
+def _launch_at_sweet_spot(tw: Twin, speed_m_s: float, cork_first: bool) -> np.ndarray:
+    """Racket at rest at q = 0, no gravity; the shuttle 2 mm in front of the sweet spot, its
+    axis along the face normal, flying at the face along the normal. Returns the normal."""
+    m, d = tw.model, tw.data
+    m.opt.gravity[:] = 0.0
+    tw.reset(0.0)
+    tw.lock_axes(True)
+    tw.release_shuttle()
+    mujoco.mj_forward(m, d)
+    n = d.geom_xmat[m.geom("string_bed").id].reshape(3, 3)[:, 1].copy()
+    axis = n if cork_first else -n  # body z runs from the cork to the skirt
+    quat = np.zeros(4)  # the body z axis along `axis`
+    mujoco.mju_quatZ2Vec(quat, axis)
+    a, v = tw._shuttle_qadr, tw._shuttle_vadr
+    d.qpos[a + 3 : a + 7] = quat
+    lead = 0.016 + 0.013 if cork_first else 0.061  # CoM to the nose, or to the skirt's rim
+    d.qpos[a : a + 3] = tw.sweet_spot_position() + n * (lead + 0.002)
+    d.qvel[v : v + 3] = -speed_m_s * n
+    d.qvel[v + 3 : v + 6] = 0.0
+    mujoco.mj_forward(m, d)
+    return n
+
+
+def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_speed():
+    """In the racket's frame a central hit of a shuttle at rest by a racket at normal speed V
+    is the shuttle arriving at -V: it leaves the racket at (outgoing / incoming + 1) V."""
+    tw = Twin()
+    speed = 2.0
+    n = _launch_at_sweet_spot(tw, speed, cork_first=True)
+    touching = []
+    for _ in range(30):
+        tw.step()
+        touching.append(tw.contacts.touching)
+    first = tw.contacts.first
+    assert first is not None and first.part == "cork"
+    out = float(tw.shuttle_com_velocity() @ n)
+    ratio = out / speed + 1.0
+    assert 1.35 <= ratio <= 1.6
+    assert tw.shuttle_spin_rad_s() < 3.0  # little spin from a central hit
+    assert tw.contacts.last_time_s - first.time_s <= 1.5e-3  # about 1 ms [Cohen 2015]
+    assert set(tw.contacts.parts) == {"cork"}
+
+
+@pytest.mark.parametrize("cork_first", [True, False])
+def test_energy_never_grows_in_a_contact(cork_first):
+    tw = Twin()
+    m, d = tw.model, tw.data
+    m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    m.dof_frictionloss[:] = 0.0  # keep mj_energy's bookkeeping smooth
+    _launch_at_sweet_spot(tw, 3.0, cork_first)
+    m.opt.timestep = 1e-4  # every substep's energy
+    mujoco.mj_forward(m, d)
+    e0 = float(d.energy.sum())
+    peak = e0
+    for _ in range(300):
+        tw.step()
+        mujoco.mj_forward(m, d)
+        peak = max(peak, float(d.energy.sum()))
+    assert tw.contacts.first is not None
+    assert peak <= e0 * (1 + 1e-6) + 1e-9
+
+
+def test_scene_runs_one_second_of_quasi_random_controls_without_warnings():
+    """Every actuator over its whole ctrlrange (a scrambled Halton sequence, new values every
+    10 ms), the axes unlocked and the shuttle falling: MuJoCo must not warn."""
+    tw = Twin()
+    m = tw.model
+    tw.lock_axes(False)
+    tw.release_shuttle()
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    samples = qmc.scale(qmc.Halton(d=m.nu, seed=np.random.default_rng(0)).random(100), lo, hi)
+    for u in samples:
+        tw.data.ctrl[:] = u
+        tw.step(10)
+    assert tw.warnings() == {}
+    assert np.all(np.isfinite(tw.data.qpos)) and np.all(np.isfinite(tw.data.qvel))
