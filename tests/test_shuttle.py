@@ -97,11 +97,11 @@ def _launch_at_sweet_spot(tw: Twin, speed_m_s: float, cork_first: bool) -> np.nd
     return n
 
 
-def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_speed():
+@pytest.mark.parametrize("speed", [1.0, 2.0, 4.0])
+def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_speed(speed):
     """In the racket's frame a central hit of a shuttle at rest by a racket at normal speed V
     is the shuttle arriving at -V: it leaves the racket at (outgoing / incoming + 1) V."""
     tw = Twin()
-    speed = 2.0
     n = _launch_at_sweet_spot(tw, speed, cork_first=True)
     touching = []
     for _ in range(30):
@@ -112,18 +112,19 @@ def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_sp
     out = float(tw.shuttle_com_velocity() @ n)
     ratio = out / speed + 1.0
     assert 1.35 <= ratio <= 1.6
-    assert tw.shuttle_spin_rad_s() < 3.0  # little spin from a central hit
+    # little spin: well below the 2.7 rad/s per m/s of players' racket impacts [Cohen 2015]
+    assert tw.shuttle_spin_rad_s() < 1.5 * speed
     assert tw.contacts.last_time_s - first.time_s <= 1.5e-3  # about 1 ms [Cohen 2015]
     assert set(tw.contacts.parts) == {"cork"}
 
 
-@pytest.mark.parametrize("cork_first", [True, False])
-def test_energy_never_grows_in_a_contact(cork_first):
+@pytest.mark.parametrize(("cork_first", "speed"), [(True, 3.0), (True, 6.0), (False, 3.0)])
+def test_energy_never_grows_in_a_contact(cork_first, speed):
     tw = Twin()
     m, d = tw.model, tw.data
     m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
     m.dof_frictionloss[:] = 0.0  # keep mj_energy's bookkeeping smooth
-    _launch_at_sweet_spot(tw, 3.0, cork_first)
+    _launch_at_sweet_spot(tw, speed, cork_first)
     m.opt.timestep = 1e-4  # every substep's energy
     mujoco.mj_forward(m, d)
     e0 = float(d.energy.sum())

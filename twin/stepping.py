@@ -78,6 +78,7 @@ class ShuttleStepper:
         self._sweet = int(model.site("sweet_spot").id)
         self._bed_half = tuple(float(v) for v in model.geom_size[self._bed])
         self._qadr = int(model.joint("shuttle_free").qposadr[0])
+        self._vadr = int(model.joint("shuttle_free").dofadr[0])
         # the shuttle's extent: cork centre and radius, skirt circles (body frame, from the CoM)
         ipos = np.asarray(model.body_ipos[self.aero.body])
         self._cork_c = float(model.geom_pos[self._cork][2] - ipos[2])
@@ -141,7 +142,11 @@ class ShuttleStepper:
                 continue
             if self.substeps > 1:
                 gap = self.gap_m()
-                closing = max(0.0, self._gap_prev - gap) if self._gap_prev < math.inf else 0.0
+                if self._gap_prev < math.inf:
+                    closing = max(0.0, self._gap_prev - gap)
+                else:  # no previous gap: bound the approach by the shuttle's own speed
+                    vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
+                    closing = math.sqrt(vx * vx + vy * vy + vz * vz) * m.opt.timestep
                 self._gap_prev = gap
                 if gap < self.guard_m + self.guard_steps * closing:
                     self._fine_step(data, log)
