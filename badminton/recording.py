@@ -97,7 +97,9 @@ def _geom_archetype(m: mujoco.MjModel, g: int) -> Any | None:
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, m.geom_quat[g])
         verts = m.mesh_vert[v0 : v0 + nv] @ rot.reshape(3, 3).T + pos
-        return rr.Mesh3D(vertex_positions=verts, triangle_indices=m.mesh_face[f0 : f0 + nf], albedo_factor=color)
+        return rr.Mesh3D(
+            vertex_positions=verts, triangle_indices=m.mesh_face[f0 : f0 + nf], albedo_factor=color
+        )
     return None
 
 

@@ -1289,7 +1289,13 @@ def _column_kinds() -> dict[str, type]:
             continue
         t = str(f.type)
         kinds[f.name] = (
-            bool if t.startswith("bool") else int if t.startswith("int") else str if t.startswith("str") else float
+            bool
+            if t.startswith("bool")
+            else int
+            if t.startswith("int")
+            else str
+            if t.startswith("str")
+            else float
         )
     for c in columns():
         if c.startswith("check_"):

@@ -52,7 +52,7 @@ def _flip_time_s(speed_m_s: float, spin_rad_s: float) -> float:
     tw.release_shuttle(np.array([0.0, 0.0, 5.0]))
     m, d = tw.model, tw.data
     m.opt.timestep = 1e-4
-    v = tw._shuttle_vadr
+    v = tw.addresses.shuttle_qvel
     d.qvel[v : v + 3] = speed_m_s * tw.shuttle_axis()
     d.qvel[v + 3 : v + 6] = [spin_rad_s, 0.0, 0.0]  # body frame: about an axis across the shuttle
     mujoco.mj_forward(m, d)
@@ -87,7 +87,7 @@ def _launch_at_sweet_spot(tw: Twin, speed_m_s: float, cork_first: bool) -> np.nd
     axis = n if cork_first else -n  # body z runs from the cork to the skirt
     quat = np.zeros(4)  # the body z axis along `axis`
     mujoco.mju_quatZ2Vec(quat, axis)
-    a, v = tw._shuttle_qadr, tw._shuttle_vadr
+    a, v = tw.addresses.shuttle_qpos, tw.addresses.shuttle_qvel
     d.qpos[a + 3 : a + 7] = quat
     lead = 0.016 + 0.013 if cork_first else 0.061  # CoM to the nose, or to the skirt's rim
     d.qpos[a : a + 3] = tw.sweet_spot_position() + n * (lead + 0.002)

@@ -47,7 +47,9 @@ class AeroConfig:
 
     def terminal_velocity_m_s(self, mass_kg: float) -> float:
         """sqrt(2 m g / (rho S C_D)), flying along the axis."""
-        return math.sqrt(2.0 * mass_kg * 9.81 / (self.air_density_kg_m3 * self.area_m2 * self.drag_coefficient))
+        return math.sqrt(
+            2.0 * mass_kg * 9.81 / (self.air_density_kg_m3 * self.area_m2 * self.drag_coefficient)
+        )
 
 
 class ShuttleAero:
@@ -92,7 +94,11 @@ class ShuttleAero:
         oz = r20 * lx + r21 * ly + r22 * lz
         ix, iy, iz = self._ipos
         if ix or iy or iz:  # velocity of the centre of mass
-            px, py, pz = r00 * ix + r01 * iy + r02 * iz, r10 * ix + r11 * iy + r12 * iz, r20 * ix + r21 * iy + r22 * iz
+            px, py, pz = (
+                r00 * ix + r01 * iy + r02 * iz,
+                r10 * ix + r11 * iy + r12 * iz,
+                r20 * ix + r21 * iy + r22 * iz,
+            )
             vx, vy, vz = vx + oy * pz - oz * py, vy + oz * px - ox * pz, vz + ox * py - oy * px
         cx, cy, cz = self._cop
         rx = r00 * cx + r01 * cy + r02 * cz  # CoM -> centre of pressure, world
