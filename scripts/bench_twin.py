@@ -4,7 +4,11 @@
   environment steps (racket moving, shuttle held in the drop mechanism);
 * the environment: ``HitMotionEnv.step`` (10 physics substeps each) and the same through
   ``gym.make`` (with gymnasium's wrappers), as a ratio to raw MuJoCo for the same substeps;
-* complete serves per second (drop, bang-bang motion, contact, follow-through).
+* complete serves per second (drop, bang-bang motion, contact, follow-through), beside the
+  raw MuJoCo rate of the same run. The fall before the motion starts is the same for every
+  controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
+  so a serve costs its motion, contact substeps (0.1 ms, ``twin/stepping.py``) and
+  follow-through.
 
 Each figure is the median of ``--repeats`` interleaved rounds, so a burst of load on this
 shared machine hits all three alike. Single thread, one core.
@@ -78,6 +82,8 @@ def main() -> None:
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
+    motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
+    substeps = tw.contacts.substeps_taken
     out = {
         "raw_mujoco_steps_per_s": med["raw"],
         "env_steps_per_s": med["env"],
@@ -86,8 +92,10 @@ def main() -> None:
         "gym_make_env_ratio_to_raw": med["env_wrapped"] * 10 / med["raw"],
         "serves_per_s": med["serves"],
         "physics_steps_per_serve": steps_per_serve,
+        "simulated_steps_per_serve": motion_steps,
+        "contact_substeps_per_serve": substeps,
         "serve_ms": 1e3 / med["serves"],
-        "serve_physics_share": steps_per_serve / med["raw"] * med["serves"],
+        "serve_physics_share": (motion_steps + substeps) / med["raw"] * med["serves"],
     }
     if args.json:
         print(json.dumps(out))
@@ -103,8 +111,9 @@ def main() -> None:
     )
     print(
         f"complete serves                 {out['serves_per_s']:10.1f} serves/s      "
-        f"{out['serve_ms']:.2f} ms each, {steps_per_serve} physics steps "
-        f"({100 * out['serve_physics_share']:.0f} % of it in mj_step)  (target >= 200)"
+        f"{out['serve_ms']:.2f} ms each, {steps_per_serve} physics steps of which {motion_steps:.0f} "
+        f"simulated (the fall is cached) and {substeps} contact substeps "
+        f"({100 * out['serve_physics_share']:.0f} % of it in mj_step)  (target >= 300)"
     )
 
 

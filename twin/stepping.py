@@ -1,9 +1,9 @@
 """Physics stepping of the serve scene: the shuttle's aerodynamics and contact substeps.
 
 Every physics step of a free shuttle first writes its aerodynamic wrench
-(:mod:`badminton_twin.twin.aero`). While the shuttle is within ``guard_m`` of the string
-bed, the step is split into ``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time
-step change between steps): the lively cork-on-strings contact lasts about 1 ms, which a
+(:mod:`badminton_twin.twin.aero`). While the shuttle is within ``guard_m`` plus
+``guard_steps`` steps of its approach speed of the string bed, the step is split into
+``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time step change between steps): the lively cork-on-strings contact lasts about 1 ms, which a
 1 ms step cannot resolve (assets/README.md, step 8). Everywhere else the step is the
 model's own, so the serve keeps its speed.
 
@@ -20,6 +20,11 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+
+#: Beyond this gap the strings are looked at again only after the time the fastest approach
+#: (racket and shuttle closing at _MAX_CLOSING_M_S) would need to come within it.
+_FAR_M = 0.02
+_MAX_CLOSING_M_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -61,8 +66,8 @@ class ShuttleStepper:
         aero: AeroConfig | ShuttleAero | None = None,
         *,
         substeps: int = 10,
-        guard_m: float = 0.002,
-        guard_steps: float = 3.0,
+        guard_m: float = 0.0005,
+        guard_steps: float = 1.5,
     ) -> None:
         self.model = model
         self.data = data
@@ -71,6 +76,7 @@ class ShuttleStepper:
         self.guard_m = float(guard_m)
         self.guard_steps = float(guard_steps)
         self._gap_prev = math.inf
+        self._skip = 0
         self._hold = int(model.equality("shuttle_hold").id)
         self._bed = int(model.geom("string_bed").id)
         self._cork = int(model.geom("shuttle_cork").id)
@@ -100,6 +106,8 @@ class ShuttleStepper:
     def reset(self) -> None:
         """Forget the previous gap (after a reset of the data)."""
         self._gap_prev = math.inf
+        self._skip = 0
+        self._skip = 0
 
     def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
         """The same stepper bound to another MjData of the model."""
@@ -108,7 +116,7 @@ class ShuttleStepper:
     # ------------------------------------------------------------------ geometry
     def gap_m(self) -> float:
         """Lower bound of the distance between the shuttle and the string bed (from the last
-        kinematics of the bed and the current shuttle pose); +inf outside the bed's extent."""
+        kinematics of the bed and the current shuttle pose)."""
         a = self._qadr
         px, py, pz, w, x, y, z = self._q[a : a + 7].tolist()
         ax, ay, az = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
@@ -119,8 +127,9 @@ class ShuttleStepper:
         lx = r[0] * dx + r[3] * dy + r[6] * dz
         lz = r[2] * dx + r[5] * dy + r[8] * dz
         reach = 0.1  # beyond any point of the shuttle from its centre of mass
-        if abs(lx) > sx + reach or abs(lz) > sz + reach:
-            return math.inf
+        beside = max(abs(lx) - sx, abs(lz) - sz) - reach
+        if beside > 0.0:
+            return beside
         nx, ny, nz = r[1], r[4], r[7]  # the bed's normal
         side = 1.0 if nx * dx + ny * dy + nz * dz >= 0.0 else -1.0
         nx, ny, nz = side * nx, side * ny, side * nz
@@ -140,7 +149,9 @@ class ShuttleStepper:
             if self._eq[self._hold]:
                 mujoco.mj_step(m, data)
                 continue
-            if self.substeps > 1:
+            if self._skip > 0:  # far from the strings: no need to look every step
+                self._skip -= 1
+            elif self.substeps > 1:
                 gap = self.gap_m()
                 if self._gap_prev < math.inf:
                     closing = max(0.0, self._gap_prev - gap)
@@ -151,6 +162,8 @@ class ShuttleStepper:
                 if gap < self.guard_m + self.guard_steps * closing:
                     self._fine_step(data, log)
                     continue
+                if gap > 2 * _FAR_M:
+                    self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * m.opt.timestep))
             self._xfrc[:] = wrench(self._q, data.qvel)
             mujoco.mj_step(m, data)
             if log is not None:
@@ -163,9 +176,9 @@ class ShuttleStepper:
         t_end = data.time + dt
         h = dt / self.substeps
         m.opt.timestep = h
+        self._xfrc[:] = wrench(self._q, data.qvel)  # ~1 % of a contact force: once per step
         try:
             for _ in range(self.substeps):
-                self._xfrc[:] = wrench(self._q, data.qvel)
                 mujoco.mj_step(m, data)
                 if log is not None:
                     log.substeps_taken += 1
