@@ -142,6 +142,7 @@ class _Fall:
     qpos: np.ndarray  #: (n + 1, nq)
     qdot: np.ndarray  #: (n + 1,) of the hit joint
     states: np.ndarray  #: (n + 1, nstate) MuJoCo integration state
+    wrenches: np.ndarray  #: (m, 6) the shuttle's aerodynamic wrench during step i -> i + 1
     key: tuple[Any, ...]  #: (ServeConfig, physics fingerprint) it was simulated for
 
 
@@ -268,6 +269,8 @@ class ServeRunner:
         twin.data.ctrl[twin.addresses.ctrl_hit] = 0.0
         mujoco.mj_forward(twin.model, twin.data)
         twin.contacts.clear()
+        twin.stepper.reset()
+        twin.stepper.prescribe(fall.wrenches[i_start:])
         rec.steps = i_start
 
     def fall(self, plan: _Schedule, last_step: int | None = None) -> _Fall:
@@ -280,9 +283,12 @@ class ServeRunner:
             return self._fall
         m, d = twin.model, twin.data
         n = max(plan.hit_step, plan.times.start_step) if last_step is None else last_step
+        n_more = plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s)  # wrenches beyond t_h
         qpos = np.empty((n + 1, m.nq))
         qdot = np.empty(n + 1)
         states = np.empty((n + 1, mujoco.mj_stateSize(m, _STATE)))
+        wrenches = np.empty((n + n_more, 6))
+        body = twin.addresses.shuttle_body
         task = self.config.task
         twin.reset(task.start_angle_rad)
         twin.set_hit_state(task.start_angle_rad, task.start_velocity_rad_s)
@@ -297,7 +303,11 @@ class ServeRunner:
                 twin.release_shuttle(np.asarray(self.config.release_offset_m), self.config.release_tilt_deg)
             if i < n:
                 twin.step()
-        self._fall = _Fall(qpos, qdot, states, key)
+                wrenches[i] = d.xfrc_applied[body]
+        for i in range(n, n + n_more):  # the free fall goes on beside the resting racket
+            twin.step()
+            wrenches[i] = d.xfrc_applied[body]
+        self._fall = _Fall(qpos, qdot, states, wrenches, key)
         return self._fall
 
     def _motion(

@@ -77,6 +77,9 @@ class ShuttleStepper:
         self.guard_steps = float(guard_steps)
         self._gap_prev = math.inf
         self._skip = 0
+        self._near = True  #: the last gap looked at was small: log contacts
+        self._given: np.ndarray | None = None  #: prescribed wrenches, one row per step
+        self._given_i = 0
         self._hold = int(model.equality("shuttle_hold").id)
         self._bed = int(model.geom("string_bed").id)
         self._cork = int(model.geom("shuttle_cork").id)
@@ -104,9 +107,22 @@ class ShuttleStepper:
         self._xfrc = data.xfrc_applied[self.aero.body]
 
     def reset(self) -> None:
-        """Forget the previous gap (after a reset of the data)."""
+        """Forget the previous gap and any prescribed wrenches (after a reset of the data)."""
         self._gap_prev = math.inf
         self._skip = 0
+        self._near = True
+        self._given = None
+
+    def prescribe(self, wrenches: np.ndarray) -> None:
+        """Use ``wrenches[k]`` (6,) as the aerodynamic wrench of the k-th coarse step from
+        now, instead of computing it, until the first fine (contact) step or the rows run
+        out: the shuttle's free fall is the same whatever the racket does until it is
+        touched, so a serve replays the wrenches of the cached fall."""
+        self._given = wrenches
+        self._given_i = 0
+        self._near = True  #: the last gap looked at was small: log contacts
+        self._given: np.ndarray | None = None  #: prescribed wrenches, one row per step
+        self._given_i = 0
         self._skip = 0
 
     def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
@@ -151,8 +167,10 @@ class ShuttleStepper:
                 continue
             if self._skip > 0:  # far from the strings: no need to look every step
                 self._skip -= 1
+                self._near = False
             elif self.substeps > 1:
                 gap = self.gap_m()
+                self._near = gap < _FAR_M
                 if self._gap_prev < math.inf:
                     closing = max(0.0, self._gap_prev - gap)
                 else:  # no previous gap: bound the approach by the shuttle's own speed
@@ -160,13 +178,19 @@ class ShuttleStepper:
                     closing = math.sqrt(vx * vx + vy * vy + vz * vz) * m.opt.timestep
                 self._gap_prev = gap
                 if gap < self.guard_m + self.guard_steps * closing:
+                    self._given = None
                     self._fine_step(data, log)
                     continue
                 if gap > 2 * _FAR_M:
                     self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * m.opt.timestep))
-            self._xfrc[:] = wrench(self._q, data.qvel)
+            given = self._given
+            if given is not None and self._given_i < len(given):
+                self._xfrc[:] = given[self._given_i]
+                self._given_i += 1
+            else:
+                self._xfrc[:] = wrench(self._q, data.qvel)
             mujoco.mj_step(m, data)
-            if log is not None:
+            if log is not None and self._near:  # far from the strings nothing can touch them
                 self._note(data, m.opt.timestep, log)
 
     def _fine_step(self, data: mujoco.MjData, log: ContactLog | None) -> None:
