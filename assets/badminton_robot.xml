@@ -45,8 +45,7 @@
           <body name="racket_hub" pos="0 0 0.92">
             <!-- Hub and handle clamp, 0.30 kg [design]. -->
             <inertial pos="0 0 0" mass="0.30" diaginertia="1.5e-3 1.5e-3 1.5e-3"/>
-            <!-- Range [paper IV-B]; armature: rotor through the gearbox, J_hit = 0.1175 [README 4];
-                 bearing friction [paper III, Fig. 4; README 5]. -->
+            <!-- Range [paper IV-B]; armature: rotor via gearbox [README 4]; friction [paper III; README 5]. -->
             <joint name="hit" type="hinge" axis="0 0 1" range="-1.5707963 0.7853982"
                    armature="0.10166" damping="0.030" frictionloss="0.04"/>
             <geom name="hub" class="visual" type="cylinder" size="0.035 0.03" rgba="0.3 0.3 0.32 1"/>
@@ -63,8 +62,7 @@
                     rgba="0.7 0.7 0.75 1"/>
 
               <body name="racket_head" pos="0.44 0 0" euler="0.43633231 0 0">
-                <!-- Head 40 g, 235 x 200 mm oval, elliptic-ring inertia; face opened 25 deg
-                     about the shaft so the cork meets the strings first [BWF Law 4; README 3, 10]. -->
+                <!-- Head 40 g, 235 x 200 mm elliptic ring, face opened 25 deg [BWF Law 4; README 3, 10]. -->
                 <inertial pos="0.1175 0 0" mass="0.040" diaginertia="2.0e-4 4.75e-4 2.76e-4"/>
                 <geom name="string_bed" class="collision" type="box" size="0.1175 0.003 0.095"
                       pos="0.1175 0 0"/>

@@ -28,6 +28,9 @@
   </asset>
 
   <default>
+    <default class="fixture">
+      <geom contype="0" conaffinity="0" group="2" rgba="0.8 0.6 0.1 1"/>
+    </default>
     <default class="shuttle">
       <default class="shuttle_visual">
         <geom contype="0" conaffinity="0" group="2"/>
@@ -58,12 +61,11 @@
 
     <!-- Drop mechanism: the cork centre is released 1.0 m above its place at the hit [paper Fig. 3; README 10]. -->
     <body name="drop_mechanism" pos="0.54 0.0145 2.2828">
-      <geom name="drop_clamp" type="box" size="0.04 0.04 0.02" contype="0" conaffinity="0" group="2"
-            rgba="0.8 0.6 0.1 1"/>
+      <geom name="drop_clamp" class="fixture" type="box" size="0.04 0.04 0.02"/>
       <site name="release_point" pos="0 0 -0.12" size="0.005"/>
     </body>
 
-    <!-- Shuttle, 5.0 g, frame at the centre of mass, axis +z towards the skirt, cork down [BWF Law 2; Cohen 2015; README 1]. -->
+    <!-- Shuttle 5.0 g; frame at the CoM, +z towards the skirt, cork down [BWF Law 2; Cohen 2015; README 1]. -->
     <body name="shuttle" pos="0.54 0.0145 2.1628" childclass="shuttle">
       <freejoint name="shuttle_free"/>
       <inertial pos="0 0 0" mass="0.0050" diaginertia="3.0e-6 3.0e-6 1.5e-6"/>

@@ -151,3 +151,26 @@ def test_scene_runs_one_second_of_quasi_random_controls_without_warnings():
         tw.step(10)
     assert tw.warnings() == {}
     assert np.all(np.isfinite(tw.data.qpos)) and np.all(np.isfinite(tw.data.qvel))
+
+
+def test_the_nominal_serve_meets_the_strings_cork_first_at_the_sweet_spot(baseline_serve):
+    """The face is open by more than the skirt's half-angle (assets/README.md step 10): the
+    cork alone meets the strings, at the sweet spot, and leaves with little spin."""
+    s = baseline_serve.score
+    assert s.first_contact_part == "cork"
+    assert s.contact_offset_m < 0.01
+    assert s.shuttle_spin_after_hit_rad_s < 40.0
+
+
+def test_a_tilted_release_rights_itself_before_the_hit(runner, baseline):
+    """Released at 30 deg the shuttle is cork-down again long before the 0.47 s drop ends, so
+    the serve still meets the strings with the cork. Turning costs drag, so the drop lasts a
+    little longer than the upright one (the runner measures it for the tilt)."""
+    import dataclasses
+
+    from badminton_twin.twin import ServeRunner
+
+    tilted = ServeRunner(runner.twin, dataclasses.replace(runner.config, release_tilt_deg=30.0))
+    s = tilted.run(baseline).score
+    assert s.first_contact_part == "cork"
+    assert runner.drop_time_s < s.drop_time_s < 1.01 * runner.drop_time_s

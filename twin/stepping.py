@@ -160,7 +160,6 @@ class ShuttleStepper:
     # ------------------------------------------------------------------ stepping
     def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
         m, data = self.model, self.data
-        wrench = self.aero.wrench
         for _ in range(nstep):
             if self._eq[self._hold]:
                 mujoco.mj_step(m, data)
@@ -168,30 +167,36 @@ class ShuttleStepper:
             if self._skip > 0:  # far from the strings: no need to look every step
                 self._skip -= 1
                 self._near = False
-            elif self.substeps > 1:
-                gap = self.gap_m()
-                self._near = gap < _FAR_M
-                if self._gap_prev < math.inf:
-                    closing = max(0.0, self._gap_prev - gap)
-                else:  # no previous gap: bound the approach by the shuttle's own speed
-                    vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
-                    closing = math.sqrt(vx * vx + vy * vy + vz * vz) * m.opt.timestep
-                self._gap_prev = gap
-                if gap < self.guard_m + self.guard_steps * closing:
-                    self._given = None
-                    self._fine_step(data, log)
-                    continue
-                if gap > 2 * _FAR_M:
-                    self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * m.opt.timestep))
+            elif self.substeps > 1 and self._look(data):
+                self._given = None
+                self._fine_step(data, log)
+                continue
             given = self._given
             if given is not None and self._given_i < len(given):
                 self._xfrc[:] = given[self._given_i]
                 self._given_i += 1
             else:
-                self._xfrc[:] = wrench(self._q, data.qvel)
+                self._xfrc[:] = self.aero.wrench(self._q, data.qvel)
             mujoco.mj_step(m, data)
-            if log is not None and self._near:  # far from the strings nothing can touch them
+            if self._near and log is not None:  # far from the strings nothing can touch them
                 self._note(data, m.opt.timestep, log)
+
+    def _look(self, data: mujoco.MjData) -> bool:
+        """Whether the next step must be split: the shuttle is within the guard of the strings.
+        Far from them, schedules the next look (``_skip``)."""
+        gap = self.gap_m()
+        self._near = gap < _FAR_M
+        if self._gap_prev < math.inf:
+            closing = max(0.0, self._gap_prev - gap)
+        else:  # no previous gap: bound the approach by the shuttle's own speed
+            vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
+            closing = math.sqrt(vx * vx + vy * vy + vz * vz) * self.model.opt.timestep
+        self._gap_prev = gap
+        if gap < self.guard_m + self.guard_steps * closing:
+            return True
+        if gap > 2 * _FAR_M:
+            self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * self.model.opt.timestep))
+        return False
 
     def _fine_step(self, data: mujoco.MjData, log: ContactLog | None) -> None:
         m = self.model
