@@ -146,7 +146,7 @@ class Twin:
         scene_path: str | Path | None = None,
         variation: ModelVariation | None = None,
         aero: AeroConfig | None = None,
-        contact_substeps: int = 10,
+        contact_substeps: int = 8,
     ) -> None:
         self.model = model if model is not None else load_model(scene_path)
         if variation is not None:

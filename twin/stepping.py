@@ -77,6 +77,7 @@ class ShuttleStepper:
         self.guard_steps = float(guard_steps)
         self._gap_prev = math.inf
         self._skip = 0
+        self._since = 1  #: steps since the gap was last looked at
         self._near = True  #: the last gap looked at was small: log contacts
         self._given: np.ndarray | None = None  #: prescribed wrenches, one row per step
         self._given_i = 0
@@ -98,6 +99,8 @@ class ShuttleStepper:
         zb = vert[:, 2] + model.geom_pos[self._skirt][2] - ipos[2]
         rb = np.hypot(vert[:, 0], vert[:, 1])
         self._circles = tuple((float(z), float(rb[np.isclose(zb, z)].max())) for z in (zb.min(), zb.max()))
+        #: no point of the shuttle is further than this from its centre of mass
+        self._reach = max([abs(self._cork_c) + self._cork_r] + [math.hypot(z, r) for z, r in self._circles])
         self._vel = np.zeros(6)
         # views into data (cheap to read every step)
         self._q = data.qpos
@@ -110,6 +113,7 @@ class ShuttleStepper:
         """Forget the previous gap and any prescribed wrenches (after a reset of the data)."""
         self._gap_prev = math.inf
         self._skip = 0
+        self._since = 1
         self._near = True
         self._given = None
 
@@ -120,10 +124,6 @@ class ShuttleStepper:
         touched, so a serve replays the wrenches of the cached fall."""
         self._given = wrenches
         self._given_i = 0
-        self._near = True  #: the last gap looked at was small: log contacts
-        self._given: np.ndarray | None = None  #: prescribed wrenches, one row per step
-        self._given_i = 0
-        self._skip = 0
 
     def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
         """The same stepper bound to another MjData of the model."""
@@ -142,14 +142,15 @@ class ShuttleStepper:
         sx, sy, sz = self._bed_half
         lx = r[0] * dx + r[3] * dy + r[6] * dz
         lz = r[2] * dx + r[5] * dy + r[8] * dz
-        reach = 0.1  # beyond any point of the shuttle from its centre of mass
-        beside = max(abs(lx) - sx, abs(lz) - sz) - reach
-        if beside > 0.0:
-            return beside
+        ex, ez = max(0.0, abs(lx) - sx), max(0.0, abs(lz) - sz)  # beyond the bed's edges
         nx, ny, nz = r[1], r[4], r[7]  # the bed's normal
         side = 1.0 if nx * dx + ny * dy + nz * dz >= 0.0 else -1.0
         nx, ny, nz = side * nx, side * ny, side * nz
         h = nx * dx + ny * dy + nz * dz - sy  # CoM height above the face
+        if ex or ez:  # beside the bed: the CoM's distance from its edge, less the shuttle's reach
+            edge = math.sqrt(ex * ex + ez * ez + max(h, 0.0) ** 2) - self._reach
+            if edge > 0.0:
+                return edge
         na = nx * ax + ny * ay + nz * az
         across = math.sqrt(max(0.0, 1.0 - na * na))
         gap = h + na * self._cork_c - self._cork_r
@@ -186,8 +187,9 @@ class ShuttleStepper:
         Far from them, schedules the next look (``_skip``)."""
         gap = self.gap_m()
         self._near = gap < _FAR_M
-        if self._gap_prev < math.inf:
-            closing = max(0.0, self._gap_prev - gap)
+        if self._gap_prev < math.inf:  # per step since the last look
+            closing = max(0.0, self._gap_prev - gap) / self._since
+            self._since = 1
         else:  # no previous gap: bound the approach by the shuttle's own speed
             vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
             closing = math.sqrt(vx * vx + vy * vy + vz * vz) * self.model.opt.timestep
@@ -196,6 +198,7 @@ class ShuttleStepper:
             return True
         if gap > 2 * _FAR_M:
             self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * self.model.opt.timestep))
+            self._since = self._skip + 1
         return False
 
     def _fine_step(self, data: mujoco.MjData, log: ContactLog | None) -> None:
