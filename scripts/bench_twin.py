@@ -7,7 +7,7 @@
 * complete serves per second (drop, bang-bang motion, contact, follow-through), beside the
   raw MuJoCo rate of the same run. The fall before the motion starts is the same for every
   controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
-  so a serve costs its motion, contact substeps (0.1 ms, ``twin/stepping.py``) and
+  so a serve costs its motion, contact substeps (0.125 ms, ``twin/stepping.py``) and
   follow-through.
 
 Each figure is the median of ``--repeats`` interleaved rounds, so a burst of load on this

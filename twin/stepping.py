@@ -3,9 +3,10 @@
 Every physics step of a free shuttle first writes its aerodynamic wrench
 (:mod:`badminton_twin.twin.aero`). While the shuttle is within ``guard_m`` plus
 ``guard_steps`` steps of its approach speed of the string bed, the step is split into
-``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time step change between steps): the lively cork-on-strings contact lasts about 1 ms, which a
-1 ms step cannot resolve (assets/README.md, step 8). Everywhere else the step is the
-model's own, so the serve keeps its speed.
+``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time step change between steps):
+the lively cork-on-strings contact lasts about 1 ms, which a 1 ms step cannot resolve
+(assets/README.md, step 8). Everywhere else the step is the model's own, so the serve keeps
+its speed.
 
 Contacts between the string bed and the shuttle are logged at every (sub)step, so none is
 missed between the 1 ms samples the serve records.
@@ -65,7 +66,7 @@ class ShuttleStepper:
         data: mujoco.MjData,
         aero: AeroConfig | ShuttleAero | None = None,
         *,
-        substeps: int = 10,
+        substeps: int = 8,
         guard_m: float = 0.0005,
         guard_steps: float = 1.5,
     ) -> None:
