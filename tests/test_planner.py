@@ -22,6 +22,7 @@ from badminton_twin.control import (
     minimal_horizon,
     plan_time_optimal,
 )
+from badminton_twin.control.planner import plan_paper
 from badminton_twin.twin import Twin, bang_bang_double_integrator
 
 ACCEL = 46.96  #: rad/s^2 at 0.2 V, the twin's nominal value
@@ -114,18 +115,28 @@ def test_fast_dpp_and_reference_give_the_same_n_star(which, twin_model):
     n = {m: p.n_steps for m, p in plans.items()}
     assert len(set(n.values())) == 1, n
     np.testing.assert_allclose(plans["fast"].voltages_v, plans["reference"].voltages_v, atol=2e-4)
-    # and the bisection visited the same horizons with the same verdicts
-    logs = {m: [(s.n_steps, s.feasible) for s in p.bisection] for m, p in plans.items()}
-    assert logs["fast"] == logs["reference"] == logs["dpp"]
+    np.testing.assert_allclose(plans["fast"].voltages_v, plans["dpp"].voltages_v, atol=2e-4)
+    # problem (3) as the paper states it: the bisection visits the same horizons, same verdicts
+    paper = {m: plan_paper(model, spec, method=m) for m in ("fast", "dpp", "reference")}
+    logs = {m: [(s.n_steps, s.feasible) for s in p.bisection] for m, p in paper.items()}
+    assert logs["reference"] == logs["dpp"]
+    # the fast search starts from a guess: every verdict it met agrees with N*
+    n_paper = paper["reference"].n_steps
+    assert paper["fast"].n_steps == n_paper
+    assert all(ok == (n >= n_paper) for n, ok in logs["fast"])
 
 
-def test_fast_and_reference_agree_at_1ms_on_the_twin_model(twin_model):
+@pytest.mark.parametrize("paper", [True, False])
+def test_fast_and_reference_agree_at_1ms_on_the_twin_model(twin_model, paper):
     spec = PlanSpec(ts_s=0.001)
-    fast = plan_time_optimal(twin_model, spec, method="fast")
-    ref = plan_time_optimal(twin_model, spec, method="reference")
+    plan = plan_paper if paper else plan_time_optimal
+    fast = plan(twin_model, spec, method="fast")
+    ref = plan(twin_model, spec, method="reference")
     assert fast.n_steps == ref.n_steps
+    np.testing.assert_allclose(fast.voltages_v, ref.voltages_v, atol=1e-4)
     assert 0.205 <= fast.motion_time_s <= 0.225
-    assert fast.bang_bang_single_switch and fast.switches == 1
+    if paper:  # Figure 9: bang-bang with one switch
+        assert fast.bang_bang_single_switch and fast.switches == 1
     assert fast.peak_velocity_rad_s > 5.0  # overshoot of the hit velocity (Figure 5)
     assert fast.within_angle_range
 
@@ -179,6 +190,17 @@ def test_bisection_always_terminates():
         n, log = minimal_horizon(random_oracle, 500)
         assert len(log) <= 2 * 9 + 2
         assert n is None or answers[n - 1]
+        for guess in (1, 17, 250, 500):
+            n, log = minimal_horizon(random_oracle, 500, n_guess=guess)
+            assert len(log) <= 2 * 9 + 4
+            assert n is None or answers[n - 1]
+
+
+@pytest.mark.parametrize("n_min", [1, 40])
+@pytest.mark.parametrize("guess", [None, 1, 41, 99, 100, 101, 400, 1000])
+def test_guess_and_lower_bound_find_the_same_least_horizon(guess, n_min):
+    n, log = minimal_horizon(lambda n: (n >= 100, None), 1000, n_min=n_min, n_guess=guess)
+    assert n == 100 and len(log) <= 2 * 10 + 4
 
 
 @pytest.mark.parametrize(
