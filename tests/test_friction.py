@@ -46,7 +46,8 @@ def ident():
 def test_friction_experiment_recovers_the_twins_coulomb_and_viscous_terms(scale):
     twin = Twin(variation=ModelVariation(bearing_friction_scale=scale))
     c_true, b_true = _true_friction_v(twin)
-    assert c_true == pytest.approx(scale * 0.04 / 27.6) and b_true == pytest.approx(scale * 0.03 / 27.6)
+    c_nominal, b_nominal = _true_friction_v(Twin())
+    assert c_true == pytest.approx(scale * c_nominal) and b_true == pytest.approx(scale * b_nominal)
     est = identify_friction(twin)
     assert est.coulomb_v == pytest.approx(c_true, rel=0.15)
     assert est.viscous_v_s_rad == pytest.approx(b_true, rel=0.15)
