@@ -56,8 +56,9 @@
   <worldbody>
     <light name="sun" pos="0 -1 4" dir="0 0.3 -1" directional="true"/>
     <geom name="floor" type="plane" size="4 4 0.05" rgba="0.3 0.45 0.3 1" contype="0" conaffinity="0"/>
-    <camera name="side" pos="0.45 -1.6 1.25" xyaxes="1 0 0 0 0 1" fovy="40"/>
-    <camera name="shuttle_fall" pos="0.54 0.0145 3.2" xyaxes="1 0 0 0 1 0" fovy="30"/>
+    <!-- Cameras (twin/render.py): "side" views the swing, "shuttle_fall" looks down the fall [design]. -->
+    <camera name="side" pos="1.0 -1.47 2.1" xyaxes="0.926 0.378 0 -0.134 0.327 0.935" fovy="45"/>
+    <camera name="shuttle_fall" pos="0.60 -0.22 2.7" xyaxes="0.993 0 -0.115 0.016 0.990 0.138" fovy="45"/>
 
     <!-- Drop mechanism: the cork centre is released 1.0 m above its place at the hit [paper Fig. 3; README 10]. -->
     <body name="drop_mechanism" pos="0.54 0.0145 2.2828">
