@@ -97,6 +97,6 @@
     <position name="rail_motor" joint="rail" kp="4000" kv="400" ctrlrange="-0.9 0.9"/>
     <position name="roll_motor" joint="roll" kp="800" kv="60" ctrlrange="-0.5 0.5"/>
     <!-- Torque-mode drive, u saturated to [-0.2, 0.2] V [paper II-B]; gain: README 6. -->
-    <motor name="hit_motor" joint="hit" gear="29.0" ctrlrange="-0.2 0.2"/>
+    <motor name="hit_motor" joint="hit" gear="30.4" ctrlrange="-0.2 0.2"/>
   </actuator>
 </mujoco>

@@ -17,7 +17,7 @@ the drive limit u_max is M_qq a / u_max (the rigid, frictionless axis: the time-
 on the identified model is longer, so the MJCF's gain is sized with ``badminton plan``,
 assets/README.md step 6).
 
-    python scripts/tune_flex.py [--resonance-hz 10] [--antiresonance-hz 9.2] [--zeta 0.04] [--accel 49.4]
+    python scripts/tune_flex.py [--resonance-hz 10] [--antiresonance-hz 9.2] [--zeta 0.04] [--accel 51.7]
 
 prints the values to write into assets/badminton_robot.xml (racket_flex stiffness and
 damping, hit_motor gear) and what the current MJCF holds.
@@ -39,7 +39,7 @@ def main() -> None:
     ap.add_argument("--resonance-hz", type=float, default=10.0)
     ap.add_argument("--antiresonance-hz", type=float, default=9.2)
     ap.add_argument("--zeta", type=float, default=0.04)
-    ap.add_argument("--accel", type=float, default=49.4, help="rad/s^2 at the drive limit")
+    ap.add_argument("--accel", type=float, default=51.7, help="rad/s^2 at the drive limit")
     args = ap.parse_args()
     tw = Twin()
     m, d = tw.model, mujoco.MjData(tw.model)

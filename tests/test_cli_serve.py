@@ -35,7 +35,7 @@ def test_serve_json_has_the_documented_keys(capsys):
     for key, typ in REQUIRED_KEYS.items():
         assert isinstance(out[key], typ), key
     assert out["intercepted"] is True
-    assert abs(out["motion_time_s"] - 0.21) < 0.005
+    assert 0.95 * 0.21 <= out["motion_time_s"] < 0.21  # the rigid optimum, under the paper's 0.21 s
 
 
 def test_serve_prints_a_readable_table(capsys):

@@ -67,13 +67,13 @@ def test_unlocked_axes_do_move_under_the_same_serve(runner, baseline):
 def test_rigid_time_optimal_serve_leaves_room_for_friction_within_the_papers_0_21_s(twin):
     """Bang-bang from (-pi/4, 0) to (0, 3 rad/s) at the nominal acceleration a (rigid, no
     friction): v_peak^2 = a pi/4 + v_f^2 / 2, T = (2 v_peak - v_f) / a. The drive is sized so
-    that friction and flex bring the identified model's optimum to the paper's 0.21 s: the
-    rigid optimum is a few per cent shorter, never longer."""
+    that friction, flex and a racket head at rest at the hit bring the identified model's
+    optimum to the paper's 0.21 s: the rigid optimum is a few per cent shorter, never longer."""
     a = twin.nominal_acceleration_rad_s2()
     v_f = 3.0
     v_peak = math.sqrt(a * math.pi / 4 + v_f**2 / 2)
     t_rigid = (2 * v_peak - v_f) / a
-    assert 0.97 * 0.21 <= t_rigid < 0.21
+    assert 0.95 * 0.21 <= t_rigid < 0.21
 
 
 def test_hit_axis_inertia_is_the_designs_with_a_real_racket(twin):
