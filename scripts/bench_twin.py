@@ -70,8 +70,8 @@ def main() -> None:
     runner = ServeRunner(tw)
     task = runner.config.task
     ctrl = nominal_bang_bang(tw, task)
-    # 60 env steps = 0.6 s: the racket reaches the joint limit in no case at 0.02 V
-    n_env = 60
+    # 45 env steps = 0.45 s: at 0.02 V the racket reaches neither the hit angle nor a buffer (0.55 s)
+    n_env = 45
     rows: dict[str, list[float]] = {"raw": [], "env": [], "env_wrapped": [], "serves": []}
     serves_per_s(runner, ctrl, 3)  # warm up
     for _ in range(args.repeats):
