@@ -39,7 +39,8 @@ def test_every_element_is_named(kind, count, name_of):
 
 def test_robot_file_stands_alone_and_scene_includes_it():
     robot = mujoco.MjModel.from_xml_path(str(assets_dir() / "badminton_robot.xml"))
-    assert robot.nu == 3 and robot.njnt == 4  # rail, roll, hit, racket_flex; no shuttle
+    assert robot.nu == 3
+    assert robot.njnt == 4
     scene = (assets_dir() / "scene.xml").read_text()
     assert '<include file="badminton_robot.xml"/>' in scene
 
@@ -89,7 +90,8 @@ def test_visual_geoms_do_not_collide_and_collision_geoms_are_in_group_3(twin):
     pair_geoms = set(m.pair_geom1) | set(m.pair_geom2)
     for g in range(m.ngeom):
         if m.geom_group[g] == 2:
-            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0, m.geom(g).name
+            assert m.geom_contype[g] == 0, m.geom(g).name
+            assert m.geom_conaffinity[g] == 0, m.geom(g).name
             assert g not in pair_geoms, m.geom(g).name
     for name in ("string_bed", "shuttle_cork", "shuttle_skirt"):
         assert m.geom_group[m.geom(name).id] == 3
@@ -98,7 +100,8 @@ def test_visual_geoms_do_not_collide_and_collision_geoms_are_in_group_3(twin):
 def test_keyframes_carry_ctrl_and_the_scene_has_no_fluid(twin):
     m = twin.model
     assert m.key_ctrl.shape == (m.nkey, m.nu)
-    assert m.opt.density == 0.0 and m.opt.viscosity == 0.0
+    assert m.opt.density == 0.0
+    assert m.opt.viscosity == 0.0
 
 
 def test_hit_joint_range_is_the_papers(twin):
