@@ -65,7 +65,7 @@ def column_kinds() -> dict[str, type]:
         if f.name in SCORE_SKIP:
             continue
         t = str(f.type)
-        kinds[f.name] = bool if t.startswith("bool") else (int if t.startswith("int") else float)
+        kinds[f.name] = {"bool": bool, "int": int, "str": str}.get(t.split(" ")[0].split("|")[0], float)
     for c in columns():
         if c.startswith("check_"):
             kinds[c] = bool
