@@ -122,7 +122,17 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
         task.hit_velocity_rad_s,
     )
     write_readme(out, config, rows, plan, ident, train_summary, plan_score, mnac_score, rigid.motion_time_s)
-    return summary
+    # 7. the paper's open question: the model-free time-optimal column, verdicts, the eq. (9) optimum
+    from badminton_twin.open_question import add_to_report
+
+    episodes = None if train_summary is None else train_summary["episodes"]
+    columns = {
+        "plan": ("plan", out / "plan.json", plan_score, None),
+        "mNAC (paper)": ("policy", policy_path, mnac_score, episodes),
+    }
+    return add_to_report(
+        out, summary, twin=twin, task=task, model=ident.model, seed=config.seed, columns=columns
+    )
 
 
 def _train(config: CompareConfig, out: Path, progress: bool) -> dict[str, Any]:

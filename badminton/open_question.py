@@ -133,3 +133,57 @@ def section(
         + gap,
     ]
     return "\n".join(lines) + "\n"
+
+
+def add_to_report(
+    out: Path,
+    summary: dict[str, Any],
+    *,
+    twin: Any,
+    task: Any,
+    model: Any,
+    seed: int,
+    columns: dict[str, tuple[str, Path | None, dict[str, Any], int | None]],
+) -> dict[str, Any]:
+    """Train and serve the switching learner, give every column a verdict, append the section
+    to ``out/README.md`` and the numbers to ``out/summary.json`` (and ``summary``).
+
+    ``columns``: label -> (controller kind, file, serve score dict, learning episodes) of the
+    controllers compare already served (plan, MPC, mNAC); the switching column is added here.
+    """
+    import json
+
+    import numpy as np
+
+    from badminton_twin.atomic import write_text_atomic
+    from badminton_twin.controllers import build_controller
+    from badminton_twin.twin import ServeRunner
+
+    sw = train_switching_column(out / "switching", seed)
+    sw_file = Path(sw["policy_file"])
+    ctrl = build_controller("policy", twin, task, file=sw_file)
+    score = ServeRunner(twin).run(ctrl, np.random.default_rng(seed)).score.to_dict()
+    cols = dict(columns)
+    cols["model-free time-optimal (switching)"] = ("policy", sw_file, score, sw["episodes"])
+    table = {
+        label: {"score": sc, "episodes": n, "verdict": verdict(label.split(" ")[0], kind, file)}
+        for label, (kind, file, sc, n) in cols.items()
+    }
+    optimum = reward_optimum_summary(model, task)
+    mnac = next((c[2] for k, c in columns.items() if "mnac" in k.lower()), None)
+    mnac_total = None if mnac is None else mnac.get("total_reward")
+    t_star = float(columns[next(iter(columns))][2]["motion_time_s"])
+    text = section(table, optimum, t_star, mnac_total)
+    readme = out / "README.md"
+    write_text_atomic(readme, (readme.read_text() if readme.exists() else "") + "\n" + text)
+    summary["open_question"] = {
+        "t_star_s": t_star,
+        "columns": {
+            k: {"motion_time_s": v["score"].get("motion_time_s"), "episodes": v["episodes"], **v["verdict"]}
+            for k, v in table.items()
+        },
+        "reward_optimum": optimum,
+        "switching_policy_file": str(sw_file),
+    }
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
+    return summary
