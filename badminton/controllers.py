@@ -8,22 +8,32 @@ new kind is added once (its name in :data:`KINDS`, its builder in :func:`build_c
 | `bangbang` | none                                         | closed-form profile of the nominal double integrator |
 | `plan`     | optional plan file (`badminton plan --out`)  | the time-optimal plan of the identified model |
 | `policy`   | required policy file (`badminton train`)     | a learned state-feedback policy               |
+| `mpc`      | none                                         | shrinking-horizon MPC on the identified model (options `margin`, `replan_period_s`) |
 | `exported` | required export folder (`validate --export`) | a controller exported after validation        |
+
+Options (``options=`` of :func:`build_controller`, ``--margin`` / ``--replan-period`` on the
+command line, keys of a ``[[controllers]]`` table in a study file) are checked here:
+:data:`OPTIONS` lists the kinds that take each.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from badminton_twin.twin import Controller, ServeConfig, ServeResult, ServeTask, Twin
 
 #: Every controller kind, in the order help texts list them.
-KINDS = ("bangbang", "plan", "policy", "exported")
+KINDS = ("bangbang", "plan", "policy", "mpc", "exported")
 #: The kinds `badminton serve` and `badminton validate` take with ``--controller``.
-COMMAND_KINDS = ("bangbang", "plan", "policy")
+COMMAND_KINDS = ("bangbang", "plan", "policy", "mpc")
+#: Controller options: name -> (the kinds that take it, what it is).
+OPTIONS: dict[str, tuple[tuple[str, ...], str]] = {
+    "margin": (("mpc",), "T = (1 + margin) T*, a fraction in [0, 1] (default 0.02)"),
+    "replan_period_s": (("mpc",), "re-solve every this many s, a multiple of 1 ms (default 0.001)"),
+}
 #: Kinds that cannot be built without a file, and the option that gives it on the command line.
 FILE_REQUIRED = {"policy": "--policy FILE (from `badminton train`)", "exported": "an export folder"}
 
@@ -36,6 +46,7 @@ class ControllerSpec:
     label: str
     kind: str
     file: str | None = None
+    options: tuple[tuple[str, float], ...] = ()  #: (name, value) of :data:`OPTIONS`
 
 
 def check_kind(kind: str, allowed: tuple[str, ...] = KINDS) -> str:
@@ -47,11 +58,40 @@ def check_kind(kind: str, allowed: tuple[str, ...] = KINDS) -> str:
     return kind
 
 
-def build_controller(kind: str, twin: Twin, task: ServeTask, *, file: str | Path | None = None) -> Controller:
-    """The controller of ``kind`` for ``twin`` and ``task``, read from ``file`` where it needs one."""
+def check_options(kind: str, options: dict[str, Any] | None) -> dict[str, float]:
+    """``options`` for ``kind`` as floats, or a one-line error (unknown option, wrong kind, not a number)."""
+    import math
+
+    from badminton_twin.twin import TwinError
+
+    out: dict[str, float] = {}
+    for name, value in (options or {}).items():
+        if name not in OPTIONS:
+            raise TwinError(f"unknown controller option {name!r}: choose one of {', '.join(OPTIONS)}")
+        if kind not in OPTIONS[name][0]:
+            raise TwinError(
+                f"controller {kind!r} takes no option {name!r} (only {', '.join(OPTIONS[name][0])})"
+            )
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise TwinError(f"controller option {name}: expected a finite number, got {value!r}")
+        out[name] = float(value)
+    return out
+
+
+def build_controller(
+    kind: str,
+    twin: Twin,
+    task: ServeTask,
+    *,
+    file: str | Path | None = None,
+    options: dict[str, Any] | None = None,
+) -> Controller:
+    """The controller of ``kind`` for ``twin`` and ``task``, read from ``file`` where it needs
+    one, with ``options`` (:data:`OPTIONS`)."""
     from badminton_twin.twin import TwinError, nominal_bang_bang
 
     check_kind(kind)
+    opts = check_options(kind, options)
     path = None if file is None else Path(file)
     if path is None and kind in FILE_REQUIRED:
         raise TwinError(f"controller {kind!r} needs {FILE_REQUIRED[kind]}")
@@ -63,6 +103,8 @@ def build_controller(kind: str, twin: Twin, task: ServeTask, *, file: str | Path
         from badminton_twin.control.twin_plan import plan_controller
 
         return plan_controller(twin, task, plan_file=path)
+    if kind == "mpc":
+        return _mpc(twin, task, path, opts)
     if kind == "policy":
         from badminton_twin.policy_controller import policy_controller
 
@@ -74,12 +116,26 @@ def build_controller(kind: str, twin: Twin, task: ServeTask, *, file: str | Path
     return load_exported(path, twin, task)
 
 
+def _mpc(twin: Twin, task: ServeTask, path: Path | None, opts: dict[str, float]) -> Controller:
+    """The MPC serve (``control/mpc.py``) on ``twin``'s identified model; ControlError as TwinError."""
+    from badminton_twin.control.errors import ControlError
+    from badminton_twin.control.mpc import MpcConfig, mpc_controller
+    from badminton_twin.twin import TwinError
+
+    if path is not None:
+        raise TwinError("controller 'mpc' takes no file (it plans on the twin's identified model)")
+    try:
+        return mpc_controller(twin, task, MpcConfig(**opts))
+    except ControlError as exc:
+        raise TwinError(f"controller 'mpc': {exc}") from None
+
+
 def build_from_spec(spec: ControllerSpec, twin: Twin, task: ServeTask) -> Controller:
     """:func:`build_controller` for a :class:`ControllerSpec`, errors prefixed with its label."""
     from badminton_twin.twin import TwinError
 
     try:
-        return build_controller(spec.kind, twin, task, file=spec.file)
+        return build_controller(spec.kind, twin, task, file=spec.file, options=dict(spec.options))
     except TwinError as exc:
         if spec.label == spec.kind:
             raise
@@ -94,6 +150,7 @@ def serve_once(
     scene: str | Path | None = None,
     seed: int = 0,
     allowed: tuple[str, ...] = KINDS,
+    options: dict[str, Any] | None = None,
 ) -> tuple[Twin, Controller, ServeResult]:
     """One serve of the controller of ``kind`` (one of ``allowed``) on a fresh twin of ``scene``,
     sensor noise seeded by ``seed``: the twin, the controller and the serve's result."""
@@ -104,5 +161,5 @@ def serve_once(
     twin = Twin(scene_path=scene)
     runner = ServeRunner(twin, config)
     check_kind(kind, allowed)
-    controller = build_controller(kind, twin, config.task, file=file)
+    controller = build_controller(kind, twin, config.task, file=file, options=options)
     return twin, controller, runner.run(controller, np.random.default_rng(seed))

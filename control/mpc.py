@@ -1,0 +1,406 @@
+"""Closed-loop time-optimal serve: a shrinking-horizon MPC on the identified model (issue 11).
+
+The serve starts at t_h - T with T = (1 + margin) T*, T* the default plan's minimal time
+(:func:`badminton_twin.control.planner.plan_time_optimal`: Coulomb offset, racket head
+at rest). Every control period Ts (the model's sample time, 1 ms on the twin):
+
+1. the Kalman filter (:mod:`.kalman`) predicts with the command it sent (as the drive
+   saturates it, minus Coulomb friction) and updates with the encoder's (q, qdot);
+2. every ``replan_period_s`` it re-solves the fixed-end-time problem from the estimate
+   for the n = N - k samples left: reach the terminal rows (q = 0, qdot = 3 rad/s and the
+   racket head at rest, exactly as the plan's) at t_h, |u| <= u_max, min sum u^2 (the
+   plan's smoothing cost); in between it applies the samples of the last solution;
+3. it applies the first input of that solution.
+
+The remaining problem is the planner's fast path (:class:`TerminalMap`: y_N = f + G_n
+(u - c), g_j independent of n; :func:`energy_box_solve`: the exact dual, m = 4
+multipliers), warm-started from the previous multipliers. When it is infeasible (a weak
+drive, the last milliseconds) the MPC still does the best it can within the bound: the
+**soft** problem ``min sum u^2 + sum_i (e_i / s_i)^2`` s.t. |u| <= u_max, e = G u - r the
+terminal miss, solved exactly by :func:`soft_box_solve` (its dual is strongly concave:
+always a solution). The softness s_i are the weights of the weighted least-squares miss
+(:class:`MpcConfig`: 1e-4 rad for q, 1e-3 rad/s for qdot, 1e-4 rad for the head rows: a
+miss of 1 mrad in q weighs as 10 mrad/s in qdot; against sum u^2 ~ 5 V^2 the miss
+dominates). It never stops: past t_h (q not yet at the hit angle) it keeps solving with
+``overrun_horizon_s`` to go. The output is always within +-u_max.
+
+:func:`reference_step` solves the same remaining problem with cvxpy (the states as
+variables, :func:`reference_problem`; the soft problem likewise): the readable reference,
+tested to give the same input.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.linalg.lapack import dposv
+
+from badminton_twin.control.errors import ControlError, require_positive
+from badminton_twin.control.kalman import FilterConfig, KalmanFilter
+from badminton_twin.control.lti import LtiModel, model_from_json_dict
+from badminton_twin.control.planner_fast import (
+    TerminalMap,
+    discretize_zoh,
+    energy_box_solve,
+    initial_state,
+    terminal_conditions,
+)
+from badminton_twin.control.planner_spec import PlanSpec
+
+MPC_FORMAT = "badminton-twin/mpc"
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """The MPC's options (defaults documented; ``margin`` and ``replan_period_s`` on the CLI)."""
+
+    margin: float = 0.02  #: T = (1 + margin) T*, rounded up to the sample grid
+    replan_period_s: float = 0.001  #: re-solve this often (a multiple of Ts; default every period)
+    soft_q_rad: float = 1e-4  #: softness of the q row in the infeasible fallback
+    soft_qdot_rad_s: float = 1e-3  #: softness of the qdot row
+    soft_head_rad: float = 1e-4  #: softness of the head rows (modal coordinates, in rad of q)
+    overrun_horizon_s: float = 0.005  #: past t_h: the horizon still given to reach the target
+    hard_max_iter: int = 30  #: Newton iterations of the exact (hard) solve before the fallback
+    soft_max_iter: int = 50
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        if not (
+            isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and 0 <= self.margin <= 1
+        ):
+            raise ControlError(f"margin must be a number in [0, 1] (a fraction of T*), got {self.margin!r}")
+        for name in (
+            "replan_period_s",
+            "soft_q_rad",
+            "soft_qdot_rad_s",
+            "soft_head_rad",
+            "overrun_horizon_s",
+        ):
+            require_positive(name, getattr(self, name))
+        for name in ("hard_max_iter", "soft_max_iter"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ControlError(f"{name} must be an integer >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["filter"] = self.filter.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> MpcConfig:
+        d = dict(d)
+        filt = FilterConfig(**d.pop("filter", {}))
+        return cls(filter=filt, **d)
+
+
+def soft_box_solve(
+    g_n: np.ndarray,
+    r_n: np.ndarray,
+    limit_v: float,
+    soft: np.ndarray,
+    lam0: np.ndarray | None = None,
+    max_iter: int = 50,
+) -> tuple[np.ndarray, np.ndarray]:
+    """min sum u^2 + sum_i ((G u - r)_i / s_i)^2 s.t. |u| <= u_max, exactly, through its dual.
+
+    Halved, the cost is |u|^2 / 2 + e' S^-1 e / 2 with e = G u - r, S = diag(s^2); the
+    Lagrangian's minimum over e is e = -S lambda and over the box u(lambda) = clip(G' lambda),
+    so the dual D(lambda) = lambda' r - lambda' S lambda / 2 - sum_j phi(g_j' lambda) is
+    strongly concave, maximized by semi-smooth Newton with backtracking (Hessian
+    G_free G_free' + S, SPD); at the optimum the miss is e = -S lambda.
+    Returns (u, lambda); u is within the bound whatever happens.
+    """
+    s2 = np.asarray(soft, dtype=float) ** 2  # S: the dual's curvature of the miss term
+
+    def dual(lam: np.ndarray) -> tuple[float, np.ndarray]:
+        z = lam @ g_n
+        zc = np.minimum(np.maximum(z, -limit_v), limit_v)
+        return float(lam @ r_n) - 0.5 * float(s2 @ (lam * lam)) - float(zc @ (z - 0.5 * zc)), zc
+
+    if lam0 is not None and lam0.shape == (g_n.shape[0],) and np.all(np.isfinite(lam0)):
+        lam = lam0.copy()
+    else:
+        lam = np.linalg.solve(g_n @ g_n.T + np.diag(s2), r_n)
+    val, u = dual(lam)
+    scale = np.abs(r_n) + limit_v * np.abs(g_n).sum(axis=1)
+    for _ in range(max_iter):
+        grad = r_n - g_n @ u - s2 * lam
+        if (np.abs(grad) <= 1e-11 * scale + 1e-15).all():
+            break
+        free = np.abs(u) < limit_v
+        hess = (g_n * free) @ g_n.T + np.diag(s2)
+        _, step, info = dposv(hess, grad)
+        if info != 0:
+            break
+        t, slope = 1.0, 1e-4 * float(grad @ step)
+        while t > 1e-12:
+            new = lam + t * step
+            new_val, new_u = dual(new)
+            if new_val >= val + t * slope:
+                break
+            t *= 0.5
+        else:
+            break
+        lam, val, u = new, new_val, new_u
+    return u, lam
+
+
+class MpcController:
+    """The shrinking-horizon MPC serve controller (implements ``twin.Controller``)."""
+
+    def __init__(
+        self,
+        model: LtiModel,
+        spec: PlanSpec,
+        n_steps: int,
+        config: MpcConfig | None = None,
+        *,
+        plan_steps: int | None = None,
+        gain: np.ndarray | None = None,
+        name: str = "mpc",
+    ) -> None:
+        self.model, self.spec, self.config = model, spec, config if config is not None else MpcConfig()
+        self.name = name
+        if not isinstance(n_steps, int) or n_steps < 1:
+            raise ControlError(f"the MPC horizon must be a positive number of samples, got {n_steps!r}")
+        ts = spec.ts_s
+        self.n_steps, self.plan_steps = n_steps, plan_steps
+        self.control_dt_s = ts
+        self.motion_time_s = n_steps * ts
+        every = self.config.replan_period_s / ts
+        self.replan_every = round(every)
+        if self.replan_every < 1 or abs(every - self.replan_every) > 1e-6:
+            raise ControlError(
+                f"replan period {self.config.replan_period_s} s is not a multiple of the sample time {ts} s"
+            )
+        self.overrun_steps = max(1, round(self.config.overrun_horizon_s / ts))
+        self.ad, self.bd = discretize_zoh(model, ts)
+        self.x0, _ = initial_state(model, spec.y_start)
+        self.offset_v = (
+            float(model.friction.coulomb_v) if spec.coulomb and model.friction is not None else 0.0
+        )
+        self.limit_v = spec.drive_limit_v
+        self.c_t, self.d_t, self.y_t = terminal_conditions(model, spec.y_target, spec.head_at_rest)
+        n_max = n_steps + self.overrun_steps + 1
+        self.terminal = TerminalMap(self.ad, self.bd, self.c_t, self.d_t, self.x0, n_max, self.offset_v)
+        gen = self.terminal.generators
+        self._gen_rev = np.ascontiguousarray(gen[:, ::-1])  # column n_max - 1 - j is g_j
+        self._n_max = n_max
+        self._cum = np.concatenate([np.zeros((gen.shape[0], 1)), np.cumsum(gen, axis=1)], axis=1)
+        free = np.empty((n_max + 1, self.c_t.shape[0], self.ad.shape[0]))  # C_T Ad^n
+        free[0] = self.c_t
+        for n in range(n_max):
+            free[n + 1] = free[n] @ self.ad
+        self._free = free
+        rows = self.c_t.shape[0]
+        self.soft = np.array(
+            [self.config.soft_q_rad, self.config.soft_qdot_rad_s] + [self.config.soft_head_rad] * (rows - 2)
+        )
+        self.filter = KalmanFilter(
+            self.ad,
+            self.bd,
+            model.c,
+            drive_limit_v=self.limit_v,
+            coulomb_v=self.offset_v,
+            config=self.config.filter,
+            gain=gain,
+        )
+        self.record_timings = False
+        self.reset()
+
+    # ------------------------------------------------------------------ the controller
+    def reset(self) -> None:
+        """A new serve: the filter at the start (at rest), no plan, statistics cleared."""
+        self.filter.reset(self.x0)
+        self._u_prev: float | None = None
+        self._plan = np.zeros(0)
+        self._plan_k = 0
+        self._lam: np.ndarray | None = None
+        self._lam_soft: np.ndarray | None = None
+        self._soft_mode = False
+        self.stats = {"solves": 0, "soft_solves": 0}
+        self.timings_s: list[float] = []  #: wall time of each call (when record_timings)
+        self.cpu_timings_s: list[float] = []  #: thread CPU time of each call
+
+    def voltage(self, k: int, q: float, qdot: float) -> float:
+        t0 = time.perf_counter() if self.record_timings else 0.0
+        c0 = time.thread_time() if self.record_timings else 0.0
+        if self._u_prev is not None:
+            self.filter.predict(self._u_prev)
+        x = self.filter.update(q, qdot)
+        j = k - self._plan_k
+        if k % self.replan_every == 0 or j >= self._plan.size:
+            n = self.n_steps - k
+            self._plan = self.solve(x, n if n >= 1 else self.overrun_steps)
+            self._plan_k, j = k, 0
+        u = float(self._plan[j])
+        u = self.limit_v if u > self.limit_v else (-self.limit_v if u < -self.limit_v else u)
+        self._u_prev = u
+        if self.record_timings:
+            self.timings_s.append(time.perf_counter() - t0)
+            self.cpu_timings_s.append(time.thread_time() - c0)
+        return u
+
+    # ------------------------------------------------------------------ the remaining problem
+    def remaining(self, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(G_n, r_n) of the remaining problem from state ``x`` with ``n`` samples to go:
+        G_n u = r_n meets the terminal rows (columns in natural time order)."""
+        if not 1 <= n <= self._n_max:
+            raise ControlError(f"remaining horizon {n} outside [1, {self._n_max}]")
+        g = self._gen_rev[:, self._n_max - n :]
+        r = self.y_t - self._free[n] @ x + self.offset_v * self._cum[:, n]
+        return g, r
+
+    def solve(self, x: np.ndarray, n: int) -> np.ndarray:
+        """The inputs u_0..u_{n-1} (|u| <= u_max) from state ``x``: exact when feasible, else soft."""
+        g, r = self.remaining(x, n)
+        self.stats["solves"] += 1
+        if not self._soft_mode and n >= g.shape[0]:  # fewer inputs than rows: exact is hopeless
+            status, u, lam = energy_box_solve(g, r, self.limit_v, self.config.hard_max_iter, lam0=self._lam)
+            if status == "feasible":
+                self._lam = lam
+                return u
+        self.stats["soft_solves"] += 1
+        u, lam = soft_box_solve(g, r, self.limit_v, self.soft, self._lam_soft, self.config.soft_max_iter)
+        self._lam_soft = lam
+        miss = np.abs(g @ u - r) / self.soft
+        # in the fallback while the miss is large; near feasibility try the exact problem again
+        self._soft_mode = bool(np.max(miss) > 1.0)
+        return u
+
+    # ------------------------------------------------------------------ export
+    def to_json_dict(self) -> dict[str, Any]:
+        """Everything a robot needs to run this MPC on line (format ``badminton-twin/mpc``)."""
+        return {
+            "format": MPC_FORMAT,
+            "version": 1,
+            "name": self.name,
+            "model": self.model.to_json_dict(),
+            "problem": {
+                "ts_s": self.spec.ts_s,
+                "n_steps": self.n_steps,
+                "plan_steps": self.plan_steps,
+                "motion_time_s": self.motion_time_s,
+                "start": [self.spec.start_angle_rad, self.spec.start_velocity_rad_s],
+                "target": [self.spec.target_angle_rad, self.spec.target_velocity_rad_s],
+                "drive_limit_v": self.limit_v,
+                "angle_range_rad": list(self.spec.angle_range_rad),
+                "coulomb": self.spec.coulomb,
+                "coulomb_offset_v": self.offset_v,
+                "head_at_rest": self.spec.head_at_rest,
+                "terminal_rows": {
+                    "C_T": self.c_t.tolist(),
+                    "D_T": self.d_t.tolist(),
+                    "y_T": self.y_t.tolist(),
+                },
+                "cost": "min sum u^2 s.t. terminal rows at t_h, |u| <= drive_limit_v",
+            },
+            "mpc": self.config.to_dict(),
+            "solver": {
+                "feasible": "exact dual of the energy problem (Newton on the terminal multipliers), "
+                f"at most {self.config.hard_max_iter} iterations, warm-started",
+                "infeasible": "soft problem min sum u^2 + sum ((G u - r) / soft)^2, |u| <= bound, exact dual, "
+                f"at most {self.config.soft_max_iter} iterations",
+                "soft": self.soft.tolist(),
+            },
+            "filter": self.filter.to_json_dict(),
+        }
+
+
+def mpc_from_json_dict(doc: Any, source: str = "MPC file") -> MpcController:
+    """The MPC of :meth:`MpcController.to_json_dict` (ControlError on any defect)."""
+    if not isinstance(doc, dict) or doc.get("format") != MPC_FORMAT:
+        raise ControlError(f"{source}: not a {MPC_FORMAT} document")
+    try:
+        model = model_from_json_dict(doc["model"], source=f"{source}: model")
+        p = doc["problem"]
+        spec = PlanSpec(
+            start_angle_rad=float(p["start"][0]),
+            start_velocity_rad_s=float(p["start"][1]),
+            target_angle_rad=float(p["target"][0]),
+            target_velocity_rad_s=float(p["target"][1]),
+            drive_limit_v=float(p["drive_limit_v"]),
+            ts_s=float(p["ts_s"]),
+            angle_range_rad=tuple(float(v) for v in p["angle_range_rad"]),
+            coulomb=bool(p["coulomb"]),
+            head_at_rest=bool(p["head_at_rest"]),
+        )
+        config = MpcConfig.from_dict(doc["mpc"])
+        gain = np.asarray(doc["filter"]["L"], dtype=float)
+        return MpcController(
+            model,
+            spec,
+            int(p["n_steps"]),
+            config,
+            plan_steps=p.get("plan_steps"),
+            gain=gain,
+            name=doc["name"],
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        if isinstance(exc, ControlError):
+            raise
+        raise ControlError(f"{source}: malformed MPC document ({type(exc).__name__}: {exc})") from None
+
+
+def horizon_steps(plan_steps: int, margin: float) -> int:
+    """N = ceil((1 + margin) N*), the MPC's horizon on the plan's grid."""
+    return max(plan_steps, math.ceil((1.0 + margin) * plan_steps - 1e-9))
+
+
+def mpc_for_model(
+    model: LtiModel, spec: PlanSpec, config: MpcConfig | None = None, name: str = "mpc"
+) -> MpcController:
+    """Plan T* on ``model`` (the default plan), then the MPC with T = (1 + margin) T*."""
+    from badminton_twin.control.planner import plan_time_optimal
+
+    config = config if config is not None else MpcConfig()
+    plan = plan_time_optimal(model, spec)
+    return MpcController(
+        model, spec, horizon_steps(plan.n_steps, config.margin), config, plan_steps=plan.n_steps, name=name
+    )
+
+
+def mpc_controller(twin: Any, task: Any, config: MpcConfig | None = None) -> MpcController:
+    """The ``mpc`` controller kind: the MPC on ``twin``'s identified model for ``task``."""
+    from badminton_twin.control.model_cache import twin_model
+    from badminton_twin.control.twin_plan import spec_for_task
+
+    model, _ = twin_model(twin)
+    return mpc_for_model(model, spec_for_task(task, twin), config)
+
+
+# ---------------------------------------------------------------------------- the reference
+def reference_step(mpc: MpcController, x: np.ndarray, n: int) -> tuple[np.ndarray, str]:
+    """The remaining problem from ``x`` with ``n`` samples to go, solved with cvxpy (the
+    readable reference: the states as variables, :func:`reference_problem`; Clarabel).
+    Returns (u, "exact" | "soft")."""
+    import cvxpy as cp
+
+    from badminton_twin.control.planner_reference import reference_problem
+
+    problem, u = reference_problem(
+        mpc.ad, mpc.bd, mpc.c_t, mpc.d_t, x, mpc.y_t, mpc.limit_v, n, "energy", mpc.offset_v
+    )
+    try:
+        problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:
+        pass
+    if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u.value is not None:
+        return np.clip(np.asarray(u.value, dtype=float), -mpc.limit_v, mpc.limit_v), "exact"
+    # the soft problem with the same states: min sum u^2 + sum ((y_N - y_T) / soft)^2
+    nx = mpc.ad.shape[0]
+    xs = cp.Variable((n + 1, nx))
+    v = cp.Variable(n)
+    v_col = cp.reshape(v, (n, 1), order="C")
+    cons = [xs[0] == x, xs[1:] == xs[:-1] @ mpc.ad.T + (v_col - mpc.offset_v) @ mpc.bd.T]
+    cons += [v <= mpc.limit_v, v >= -mpc.limit_v]
+    miss = mpc.c_t @ xs[n] + mpc.d_t[:, 0] * (v[n - 1] - mpc.offset_v) - mpc.y_t
+    cost = cp.sum_squares(v) + cp.sum_squares(cp.multiply(1.0 / mpc.soft, miss))
+    cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
+    if v.value is None:
+        raise ControlError("the reference soft problem found no solution")
+    return np.clip(np.asarray(v.value, dtype=float), -mpc.limit_v, mpc.limit_v), "soft"
