@@ -58,6 +58,24 @@ def check_kind(kind: str, allowed: tuple[str, ...] = KINDS) -> str:
     return kind
 
 
+#: The command-line flag of each option (``serve``, ``validate``).
+OPTION_FLAGS = {"margin": "--margin", "replan_period_s": "--replan-period"}
+
+
+def add_option_arguments(parser: Any) -> None:
+    """Add one flag per controller option (:data:`OPTION_FLAGS`) to an argparse parser."""
+    for name, flag in OPTION_FLAGS.items():
+        kinds, what = OPTIONS[name]
+        parser.add_argument(
+            flag, dest=f"opt_{name}", type=float, default=None, help=f"{'/'.join(kinds)}: {what}"
+        )
+
+
+def options_from_args(args: Any) -> dict[str, float]:
+    """The controller options given on the command line (None: not given)."""
+    return {n: getattr(args, f"opt_{n}") for n in OPTION_FLAGS if getattr(args, f"opt_{n}", None) is not None}
+
+
 def check_options(kind: str, options: dict[str, Any] | None) -> dict[str, float]:
     """``options`` for ``kind`` as floats, or a one-line error (unknown option, wrong kind, not a number)."""
     import math

@@ -36,10 +36,15 @@ def export_controller(
       is held from ``time_s = k * sample_time_s`` after the start for one sample time,
       0 V after the last sample);
     * a state-feedback policy: ``policy.json`` (the policy file's parameters);
+    * the MPC serve: ``mpc.json`` (format ``badminton-twin/mpc``: the model with its friction
+      block, the problem (sample time, horizon, terminal rows, bound), the Kalman filter
+      (Ad, Bd, C, gain L, effective-input rule), the margin, the replanning period and the
+      solver settings: what a robot needs to re-solve on line);
     * always ``controller.json``: format, kind, sample time, motion time T (start the
       profile at t_h - T, t_h = drop detection - assumed latency + T_drop), drive limit,
       and the settings and results of the validation it passed.
     """
+    from badminton_twin.control.mpc import MpcController
     from badminton_twin.twin import OpenLoopProfile, StateFeedback
 
     out = Path(out_dir)
@@ -67,6 +72,19 @@ def export_controller(
             profile_csv=p.name,
             n_samples=int(controller.voltages_v.size),
             hold="zero-order hold of each sample for sample_time_s; 0 V after the last sample",
+        )
+        written.append(p)
+    elif isinstance(controller, MpcController):
+        from badminton_twin.atomic import write_text_atomic
+
+        p = write_text_atomic(out / "mpc.json", json.dumps(controller.to_json_dict(), indent=1) + "\n")
+        meta.update(
+            kind="mpc",
+            mpc_json=p.name,
+            margin=controller.config.margin,
+            replan_period_s=controller.config.replan_period_s,
+            evaluation="every sample_time_s: Kalman update with (q, qdot), re-solve the remaining "
+            "fixed-end-time problem every replan_period_s, apply its first input (mpc.json)",
         )
         written.append(p)
     elif isinstance(controller, StateFeedback):
@@ -116,6 +134,8 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
         warn_if_other_physics(meta_path, meta.get("twin_fingerprint"), twin)
     if meta.get("kind") == "open_loop_profile":
         return _exported_profile(meta_path, meta)
+    if meta.get("kind") == "mpc":
+        return _exported_mpc(meta_path, meta)
     if meta.get("kind") == "state_feedback_policy":
         from badminton_twin.policy_controller import policy_controller
 
@@ -140,3 +160,17 @@ def _exported_profile(meta_path: Path, meta: dict[str, Any]) -> Any:
     if not np.isclose(prof.ts_s, ts, rtol=1e-6, atol=0.0):
         raise TwinError(f"{meta_path}: profile.csv has t_s steps of {prof.ts_s} s, not sample_time_s {ts} s")
     return OpenLoopProfile(prof.voltages_v, ts, motion_time_s=meta["motion_time_s"], name=meta["name"])
+
+
+def _exported_mpc(meta_path: Path, meta: dict[str, Any]) -> Any:
+    """The MPC of an export: ``mpc.json`` (model, filter, settings) rebuilt as the controller."""
+    from badminton_twin.control.errors import ControlError
+    from badminton_twin.control.mpc import mpc_from_json_dict
+    from badminton_twin.twin import TwinError
+
+    path = meta_path.parent / str(meta.get("mpc_json", "mpc.json"))
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        return mpc_from_json_dict(doc, source=str(path))
+    except (OSError, json.JSONDecodeError, ControlError) as exc:
+        raise TwinError(f"{meta_path}: malformed exported MPC: {exc}") from None

@@ -19,9 +19,12 @@ drive, the last milliseconds) the MPC still does the best it can within the boun
 **soft** problem ``min sum u^2 + sum_i (e_i / s_i)^2`` s.t. |u| <= u_max, e = G u - r the
 terminal miss, solved exactly by :func:`soft_box_solve` (its dual is strongly concave:
 always a solution). The softness s_i are the weights of the weighted least-squares miss
-(:class:`MpcConfig`: 1e-4 rad for q, 1e-3 rad/s for qdot, 1e-4 rad for the head rows: a
-miss of 1 mrad in q weighs as 10 mrad/s in qdot; against sum u^2 ~ 5 V^2 the miss
-dominates). It never stops: past t_h (q not yet at the hit angle) it keeps solving with
+(:class:`MpcConfig`: 1e-3 rad for q, 1e-3 rad/s for qdot, 1e-3 rad for the head rows: a
+miss of 1 mrad in q weighs as 1 mrad/s in qdot, i.e. arriving 10 ms late at 3 rad/s
+weighs as hitting 0.03 rad/s too fast, since a late racket still reaches the hit angle
+a little after t_h while a wrong speed stays wrong; against sum u^2 ~ 5 V^2 any miss of
+more than a few mrad dominates). Chosen on the validation sweeps: with 1e-4 rad for q and
+the head the -10 % drive gain point arrives too fast. It never stops: past t_h (q not yet at the hit angle) it keeps solving with
 ``overrun_horizon_s`` to go. The output is always within +-u_max.
 
 :func:`reference_step` solves the same remaining problem with cvxpy (the states as
@@ -60,9 +63,9 @@ class MpcConfig:
 
     margin: float = 0.02  #: T = (1 + margin) T*, rounded up to the sample grid
     replan_period_s: float = 0.001  #: re-solve this often (a multiple of Ts; default every period)
-    soft_q_rad: float = 1e-4  #: softness of the q row in the infeasible fallback
+    soft_q_rad: float = 1e-3  #: softness of the q row in the infeasible fallback
     soft_qdot_rad_s: float = 1e-3  #: softness of the qdot row
-    soft_head_rad: float = 1e-4  #: softness of the head rows (modal coordinates, in rad of q)
+    soft_head_rad: float = 1e-3  #: softness of the head rows (modal coordinates, in rad of q)
     overrun_horizon_s: float = 0.005  #: past t_h: the horizon still given to reach the target
     hard_max_iter: int = 30  #: Newton iterations of the exact (hard) solve before the fallback
     soft_max_iter: int = 50

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from badminton_twin.cli_types import seed
 from badminton_twin.controllers import COMMAND_KINDS as CONTROLLERS
+from badminton_twin.controllers import add_option_arguments, options_from_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -29,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "--plan", type=Path, help="planned profile (from `badminton plan --out`) for --controller plan"
     )
     p.add_argument("--policy", type=Path, help="policy file (from `badminton train`) for --controller policy")
+    add_option_arguments(p)
     p.add_argument(
         "--seed",
         type=seed,
@@ -87,7 +89,13 @@ def run(args: argparse.Namespace) -> int:
     if args.controller == "policy" and file is None:
         raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
     twin, controller, result = serve_once(
-        args.controller, config, file=file, scene=args.scene, seed=args.seed, allowed=CONTROLLERS
+        args.controller,
+        config,
+        file=file,
+        scene=args.scene,
+        seed=args.seed,
+        allowed=CONTROLLERS,
+        options=options_from_args(args),
     )
     if args.rrd is not None:
         from badminton_twin.recording import record_serves

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from badminton_twin.cli_types import seed
 from badminton_twin.controllers import COMMAND_KINDS as CONTROLLERS
+from badminton_twin.controllers import add_option_arguments, options_from_args
 
 if TYPE_CHECKING:
     from badminton_twin.validation import ValidationSettings
@@ -35,6 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--plan", type=Path, help="planned profile for --controller plan")
     p.add_argument("--policy", type=Path, help="policy file for --controller policy")
+    add_option_arguments(p)
     p.add_argument("--scene", type=Path, help="MJCF scene to validate on instead of the default twin")
     p.add_argument("--config", type=Path, help="validation settings (TOML: tolerances, sweeps, random)")
     p.add_argument("--serves", type=int, help="serves of the combined-mismatch draw (default 300)")
@@ -108,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
         raise StudyError(f"--workers must be >= 1, got {args.workers}")
     settings = _settings(args)
     spec = ControllerSpec(
-        args.controller, args.controller, None if file is None else str(Path(file).resolve())
+        args.controller,
+        args.controller,
+        None if file is None else str(Path(file).resolve()),
+        tuple(options_from_args(args).items()),
     )
     report = validate_controller(
         spec,
