@@ -28,8 +28,9 @@ the head the -10 % drive gain point arrives too fast. It never stops: past t_h (
 ``overrun_horizon_s`` to go. The output is always within +-u_max.
 
 :func:`reference_step` solves the same remaining problem with cvxpy (the states as
-variables, :func:`reference_problem`; the soft problem likewise): the readable reference,
-tested to give the same input.
+variables, :func:`reference_problem`; the soft problem likewise; in
+:mod:`.mpc_problem` with :func:`soft_box_solve`): the readable reference, tested to give
+the same input.
 """
 
 from __future__ import annotations
@@ -40,11 +41,11 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 
 from badminton_twin.control.errors import ControlError, require_positive
 from badminton_twin.control.kalman import FilterConfig, KalmanFilter
 from badminton_twin.control.lti import LtiModel, model_from_json_dict
+from badminton_twin.control.mpc_problem import reference_step, soft_box_solve
 from badminton_twin.control.planner_fast import (
     TerminalMap,
     discretize_zoh,
@@ -98,58 +99,6 @@ class MpcConfig:
         d = dict(d)
         filt = FilterConfig(**d.pop("filter", {}))
         return cls(filter=filt, **d)
-
-
-def soft_box_solve(
-    g_n: np.ndarray,
-    r_n: np.ndarray,
-    limit_v: float,
-    soft: np.ndarray,
-    lam0: np.ndarray | None = None,
-    max_iter: int = 50,
-) -> tuple[np.ndarray, np.ndarray]:
-    """min sum u^2 + sum_i ((G u - r)_i / s_i)^2 s.t. |u| <= u_max, exactly, through its dual.
-
-    Halved, the cost is |u|^2 / 2 + e' S^-1 e / 2 with e = G u - r, S = diag(s^2); the
-    Lagrangian's minimum over e is e = -S lambda and over the box u(lambda) = clip(G' lambda),
-    so the dual D(lambda) = lambda' r - lambda' S lambda / 2 - sum_j phi(g_j' lambda) is
-    strongly concave, maximized by semi-smooth Newton with backtracking (Hessian
-    G_free G_free' + S, SPD); at the optimum the miss is e = -S lambda.
-    Returns (u, lambda); u is within the bound whatever happens.
-    """
-    s2 = np.asarray(soft, dtype=float) ** 2  # S: the dual's curvature of the miss term
-
-    def dual(lam: np.ndarray) -> tuple[float, np.ndarray]:
-        z = lam @ g_n
-        zc = np.minimum(np.maximum(z, -limit_v), limit_v)
-        return float(lam @ r_n) - 0.5 * float(s2 @ (lam * lam)) - float(zc @ (z - 0.5 * zc)), zc
-
-    if lam0 is not None and lam0.shape == (g_n.shape[0],) and np.all(np.isfinite(lam0)):
-        lam = lam0.copy()
-    else:
-        lam = np.linalg.solve(g_n @ g_n.T + np.diag(s2), r_n)
-    val, u = dual(lam)
-    scale = np.abs(r_n) + limit_v * np.abs(g_n).sum(axis=1)
-    for _ in range(max_iter):
-        grad = r_n - g_n @ u - s2 * lam
-        if (np.abs(grad) <= 1e-11 * scale + 1e-15).all():
-            break
-        free = np.abs(u) < limit_v
-        hess = (g_n * free) @ g_n.T + np.diag(s2)
-        _, step, info = dposv(hess, grad)
-        if info != 0:
-            break
-        t, slope = 1.0, 1e-4 * float(grad @ step)
-        while t > 1e-12:
-            new = lam + t * step
-            new_val, new_u = dual(new)
-            if new_val >= val + t * slope:
-                break
-            t *= 0.5
-        else:
-            break
-        lam, val, u = new, new_val, new_u
-    return u, lam
 
 
 class MpcController:
@@ -238,7 +187,8 @@ class MpcController:
         j = k - self._plan_k
         if k % self.replan_every == 0 or j >= self._plan.size:
             n = self.n_steps - k
-            self._plan = self.solve(x, n if n >= 1 else self.overrun_steps)
+            tail = self._plan[j:] if 0 <= j < self._plan.size else None
+            self._plan = self.solve(x, n if n >= 1 else self.overrun_steps, tail)
             self._plan_k, j = k, 0
         u = float(self._plan[j])
         u = self.limit_v if u > self.limit_v else (-self.limit_v if u < -self.limit_v else u)
@@ -258,11 +208,19 @@ class MpcController:
         r = self.y_t - self._free[n] @ x + self.offset_v * self._cum[:, n]
         return g, r
 
-    def solve(self, x: np.ndarray, n: int) -> np.ndarray:
-        """The inputs u_0..u_{n-1} (|u| <= u_max) from state ``x``: exact when feasible, else soft."""
+    def solve(self, x: np.ndarray, n: int, tail: np.ndarray | None = None) -> np.ndarray:
+        """The inputs u_0..u_{n-1} (|u| <= u_max) from state ``x``: exact when feasible, else soft.
+
+        With fewer inputs left than terminal rows the exact problem is solvable only on the
+        previous solution's path: its ``tail`` is kept when it still meets the rows (it is
+        then optimal, by the principle of optimality), else the soft problem is solved."""
         g, r = self.remaining(x, n)
         self.stats["solves"] += 1
-        if not self._soft_mode and n >= g.shape[0]:  # fewer inputs than rows: exact is hopeless
+        m = g.shape[0]
+        if n < m and tail is not None and tail.size == n:
+            if np.all(np.abs(g @ tail - r) <= 1e-9 * (np.abs(r) + self.limit_v * np.abs(g).sum(axis=1))):
+                return tail
+        if not self._soft_mode and n >= m:
             status, u, lam = energy_box_solve(g, r, self.limit_v, self.config.hard_max_iter, lam0=self._lam)
             if status == "feasible":
                 self._lam = lam
@@ -376,34 +334,14 @@ def mpc_controller(twin: Any, task: Any, config: MpcConfig | None = None) -> Mpc
     return mpc_for_model(model, spec_for_task(task, twin), config)
 
 
-# ---------------------------------------------------------------------------- the reference
-def reference_step(mpc: MpcController, x: np.ndarray, n: int) -> tuple[np.ndarray, str]:
-    """The remaining problem from ``x`` with ``n`` samples to go, solved with cvxpy (the
-    readable reference: the states as variables, :func:`reference_problem`; Clarabel).
-    Returns (u, "exact" | "soft")."""
-    import cvxpy as cp
-
-    from badminton_twin.control.planner_reference import reference_problem
-
-    problem, u = reference_problem(
-        mpc.ad, mpc.bd, mpc.c_t, mpc.d_t, x, mpc.y_t, mpc.limit_v, n, "energy", mpc.offset_v
-    )
-    try:
-        problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        pass
-    if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u.value is not None:
-        return np.clip(np.asarray(u.value, dtype=float), -mpc.limit_v, mpc.limit_v), "exact"
-    # the soft problem with the same states: min sum u^2 + sum ((y_N - y_T) / soft)^2
-    nx = mpc.ad.shape[0]
-    xs = cp.Variable((n + 1, nx))
-    v = cp.Variable(n)
-    v_col = cp.reshape(v, (n, 1), order="C")
-    cons = [xs[0] == x, xs[1:] == xs[:-1] @ mpc.ad.T + (v_col - mpc.offset_v) @ mpc.bd.T]
-    cons += [v <= mpc.limit_v, v >= -mpc.limit_v]
-    miss = mpc.c_t @ xs[n] + mpc.d_t[:, 0] * (v[n - 1] - mpc.offset_v) - mpc.y_t
-    cost = cp.sum_squares(v) + cp.sum_squares(cp.multiply(1.0 / mpc.soft, miss))
-    cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
-    if v.value is None:
-        raise ControlError("the reference soft problem found no solution")
-    return np.clip(np.asarray(v.value, dtype=float), -mpc.limit_v, mpc.limit_v), "soft"
+__all__ = [
+    "MPC_FORMAT",
+    "MpcConfig",
+    "MpcController",
+    "horizon_steps",
+    "mpc_controller",
+    "mpc_for_model",
+    "mpc_from_json_dict",
+    "reference_step",
+    "soft_box_solve",
+]

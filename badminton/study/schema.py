@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from badminton_twin.controllers import KINDS, ControllerSpec
+from badminton_twin.controllers import KINDS, OPTIONS, ControllerSpec
 from badminton_twin.study.criteria import Tolerances, parse_tolerances
 from badminton_twin.study.errors import StudyError, type_name
 from badminton_twin.study.parameters import PARAMETERS, Distribution, Fixed, grid_values, parse_distribution
@@ -157,23 +157,38 @@ def _controller(i: int, c: Any, base_dir: Path) -> ControllerSpec:
         c = {"kind": c}
     if not isinstance(c, dict):
         raise StudyError(f"controllers[{i}]: expected a string or a table, got {type_name(c)}")
-    _unknown(c, ("kind", "name", "file"), where)
+    _unknown(c, ("kind", "name", "file", *OPTIONS), where)
     kind = _get(c, "kind", where, (str,), required=True)
     if kind not in CONTROLLER_KINDS:
         raise StudyError(f"{where}kind: {kind!r} is not one of {', '.join(CONTROLLER_KINDS)}")
+    options = _options(c, kind, where)
     label = _get(c, "name", where, (str,), default=kind)
     if not label or any(ch in label for ch in ":/\\ ,\n"):
         raise StudyError(f"{where}name: {label!r} must be non-empty without spaces, ':', '/', ','")
     file = _get(c, "file", where, (str,))
     if kind in ("policy", "exported") and file is None:
         raise StudyError(f"{where}file: controller kind {kind!r} needs a file")
-    if kind == "bangbang" and file is not None:
-        raise StudyError(f"{where}file: controller kind 'bangbang' takes no file")
+    if kind in ("bangbang", "mpc") and file is not None:
+        raise StudyError(f"{where}file: controller kind {kind!r} takes no file")
     if file is not None:
         file = str((base_dir / file).resolve())
         if not Path(file).exists():
             raise StudyError(f"{where}file: not found: {file}")
-    return ControllerSpec(label, kind, file)
+    return ControllerSpec(label, kind, file, options)
+
+
+def _options(c: dict[str, Any], kind: str, where: str) -> tuple[tuple[str, float], ...]:
+    """The controller options of a ``[[controllers]]`` table (e.g. ``margin`` of kind mpc)."""
+    out = []
+    for name, (kinds, _what) in OPTIONS.items():
+        if name not in c:
+            continue
+        if kind not in kinds:
+            raise StudyError(
+                f"{where}{name}: controller kind {kind!r} takes no {name} (only {', '.join(kinds)})"
+            )
+        out.append((name, float(_get(c, name, where, (float, int)))))
+    return tuple(out)
 
 
 def _controllers(data: dict[str, Any], base_dir: Path) -> tuple[ControllerSpec, ...]:
