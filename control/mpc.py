@@ -123,12 +123,7 @@ class MpcController:
         self.n_steps, self.plan_steps = n_steps, plan_steps
         self.control_dt_s = ts
         self.motion_time_s = n_steps * ts
-        every = self.config.replan_period_s / ts
-        self.replan_every = round(every)
-        if self.replan_every < 1 or abs(every - self.replan_every) > 1e-6:
-            raise ControlError(
-                f"replan period {self.config.replan_period_s} s is not a multiple of the sample time {ts} s"
-            )
+        self.replan_every = replan_steps(self.config, ts)
         self.overrun_steps = max(1, round(self.config.overrun_horizon_s / ts))
         self.ad, self.bd = discretize_zoh(model, ts)
         self.x0, _ = initial_state(model, spec.y_start)
@@ -307,6 +302,17 @@ def mpc_from_json_dict(doc: Any, source: str = "MPC file") -> MpcController:
         raise ControlError(f"{source}: malformed MPC document ({type(exc).__name__}: {exc})") from None
 
 
+def replan_steps(config: MpcConfig, ts_s: float) -> int:
+    """Samples between re-solves: ``replan_period_s`` / Ts (ControlError unless a whole number)."""
+    every = config.replan_period_s / ts_s
+    n = round(every)
+    if n < 1 or abs(every - n) > 1e-6:
+        raise ControlError(
+            f"replan period {config.replan_period_s:g} s is not a multiple of the sample time {ts_s:g} s"
+        )
+    return n
+
+
 def horizon_steps(plan_steps: int, margin: float) -> int:
     """N = ceil((1 + margin) N*), the MPC's horizon on the plan's grid."""
     return max(plan_steps, math.ceil((1.0 + margin) * plan_steps - 1e-9))
@@ -330,8 +336,11 @@ def mpc_controller(twin: Any, task: Any, config: MpcConfig | None = None) -> Mpc
     from badminton_twin.control.model_cache import twin_model
     from badminton_twin.control.twin_plan import spec_for_task
 
+    config = config if config is not None else MpcConfig()
+    spec = spec_for_task(task, twin)
+    replan_steps(config, spec.ts_s)  # bad options fail before the twin is identified
     model, _ = twin_model(twin)
-    return mpc_for_model(model, spec_for_task(task, twin), config)
+    return mpc_for_model(model, spec, config)
 
 
 __all__ = [
@@ -343,5 +352,6 @@ __all__ = [
     "mpc_for_model",
     "mpc_from_json_dict",
     "reference_step",
+    "replan_steps",
     "soft_box_solve",
 ]

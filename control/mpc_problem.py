@@ -85,14 +85,17 @@ def reference_step(mpc: Any, x: np.ndarray, n: int) -> tuple[np.ndarray, str]:
         pass
     if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u.value is not None:
         return np.clip(np.asarray(u.value, dtype=float), -mpc.limit_v, mpc.limit_v), "exact"
-    # the soft problem with the same states: min sum u^2 + sum ((y_N - y_T) / soft)^2
-    nx = mpc.ad.shape[0]
-    xs = cp.Variable((n + 1, nx))
+    # the soft problem with the same states, min sum u^2 + sum ((y_N - y_T) / soft)^2, in the
+    # scaled states of reference_problem (an identified realization's C can reach 1e6)
+    sc = np.abs(mpc.c_t).max(axis=0)
+    sc = np.where(sc > 1e-12 * max(float(sc.max()), 1e-300), sc, 1.0)
+    ad, bd, c_t = sc[:, None] * mpc.ad / sc[None, :], sc[:, None] * mpc.bd, mpc.c_t / sc[None, :]
+    xs = cp.Variable((n + 1, ad.shape[0]))
     v = cp.Variable(n)
     v_col = cp.reshape(v, (n, 1), order="C")
-    cons = [xs[0] == x, xs[1:] == xs[:-1] @ mpc.ad.T + (v_col - mpc.offset_v) @ mpc.bd.T]
+    cons = [xs[0] == sc * x, xs[1:] == xs[:-1] @ ad.T + (v_col - mpc.offset_v) @ bd.T]
     cons += [v <= mpc.limit_v, v >= -mpc.limit_v]
-    miss = mpc.c_t @ xs[n] + mpc.d_t[:, 0] * (v[n - 1] - mpc.offset_v) - mpc.y_t
+    miss = c_t @ xs[n] + mpc.d_t[:, 0] * (v[n - 1] - mpc.offset_v) - mpc.y_t
     cost = cp.sum_squares(v) + cp.sum_squares(cp.multiply(1.0 / mpc.soft, miss))
     cp.Problem(cp.Minimize(cost), cons).solve(solver=cp.CLARABEL)
     if v.value is None:

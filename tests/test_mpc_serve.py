@@ -1,0 +1,85 @@
+"""The MPC serve on the twin: serve, validate --export, the exported MPC, a study row."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from badminton_twin.cli import main
+from badminton_twin.controllers import build_controller
+from badminton_twin.twin import ModelVariation, ServeRunner, Twin
+
+SMALL = """
+[sweeps]
+racket_inertia_scale = false
+rotor_inertia_scale = false
+bearing_friction_scale = false
+flex_stiffness_scale = false
+flex_damping_scale = false
+sensor_latency_error_s = false
+drive_delay_s = false
+release_offset_x_m = false
+release_offset_y_m = false
+release_offset_z_m = false
+encoder_counts_per_rev = false
+angle_noise_std_rad = false
+velocity_noise_std_rad_s = false
+velocity_estimator = false
+drive_gain_scale = { values = [0.9, 1.1] }
+[random]
+serves = 4
+min_success_rate = 0.0
+"""
+
+
+@pytest.fixture(scope="module")
+def mpc(twin, runner):
+    return build_controller("mpc", twin, runner.config.task)
+
+
+def test_mpc_serve_keeps_the_score_keys_and_lands_on_target(capsys) -> None:
+    assert main(["serve", "--json"]) == 0
+    keys = set(json.loads(capsys.readouterr().out))
+    assert main(["serve", "--controller", "mpc", "--json"]) == 0
+    score = json.loads(capsys.readouterr().out)
+    assert set(score) == keys
+    assert score["intercepted"] and abs(score["hit_velocity_error_rad_s"]) < 0.1
+    assert score["peak_abs_u_v"] <= 0.2
+
+
+def test_mpc_closes_the_loop_where_the_open_loop_plan_cannot(twin, runner, mpc) -> None:
+    """On a drive 10 % weaker than the model the plan's open-loop serve misses the hit
+    velocity tolerance; the MPC, re-solving from the encoder, stays within it."""
+    task = runner.config.task
+    plan = build_controller("plan", twin, task)
+    weak = ServeRunner(Twin(variation=ModelVariation(drive_gain_scale=0.9)))
+    s_plan = weak.run(plan, np.random.default_rng(0)).score
+    s_mpc = weak.run(mpc, np.random.default_rng(0)).score
+    assert abs(s_mpc.hit_velocity_error_rad_s) < 0.3 < abs(s_plan.hit_velocity_error_rad_s)
+    assert s_mpc.intercepted and s_mpc.peak_abs_u_v <= twin.drive_limit_v
+    assert mpc.motion_time_s <= 1.03 * plan.motion_time_s + 1e-12
+
+
+def test_validate_exports_an_mpc_that_loads_back_as_the_same_controller(tmp_path: Path, capsys, mpc) -> None:
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(SMALL)
+    out_dir = tmp_path / "e"
+    argv = ["validate", "--controller", "mpc", "--config", str(cfg), "--json", "--no-rrd", "--workers", "1"]
+    code = main([*argv, "--export", str(out_dir)])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["passed"] and len(out["success_interval"]) == 2
+    meta = json.loads((out_dir / "controller.json").read_text())
+    assert meta["kind"] == "mpc" and meta["margin"] == mpc.config.margin
+    doc = json.loads((out_dir / "mpc.json").read_text())
+    assert {"model", "problem", "mpc", "solver", "filter"} <= set(doc)
+    assert "friction" in doc["model"] and "L" in doc["filter"]
+    twin = Twin()
+    runner = ServeRunner(twin)
+    again = build_controller("exported", twin, runner.config.task, file=out_dir)
+    assert again.motion_time_s == mpc.motion_time_s
+    a = runner.run(mpc, np.random.default_rng(0)).trace
+    b = runner.run(again, np.random.default_rng(0)).trace
+    np.testing.assert_allclose(a.u_cmd, b.u_cmd, atol=1e-9)
