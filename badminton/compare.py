@@ -8,9 +8,15 @@ one report folder:
 * ``README.md`` — the table beside the paper's figures, the figures, the settings and
   seeds, and where the twin's results differ from the paper's;
 * ``summary.json`` — the same numbers for scripts;
-* ``fig4_frf.png`` ... ``fig10_policy_mnac.png`` — the paper's figures;
-* ``serves.rrd`` — both serves in one Rerun recording (``/serves/plan``, ``/serves/mnac``);
-* ``model.json``, ``plan.json``, ``train/`` — the identified model, the plan, the training run.
+* ``fig4_frf.png`` ... ``fig10_policy_mnac.png`` — the paper's figures; ``fig_motion_mpc.png``
+  the MPC's motion and ``fig_motions.png`` every motion in one figure;
+* ``serves.rrd`` — every serve in one Rerun recording (``/serves/plan``, ``/serves/plan_paper``,
+  ``/serves/mnac``, ``/serves/mpc``);
+* ``model.json``, ``plan.json``, ``plan_paper.json``, ``train/`` — the identified model, the
+  plans, the training run.
+
+The columns are the default plan (Coulomb offset, racket head at rest), the paper's
+problem (3) as stated (:func:`plan_paper`), mNAC, and the MPC serve (beyond the paper).
 
 Every number in the report comes from the run, except the paper's, which are labelled. The
 training is a :func:`badminton_twin.training.run_training` call; both controllers come from
@@ -28,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from badminton_twin.compare_report import PAPER, markdown_table, table_row, write_readme
+from badminton_twin.compare_report import COLUMNS, PAPER, markdown_table, table_row, write_readme
 
-__all__ = ["PAPER", "CompareConfig", "markdown_table", "run_compare"]
+__all__ = ["COLUMNS", "PAPER", "CompareConfig", "markdown_table", "run_compare"]
 
 
 @dataclass(frozen=True)
@@ -45,11 +51,15 @@ class CompareConfig:
 
 
 def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, Any]:
-    """Run the chain and write the report folder; returns the summary (also in summary.json)."""
+    """Run the chain and write the report folder; returns the summary (also in summary.json).
+
+    The columns (:data:`badminton_twin.compare_report.COLUMNS`): the default plan, the
+    paper's problem (3) (:func:`plan_paper`), mNAC, and the MPC serve (beyond the paper),
+    each built by the registry and served once on the nominal twin."""
     from badminton_twin.control.identify import IdentifyConfig, identify_twin
     from badminton_twin.control.lti import save_model_file
     from badminton_twin.control.plan_file import save_profile
-    from badminton_twin.control.planner import plan_time_optimal
+    from badminton_twin.control.planner import plan_paper, plan_time_optimal
     from badminton_twin.control.twin_plan import spec_for_task
     from badminton_twin.controllers import build_controller
     from badminton_twin.figures_model import frf_figure
@@ -78,42 +88,46 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
         title="FRF from u to q (Figure 4): measured dashed, model solid",
     )
 
-    # 2. the time-optimal plan (problem 3) and its serve (Figure 5), from the plan file
-    plan = plan_time_optimal(ident.model, spec_for_task(task, twin, ts_s=config.plan_ts_s))
-    save_profile(
-        plan,
-        out / "plan.json",
-        model_source=str(out / "model.json"),
-        twin_fingerprint=twin.physics_fingerprint(),
-    )
-    plan_ctrl = build_controller("plan", twin, task, file=out / "plan.json")
-    plan_serve = runner.run(plan_ctrl, np.random.default_rng(config.seed))
+    # 2. the time-optimal plans: the default one and the paper's problem (3), from their files
+    spec = spec_for_task(task, twin, ts_s=config.plan_ts_s)
+    plans = {"plan": plan_time_optimal(ident.model, spec), "plan_paper": plan_paper(ident.model, spec)}
+    ctrls: dict[str, Any] = {}
+    for key, plan_result in plans.items():
+        save_profile(
+            plan_result,
+            out / f"{key}.json",
+            model_source=str(out / "model.json"),
+            twin_fingerprint=twin.physics_fingerprint(),
+        )
+        ctrls[key] = build_controller("plan", twin, task, file=out / f"{key}.json")
+    plan = plans["plan"]
 
     # 3. mNAC (Algorithm 1; Figure 6) or a given policy
     train_summary = None if config.policy_file is not None else _train(config, out, progress)
     policy_path = out / "train" / "policy.json" if train_summary is not None else Path(config.policy_file)
-    mnac_ctrl = build_controller("policy", twin, task, file=policy_path)
-    mnac_ctrl.name = "mnac"
-    mnac_serve = runner.run(mnac_ctrl, np.random.default_rng(config.seed))
+    ctrls["mnac"] = build_controller("policy", twin, task, file=policy_path)
+    ctrls["mnac"].name = "mnac"
 
-    # 4. figures 5, 7, 8, 9, 10
-    _figures(out, twin, task, plan, plan_serve, mnac_ctrl, mnac_serve, policy_path)
+    # 4. the MPC serve on the model just identified (beyond the paper)
+    ctrls["mpc"] = build_controller("mpc", twin, task, file=out / "model.json")
+    serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
 
-    # 5. one Rerun recording with both serves
-    record_serves(out / "serves.rrd", twin, [("plan", plan_serve), ("mnac", mnac_serve)], task=task)
+    # 5. figures 5, 7, 8, 9, 10 and every motion in one figure
+    _figures(out, twin, task, plan, serves, ctrls, policy_path)
 
-    # 6. the table and the report
-    plan_score = plan_serve.score.to_dict()
-    mnac_score = mnac_serve.score.to_dict()
-    rows = {
-        "plan": table_row(plan_score),
-        "mnac": table_row(
-            mnac_score,
-            learning_episodes=None if train_summary is None else train_summary["episodes"],
-            converged_episode=None if train_summary is None else train_summary["converged_episode"],
-        ),
-    }
-    summary = _summary(config, out, policy_path, rows, plan, ident, train_summary, plan_score, mnac_score)
+    # 6. one Rerun recording with every serve
+    record_serves(out / "serves.rrd", twin, list(serves.items()), task=task)
+
+    # 7. the table and the report
+    scores = {key: r.score.to_dict() for key, r in serves.items()}
+    rows = {key: table_row(sc) for key, sc in scores.items()}
+    if train_summary is not None:
+        rows["mnac"].update(
+            learning_episodes=train_summary["episodes"], converged_episode=train_summary["converged_episode"]
+        )
+    else:
+        rows["mnac"].update(learning_episodes=None, converged_episode=None)
+    summary = _summary(config, out, policy_path, rows, plans, ident, train_summary, scores, ctrls["mpc"])
     rigid = bang_bang_double_integrator(
         twin.nominal_acceleration_rad_s2(),
         task.start_angle_rad,
@@ -121,7 +135,7 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
         task.hit_angle_rad,
         task.hit_velocity_rad_s,
     )
-    write_readme(out, config, rows, plan, ident, train_summary, plan_score, mnac_score, rigid.motion_time_s)
+    write_readme(out, config, rows, plans, ident, train_summary, scores, rigid.motion_time_s, ctrls["mpc"])
     return summary
 
 
@@ -138,12 +152,14 @@ def _train(config: CompareConfig, out: Path, progress: bool) -> dict[str, Any]:
     return result.summary
 
 
-def _figures(out, twin, task, plan, plan_serve, mnac_ctrl, mnac_serve, policy_path: Path) -> None:
-    """Figures 5, 7, 8, 9 and 10 of the paper, from the two serves."""
+def _figures(out, twin, task, plan, serves, ctrls, policy_path: Path) -> None:
+    """Figures 5, 7, 8, 9 and 10 of the paper, the MPC's motion, and every motion in one figure."""
     from badminton_twin import figures_compare as figs
+    from badminton_twin.compare_report import COLUMNS
     from badminton_twin.learn import load_policy
 
     limit = twin.drive_limit_v
+    plan_serve, mnac_serve, mnac_ctrl = serves["plan"], serves["mnac"], ctrls["mnac"]
     figs.hit_motion(
         plan_serve.trace,
         task,
@@ -158,7 +174,24 @@ def _figures(out, twin, task, plan, plan_serve, mnac_ctrl, mnac_serve, policy_pa
         out / "fig7_motion_mnac.png",
         limit_v=limit,
     )
-    figs.immediate_rewards({"plan": plan_serve.trace, "mnac": mnac_serve.trace}, out / "fig8_rewards.png")
+    mpc = ctrls["mpc"]
+    figs.hit_motion(
+        serves["mpc"].trace,
+        task,
+        f"Beyond the paper: the MPC serve on the twin, T = {mpc.motion_time_s:.3f} s "
+        f"= (1 + {mpc.config.margin:g}) T*",
+        out / "fig_motion_mpc.png",
+        limit_v=limit,
+    )
+    headers = {c.key: c.header for c in COLUMNS}
+    figs.motions_overlay(
+        {headers.get(k, k): r.trace for k, r in serves.items()},
+        task,
+        "Every controller's hit motion on the twin, aligned at t_h",
+        out / "fig_motions.png",
+        limit_v=limit,
+    )
+    figs.immediate_rewards({k: r.trace for k, r in serves.items()}, out / "fig8_rewards.png")
     accel = twin.nominal_acceleration_rad_s2()
     v = np.linspace(-1.0, 8.0, 300)
     figs.policy_map(
@@ -194,22 +227,35 @@ def _summary(
     out: Path,
     policy_path: Path,
     rows: dict[str, dict[str, Any]],
-    plan: Any,
+    plans: dict[str, Any],
     ident: Any,
     train_summary: dict[str, Any] | None,
-    plan_score: dict[str, Any],
-    mnac_score: dict[str, Any],
+    scores: dict[str, dict[str, Any]],
+    mpc: Any,
 ) -> dict[str, Any]:
     """The numbers of the report, written to ``out/summary.json``."""
     from badminton_twin.atomic import write_text_atomic
+
+    def plan_part(p: Any) -> dict[str, Any]:
+        return {k: v for k, v in p.summary().items() if k not in ("bisection", "timings_s")}
 
     summary = {
         "seed": config.seed,
         "episodes": None if train_summary is None else train_summary["episodes"],
         "policy_file": str(policy_path),
+        "columns": list(rows),
         "table": rows,
         "paper": PAPER,
-        "plan": {k: v for k, v in plan.summary().items() if k not in ("bisection", "timings_s")},
+        "plan": plan_part(plans["plan"]),
+        "plan_paper": plan_part(plans["plan_paper"]),
+        "mpc": {
+            "margin": mpc.config.margin,
+            "replan_period_s": mpc.config.replan_period_s,
+            "motion_time_s": mpc.motion_time_s,
+            "plan_time_s": plans["plan"].motion_time_s,
+            "solves": mpc.stats["solves"],
+            "soft_solves": mpc.stats["soft_solves"],
+        },
         "identification": {
             "relative_rms_error": ident.fit.relative_rms_error,
             "band_hz": list(ident.fit.band_hz),
@@ -220,7 +266,7 @@ def _summary(
         "training": None
         if train_summary is None
         else {k: v for k, v in train_summary.items() if k not in ("wall_s",) and not k.endswith("_file")},
-        "scores": {"plan": plan_score, "mnac": mnac_score},
+        "scores": scores,
         "files": {
             "report": "README.md",
             "rerun": "serves.rrd",

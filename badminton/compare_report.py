@@ -7,6 +7,7 @@ are labelled.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,25 @@ PAPER = {
     "plan": {"motion_time_s": 0.21, "total_reward": -800.0},
     "mnac": {"motion_time_s": 0.28, "total_reward": -300.0, "learning_episodes": 200},
 }
+
+
+@dataclass(frozen=True)
+class Column:
+    """One controller column of the table: its key (in the run's rows and scores), its
+    header, and the key of the paper's figures shown in a "paper" column right after it."""
+
+    key: str
+    header: str
+    paper: str | None = None
+
+
+#: The table's controller columns, in order (a column whose key has no row is left out).
+COLUMNS: tuple[Column, ...] = (
+    Column("plan", "model-based (plan)"),
+    Column("plan_paper", "plan (paper, problem 3)", paper="plan"),
+    Column("mnac", "model-free (mNAC)", paper="mnac"),
+    Column("mpc", "MPC, beyond the paper"),
+)
 
 #: (key, label, unit, format) of the comparison table, in order.
 ROWS: tuple[tuple[str, str, str, str], ...] = (
@@ -46,18 +66,25 @@ def format_cell(value: Any, fmt: str) -> str:
     return format(value, fmt)
 
 
-def markdown_table(rows: dict[str, dict[str, Any]]) -> str:
-    """Both controllers side by side, beside the paper's figures."""
-    head = "| | model-based (plan) | paper | model-free (mNAC) | paper |\n|---|---:|---:|---:|---:|"
-    lines = [head]
+def markdown_table(rows: dict[str, dict[str, Any]], columns: tuple[Column, ...] = COLUMNS) -> str:
+    """The controllers side by side (each of ``columns`` with a row in ``rows``), the paper's
+    figures beside the columns they belong to."""
+    cols = [c for c in columns if c.key in rows]
+    heads, aligns = [""], ["---"]
+    for c in cols:
+        heads.append(c.header)
+        aligns.append("---:")
+        if c.paper is not None:
+            heads.append("paper")
+            aligns.append("---:")
+    lines = ["| | " + " | ".join(heads[1:]) + " |", "|" + "|".join(aligns) + "|"]
     for key, label, unit, fmt in ROWS:
         name = f"{label} [{unit}]" if unit else label
-        cells = [
-            format_cell(rows["plan"].get(key), fmt),
-            format_cell(PAPER["plan"].get(key), fmt),
-            format_cell(rows["mnac"].get(key), fmt),
-            format_cell(PAPER["mnac"].get(key), fmt),
-        ]
+        cells = []
+        for c in cols:
+            cells.append(format_cell(rows[c.key].get(key), fmt))
+            if c.paper is not None:
+                cells.append(format_cell(PAPER[c.paper].get(key), fmt))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -118,6 +145,23 @@ def differences(
         + f": T {p['motion_time_s']:.3f} s vs {m['motion_time_s']:.3f} s, reward "
         f"{p['total_reward']:.0f} vs {m['total_reward']:.0f}."
     )
+    pp = rows.get("plan_paper")
+    if pp is not None and pp.get("hit_velocity_error_rad_s") is not None:
+        out.append(
+            f"- **The paper's problem (3)** as stated (the FRF fit as fitted, terminal q and qdot only; "
+            f"`plan_paper`) takes {pp['motion_time_s']:.3f} s and serves at "
+            f"{pp['hit_velocity_error_rad_s']:+.2f} rad/s from the target: without the friction block and the "
+            "racket-head condition the open-loop serve lands further from the target than the default plan."
+        )
+    mp = rows.get("mpc")
+    if mp is not None and mp.get("hit_velocity_error_rad_s") is not None:
+        out.append(
+            f"- **The MPC serve** (beyond the paper) re-solves the plan's problem every control period from a "
+            f"Kalman estimate; T = {mp['motion_time_s']:.3f} s ({100 * (mp['motion_time_s'] / p['motion_time_s'] - 1):+.1f} % "
+            f"on T*), hit velocity error {mp['hit_velocity_error_rad_s']:+.3f} rad/s, contact offset "
+            f"{mp['contact_offset_m']:.4f} m. Unlike an open-loop profile it passes `badminton validate` "
+            "(every sweep, the combined mismatch)."
+        )
     if plan is not None and not plan.bang_bang_single_switch:
         out.append(
             f"- The plan is not a clean bang-bang: {plan.switches} switch(es), "
@@ -130,18 +174,20 @@ def write_readme(
     out: Path,
     config: Any,
     rows: dict[str, dict[str, Any]],
-    plan: Any,
+    plans: dict[str, Any],
     ident: Any,
     train: dict[str, Any] | None,
-    plan_score: dict[str, Any],
-    mnac_score: dict[str, Any],
+    scores: dict[str, dict[str, Any]],
     rigid_time_s: float,
+    mpc: Any = None,
 ) -> Path:
     """Write ``out/README.md``: the table, the differences from the paper, the figures, the
-    settings (``config``: the :class:`~badminton_twin.compare.CompareConfig`) and every score."""
+    settings (``config``: the :class:`~badminton_twin.compare.CompareConfig`) and every score
+    (``scores``: one per column key; ``plans``: the plan results, "plan" and "plan_paper")."""
     from badminton_twin.atomic import write_text_atomic
     from badminton_twin.score_table import format_score_table
 
+    plan = plans["plan"]
     figures = [
         (
             "fig4_frf.png",
@@ -156,6 +202,8 @@ def write_readme(
         ("fig8_rewards.png", "Figure 8: the immediate rewards of both controllers"),
         ("fig9_policy_plan.png", "Figure 9: the equivalent policy of the model-based controller"),
         ("fig10_policy_mnac.png", "Figure 10: the learned policy"),
+        ("fig_motion_mpc.png", "Beyond the paper: the hit motion of the MPC serve"),
+        ("fig_motions.png", "Every controller's hit motion, aligned at t_h"),
     ]
     repeat = f"badminton compare --out {out} --seed {config.seed}"
     if config.policy_file is not None:
@@ -166,8 +214,10 @@ def write_readme(
         "# Model-based versus model-free serve on the twin",
         "",
         "Section V of *Model-free and model-based time-optimal control of a badminton robot*, regenerated "
-        "on the MuJoCo twin. Numbers in the columns *plan* and *mNAC* come from this run; the *paper* "
-        "columns are the paper's own figures.",
+        "on the MuJoCo twin. Numbers in the controller columns come from this run; the *paper* "
+        "columns are the paper's own figures. *plan* is the default plan (Coulomb friction as an input offset, "
+        "racket head at rest at t_h), *plan (paper, problem 3)* the paper's problem as stated, *MPC* the "
+        "closed-loop serve of issue 11 (not in the paper).",
         "",
         markdown_table(rows),
         "",
@@ -189,8 +239,9 @@ def write_readme(
                 "",
             ]
     text += [
-        "Both serves are in the Rerun recording `serves.rrd` (`rerun serves.rrd`), under `/serves/plan` and "
-        "`/serves/mnac`.",
+        "Every serve is in the Rerun recording `serves.rrd` (`rerun serves.rrd`), under "
+        + ", ".join(f"`/serves/{k}`" for k in scores)
+        + ".",
         "",
         "## Settings",
         "",
@@ -204,6 +255,18 @@ def write_readme(
         f"{plan.switches} switch(es), bang-bang with one switch: {'yes' if plan.bang_bang_single_switch else 'no'}, "
         f"smoothing {plan.spec.smoothing}",
     ]
+    pp = plans.get("plan_paper")
+    if pp is not None:
+        text.append(
+            f"- plan (paper, problem 3): N* = {pp.n_steps}, T* = {pp.motion_time_s:.3f} s, no friction block, "
+            "terminal q and qdot only"
+        )
+    if mpc is not None:
+        text.append(
+            f"- MPC: T = (1 + {mpc.config.margin:g}) T* on the sample grid = {mpc.motion_time_s:.3f} s, "
+            f"re-solved every {mpc.config.replan_period_s * 1e3:g} ms from a steady-state Kalman estimate "
+            f"({mpc.stats['solves']} solves, {mpc.stats['soft_solves']} of them the soft fallback)"
+        )
     if train is not None:
         text.append(
             f"- mNAC: {train['episodes']} episodes, the paper's settings (alpha 0.002, gamma 0.95, "
@@ -218,7 +281,7 @@ def write_readme(
         "## Both serves, every score",
         "",
         "```",
-        format_score_table({"plan": plan_score, "mnac": mnac_score}),
+        format_score_table(scores),
         "```",
         "",
     ]

@@ -8,7 +8,7 @@ new kind is added once (its name in :data:`KINDS`, its builder in :func:`build_c
 | `bangbang` | none                                         | closed-form profile of the nominal double integrator |
 | `plan`     | optional plan file (`badminton plan --out`)  | the time-optimal plan of the identified model |
 | `policy`   | required policy file (`badminton train`)     | a learned state-feedback policy               |
-| `mpc`      | none                                         | shrinking-horizon MPC on the identified model (options `margin`, `replan_period_s`) |
+| `mpc`      | optional model file (`badminton identify`)   | shrinking-horizon MPC on the identified model (options `margin`, `replan_period_s`) |
 | `exported` | required export folder (`validate --export`) | a controller exported after validation        |
 
 Options (``options=`` of :func:`build_controller`, ``--margin`` / ``--replan-period`` on the
@@ -135,15 +135,14 @@ def build_controller(
 
 
 def _mpc(twin: Twin, task: ServeTask, path: Path | None, opts: dict[str, float]) -> Controller:
-    """The MPC serve (``control/mpc.py``) on ``twin``'s identified model; ControlError as TwinError."""
+    """The MPC serve (``control/mpc.py``) on ``twin``'s identified model, or on the model file
+    ``path``; ControlError as TwinError."""
     from badminton_twin.control.errors import ControlError
     from badminton_twin.control.mpc import MpcConfig, mpc_controller
     from badminton_twin.twin import TwinError
 
-    if path is not None:
-        raise TwinError("controller 'mpc' takes no file (it plans on the twin's identified model)")
     try:
-        return mpc_controller(twin, task, MpcConfig(**opts))
+        return mpc_controller(twin, task, MpcConfig(**opts), model_file=path)
     except ControlError as exc:
         raise TwinError(f"controller 'mpc': {exc}") from None
 

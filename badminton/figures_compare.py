@@ -160,3 +160,34 @@ def motion_trajectory(trace: ServeTrace) -> tuple[np.ndarray, np.ndarray]:
     """(q, qdot) from the start of the motion to the hit."""
     sel = trace.phase == 1
     return trace.q[sel], trace.qdot[sel]
+
+
+def motions_overlay(
+    traces: Mapping[str, ServeTrace], task: ServeTask, title: str, path: str | Path, *, limit_v: float = 0.2
+) -> Path:
+    """Every controller's hit motion in one figure: u, q and qdot against the time to t_h
+    (each serve starts at t_h - T, so the motions end together at 0)."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for label, tr in traces.items():
+        sel = _motion_window(tr)
+        t = tr.time_s[sel] - tr.t_hit_s
+        axes[0].step(t, tr.u_applied[sel], where="post", lw=1.2, label=label)
+        axes[1].plot(t, tr.q[sel], lw=1.2, label=label)
+        axes[2].plot(t, tr.qdot[sel], lw=1.2, label=label)
+    for s in (-1, 1):
+        axes[0].axhline(s * limit_v, color="k", lw=0.8, ls=":")
+    axes[1].axhline(task.hit_angle_rad, color="r", lw=0.8, ls="--")
+    axes[2].axhline(task.hit_velocity_rad_s, color="r", lw=0.8, ls="--", label="target")
+    for ax, name in zip(axes, ("applied u [V]", "q [rad]", "qdot [rad/s]"), strict=True):
+        ax.axvline(0.0, color="0.5", lw=0.8, ls="-.")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower left", fontsize=8)
+    axes[2].legend(loc="upper left", fontsize=8)
+    axes[2].set_xlabel("time to t_h (the shuttle at the hit point) [s]")
+    axes[0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

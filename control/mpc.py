@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -331,15 +332,19 @@ def mpc_for_model(
     )
 
 
-def mpc_controller(twin: Any, task: Any, config: MpcConfig | None = None) -> MpcController:
-    """The ``mpc`` controller kind: the MPC on ``twin``'s identified model for ``task``."""
+def mpc_controller(
+    twin: Any, task: Any, config: MpcConfig | None = None, *, model_file: str | Path | None = None
+) -> MpcController:
+    """The ``mpc`` controller kind: the MPC for ``task`` on ``twin``'s identified model (from
+    the model cache, identified first when none is cached), or on the model of ``model_file``."""
+    from badminton_twin.control.lti import load_model_file
     from badminton_twin.control.model_cache import twin_model
     from badminton_twin.control.twin_plan import spec_for_task
 
     config = config if config is not None else MpcConfig()
     spec = spec_for_task(task, twin)
     replan_steps(config, spec.ts_s)  # bad options fail before the twin is identified
-    model, _ = twin_model(twin)
+    model = load_model_file(model_file) if model_file is not None else twin_model(twin)[0]
     return mpc_for_model(model, spec, config)
 
 

@@ -20,6 +20,8 @@ FIGURES = (
     "fig8_rewards.png",
     "fig9_policy_plan.png",
     "fig10_policy_mnac.png",
+    "fig_motion_mpc.png",
+    "fig_motions.png",
 )
 
 
@@ -32,11 +34,22 @@ def quick_report(tmp_path_factory) -> Path:
 
 def test_report_folder_has_table_figures_recording_and_readme(quick_report):
     out = quick_report
-    for name in (*FIGURES, "README.md", "summary.json", "serves.rrd", "model.json", "plan.json"):
+    for name in (
+        *FIGURES,
+        "README.md",
+        "summary.json",
+        "serves.rrd",
+        "model.json",
+        "plan.json",
+        "plan_paper.json",
+    ):
         assert (out / name).is_file(), name
         assert (out / name).stat().st_size > 500, name
     readme = (out / "README.md").read_text()
-    assert "| | model-based (plan) | paper | model-free (mNAC) | paper |" in readme
+    assert (
+        "| | model-based (plan) | plan (paper, problem 3) | paper | model-free (mNAC) | paper "
+        "| MPC, beyond the paper |" in readme
+    )
     for name in FIGURES:
         assert f"]({name})" in readme, name
     assert "## Where the twin differs from the paper" in readme
@@ -45,7 +58,8 @@ def test_report_folder_has_table_figures_recording_and_readme(quick_report):
 
 def test_table_numbers_come_from_the_serves(quick_report):
     summary = json.loads((quick_report / "summary.json").read_text())
-    for ctrl in ("plan", "mnac"):
+    assert summary["columns"] == ["plan", "plan_paper", "mnac", "mpc"]
+    for ctrl in summary["columns"]:
         row, score = summary["table"][ctrl], summary["scores"][ctrl]
         for key in ("motion_time_s", "total_reward", "intercepted", "peak_abs_u_v", "contact_offset_m"):
             assert row[key] == score[key]
@@ -55,6 +69,11 @@ def test_table_numbers_come_from_the_serves(quick_report):
     assert plan["peak_velocity_rad_s"] > 4.0  # the overshoot of Figure 5
     assert summary["paper"]["plan"]["total_reward"] == -800.0  # labelled as the paper's
     assert summary["table"]["mnac"]["learning_episodes"] == 30
+    # the paper's problem (3) has no friction block and 2 terminal rows; the default has 4
+    assert summary["plan_paper"]["terminal_rows"] == 2 and summary["plan"]["terminal_rows"] == 4
+    mpc = summary["table"]["mpc"]
+    assert mpc["intercepted"] and abs(mpc["hit_velocity_error_rad_s"]) < 0.3
+    assert mpc["motion_time_s"] <= 1.03 * plan["motion_time_s"] + 1e-9
 
 
 def test_rerun_file_holds_both_serves(quick_report):
@@ -70,6 +89,8 @@ def test_rerun_file_holds_both_serves(quick_report):
     )
     assert "/serves/plan/world/racket_head" in printed.stdout
     assert "/serves/mnac/world/racket_head" in printed.stdout
+    assert "/serves/mpc/world/racket_head" in printed.stdout
+    assert "/serves/plan_paper/world/racket_head" in printed.stdout
 
 
 def test_same_seed_same_table(quick_report, tmp_path):

@@ -168,8 +168,8 @@ def _controller(i: int, c: Any, base_dir: Path) -> ControllerSpec:
     file = _get(c, "file", where, (str,))
     if kind in ("policy", "exported") and file is None:
         raise StudyError(f"{where}file: controller kind {kind!r} needs a file")
-    if kind in ("bangbang", "mpc") and file is not None:
-        raise StudyError(f"{where}file: controller kind {kind!r} takes no file")
+    if kind == "bangbang" and file is not None:
+        raise StudyError(f"{where}file: controller kind 'bangbang' takes no file")
     if file is not None:
         file = str((base_dir / file).resolve())
         if not Path(file).exists():
