@@ -17,6 +17,13 @@ gain, expressed in volts) plus a small state noise; the measurement noise is the
 encoder's (``angle_noise_std_rad``, ``velocity_noise_std_rad_s``). The gain is the
 steady-state one (discrete algebraic Riccati equation), computed once; the filter is
 the textbook predict / update pair, O(n^2) per sample.
+
+The default input noise, 3 mV (1.5 % of the bound), was chosen on ``badminton validate``:
+a filter that trusts the model this much smooths the encoder's noise out of the
+velocity estimate, and the re-solves still see a 10 % weaker drive in time. With 20 mV the
+MPC at a 2 % margin passed validation with a smallest sweep margin of 0.07 (the
+-10 % drive gain point), with 6 mV 0.19; at a 1 % margin 20 mV failed that point,
+3 mV passed every sweep and 300 of 300 combined serves.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from badminton_twin.control.errors import ControlError, require_positive
 class FilterConfig:
     """Noise levels that set the steady-state gain (standard deviations per sample)."""
 
-    input_noise_std_v: float = 0.02  #: model error at the input (10 % of the 0.2 V bound)
+    input_noise_std_v: float = 0.003  #: model error at the input (1.5 % of the 0.2 V bound; module doc)
     state_noise_rel: float = 1e-3  #: extra state noise, relative to the input noise's effect
     angle_noise_std_rad: float = 5e-4  #: encoder angle noise and quantization
     velocity_noise_std_rad_s: float = 0.05  #: velocity estimate noise
