@@ -34,6 +34,7 @@ def run(margins: list[float], serves: int, workers: int | None) -> list[dict]:
         mpc = rep.validated_controller
         failing = [name for name, sw in rep.sweeps.items() if not all(sw["passed"])]
         lo, hi = rep.success_interval
+        sweep_margins = [c.margin for c in rep.checks if c.name.startswith("sweep:") and c.margin is not None]
         rows.append(
             {
                 "margin": m,
@@ -45,6 +46,7 @@ def run(margins: list[float], serves: int, workers: int | None) -> list[dict]:
                 "wilson_low": lo,
                 "wilson_high": hi,
                 "sweeps_failing": ";".join(failing),
+                "min_sweep_margin": min(sweep_margins) if sweep_margins else None,
                 "validate_passed": rep.passed,
                 "passes_issue11": bool(not failing and rep.passed and lo >= REQUIRED_LOWER),
             }
@@ -53,6 +55,7 @@ def run(margins: list[float], serves: int, workers: int | None) -> list[dict]:
         print(
             f"margin {m:6.3f}  T {r['motion_time_s']:.3f} s  {r['successes']}/{r['serves']}  "
             f"[{lo:.3f}, {hi:.3f}]  sweeps failing: {r['sweeps_failing'] or '-'}  "
+            f"smallest sweep margin {r['min_sweep_margin']:+.3f}  "
             f"validate {'PASS' if rep.passed else 'FAIL'}",
             flush=True,
         )
