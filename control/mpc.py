@@ -213,12 +213,12 @@ class MpcController:
         g, r = self.remaining(x, n)
         self.stats["solves"] += 1
         m = g.shape[0]
-        if n < m and tail is not None and tail.size == n:
-            if np.all(np.abs(g @ tail - r) <= 1e-9 * (np.abs(r) + self.limit_v * np.abs(g).sum(axis=1))):
-                return tail
+        tol = 1e-9 * (np.abs(r) + self.limit_v * np.abs(g).sum(axis=1))
+        if n < m and tail is not None and tail.size == n and np.all(np.abs(g @ tail - r) <= tol):
+            return tail
         if not self._soft_mode and n >= m:
             status, u, lam = energy_box_solve(g, r, self.limit_v, self.config.hard_max_iter, lam0=self._lam)
-            if status == "feasible":
+            if status == "feasible" and u is not None:
                 self._lam = lam
                 return u
         self.stats["soft_solves"] += 1
@@ -282,7 +282,7 @@ def mpc_from_json_dict(doc: Any, source: str = "MPC file") -> MpcController:
             target_velocity_rad_s=float(p["target"][1]),
             drive_limit_v=float(p["drive_limit_v"]),
             ts_s=float(p["ts_s"]),
-            angle_range_rad=tuple(float(v) for v in p["angle_range_rad"]),
+            angle_range_rad=(float(p["angle_range_rad"][0]), float(p["angle_range_rad"][1])),
             coulomb=bool(p["coulomb"]),
             head_at_rest=bool(p["head_at_rest"]),
         )

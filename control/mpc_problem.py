@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -79,10 +80,8 @@ def reference_step(mpc: Any, x: np.ndarray, n: int) -> tuple[np.ndarray, str]:
     problem, u = reference_problem(
         mpc.ad, mpc.bd, mpc.c_t, mpc.d_t, x, mpc.y_t, mpc.limit_v, n, "energy", mpc.offset_v
     )
-    try:
+    with contextlib.suppress(cp.error.SolverError):
         problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        pass
     if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u.value is not None:
         return np.clip(np.asarray(u.value, dtype=float), -mpc.limit_v, mpc.limit_v), "exact"
     # the soft problem with the same states, min sum u^2 + sum ((y_N - y_T) / soft)^2, in the

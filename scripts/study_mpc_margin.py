@@ -101,7 +101,7 @@ def main() -> None:
     margins = [float(x) for x in args.margins.split(",")]
     rows = run(margins, args.serves, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "margin.csv", "w", newline="") as f:
+    with (args.out / "margin.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)

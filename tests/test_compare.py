@@ -71,9 +71,11 @@ def test_table_numbers_come_from_the_serves(quick_report):
     assert summary["paper"]["plan"]["total_reward"] == -800.0  # labelled as the paper's
     assert summary["table"]["mnac"]["learning_episodes"] == 30
     # the paper's problem (3) has no friction block and 2 terminal rows; the default has 4
-    assert summary["plan_paper"]["terminal_rows"] == 2 and summary["plan"]["terminal_rows"] == 4
+    assert summary["plan_paper"]["terminal_rows"] == 2
+    assert summary["plan"]["terminal_rows"] == 4
     mpc = summary["table"]["mpc"]
-    assert mpc["intercepted"] and abs(mpc["hit_velocity_error_rad_s"]) < 0.3
+    assert mpc["intercepted"]
+    assert abs(mpc["hit_velocity_error_rad_s"]) < 0.3
     assert mpc["motion_time_s"] <= 1.03 * plan["motion_time_s"] + 1e-9
 
 

@@ -127,7 +127,8 @@ def test_filter_converges_on_a_simulated_encoder(model, spec) -> None:
         kf.predict(u)
         x = mpc.ad @ x + mpc.bd[:, 0] * u
     err = np.abs(rows @ (kf.x - x))
-    assert err[0] < 2e-3 and err[1] < 0.05  # q, qdot within the encoder noise
+    assert err[0] < 2e-3
+    assert err[1] < 0.05
     assert np.all(err[2:] < 0.1 * err0[2:] + 1e-4)  # the unmeasured flex mode found
 
 
@@ -173,7 +174,9 @@ def test_bad_config_is_refused(kw) -> None:
 def test_bad_options_are_one_line_errors(argv, needle, capsys) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert needle in err and len(err.splitlines()) == 1 and err.startswith("badminton: error:")
+    assert needle in err
+    assert len(err.splitlines()) == 1
+    assert err.startswith("badminton: error:")
 
 
 def test_study_file_takes_mpc_options_only_for_mpc(tmp_path: Path) -> None:

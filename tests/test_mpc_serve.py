@@ -46,7 +46,8 @@ def test_mpc_serve_keeps_the_score_keys_and_lands_on_target(capsys) -> None:
     assert main(["serve", "--controller", "mpc", "--json"]) == 0
     score = json.loads(capsys.readouterr().out)
     assert set(score) == keys
-    assert score["intercepted"] and abs(score["hit_velocity_error_rad_s"]) < 0.1
+    assert score["intercepted"]
+    assert abs(score["hit_velocity_error_rad_s"]) < 0.1
     assert score["peak_abs_u_v"] <= 0.2
 
 
@@ -59,7 +60,8 @@ def test_mpc_closes_the_loop_where_the_open_loop_plan_cannot(twin, runner, mpc) 
     s_plan = weak.run(plan, np.random.default_rng(0)).score
     s_mpc = weak.run(mpc, np.random.default_rng(0)).score
     assert abs(s_mpc.hit_velocity_error_rad_s) < 0.3 < abs(s_plan.hit_velocity_error_rad_s)
-    assert s_mpc.intercepted and s_mpc.peak_abs_u_v <= twin.drive_limit_v
+    assert s_mpc.intercepted
+    assert s_mpc.peak_abs_u_v <= twin.drive_limit_v
     assert mpc.motion_time_s <= 1.03 * plan.motion_time_s + 1e-12
 
 
@@ -70,12 +72,16 @@ def test_validate_exports_an_mpc_that_loads_back_as_the_same_controller(tmp_path
     argv = ["validate", "--controller", "mpc", "--config", str(cfg), "--json", "--no-rrd", "--workers", "1"]
     code = main([*argv, "--export", str(out_dir)])
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out["passed"] and len(out["success_interval"]) == 2
+    assert code == 0
+    assert out["passed"]
+    assert len(out["success_interval"]) == 2
     meta = json.loads((out_dir / "controller.json").read_text())
-    assert meta["kind"] == "mpc" and meta["margin"] == mpc.config.margin
+    assert meta["kind"] == "mpc"
+    assert meta["margin"] == mpc.config.margin
     doc = json.loads((out_dir / "mpc.json").read_text())
     assert {"model", "problem", "mpc", "solver", "filter"} <= set(doc)
-    assert "friction" in doc["model"] and "L" in doc["filter"]
+    assert "friction" in doc["model"]
+    assert "L" in doc["filter"]
     twin = Twin()
     runner = ServeRunner(twin)
     again = build_controller("exported", twin, runner.config.task, file=out_dir)
