@@ -72,13 +72,18 @@ def plot(rows: list[dict], path: Path) -> None:
     rate = [r["success_rate"] for r in rows]
     lo = [r["wilson_low"] for r in rows]
     hi = [r["wilson_high"] for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(8.5, 4.5))
     ax.fill_between(m, lo, hi, alpha=0.25, label="95 % Wilson interval")
     ax.plot(m, rate, "o-", label="combined success rate")
     for r, x in zip(rows, m, strict=True):
         if r["sweeps_failing"]:
             ax.plot(x, r["success_rate"], "rx", ms=10)
     ax.plot([], [], "rx", label="a sweep fails")
+    if all(r.get("min_sweep_margin") not in (None, "") for r in rows):
+        ax2 = ax.twinx()
+        ax2.plot(m, [float(r["min_sweep_margin"]) for r in rows], "s--", color="tab:green", ms=4)
+        ax2.set_ylabel("smallest sweep margin (normalized; 0 at the tolerance)", color="tab:green")
+        ax2.set_ylim(0.0, 1.0)
     ax.axhline(REQUIRED_LOWER, color="k", ls="--", lw=1, label=f"required lower bound {REQUIRED_LOWER}")
     ax.axhline(0.9, color="gray", ls=":", lw=1, label="validate's default lower bound 0.9")
     ax.set_xlabel("margin: T = (1 + margin) T*  [%]")
@@ -97,7 +102,14 @@ def main() -> None:
     ap.add_argument("--serves", type=int, default=300)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", type=Path, default=Path("runs/mpc_margin"))
+    ap.add_argument("--plot-only", action="store_true", help="redraw margin.png from --out/margin.csv")
     args = ap.parse_args()
+    if args.plot_only:
+        with (args.out / "margin.csv").open(newline="") as f:
+            read = list(csv.DictReader(f))
+        keys = ("margin", "success_rate", "wilson_low", "wilson_high")
+        plot([{**r, **{k: float(r[k]) for k in keys}} for r in read], args.out / "margin.png")
+        return
     margins = [float(x) for x in args.margins.split(",")]
     rows = run(margins, args.serves, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)
