@@ -8,6 +8,7 @@ only finds things in it by name and reads them out in SI units, like dm_control'
 from __future__ import annotations
 
 import hashlib
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,9 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin._assets import default_scene_path
+from badminton_twin.twin.aero import AeroConfig
 from badminton_twin.twin.errors import TwinError, TwinWarning, require_finite
+from badminton_twin.twin.stepping import ContactLog, RacketContact, ShuttleStepper
 from badminton_twin.twin.variation import ModelVariation
 
 #: (file, recorded, this twin) fingerprint mismatches already warned of in this process.
@@ -26,16 +29,18 @@ _WARNED_FINGERPRINTS: set[tuple[str, str, str]] = set()
 REQUIRED_NAMES: dict[str, tuple[str, ...]] = {
     "joint": ("rail", "roll", "hit", "racket_flex", "shuttle_free"),
     "body": ("racket_hub", "racket_shaft", "racket_head", "shuttle", "drop_mechanism"),
-    "site": ("sweet_spot", "shuttle_cork", "shuttle_centre", "release_point"),
+    "geom": ("string_bed", "shuttle_cork", "shuttle_skirt"),
+    "site": ("sweet_spot", "shuttle_cork", "shuttle_centre", "shuttle_pressure", "release_point"),
     "actuator": ("rail_motor", "roll_motor", "hit_motor"),
     "equality": ("lock_rail", "lock_roll", "shuttle_hold"),
-    "sensor": ("hit_angle", "hit_velocity", "racket_shuttle_contact"),
+    "sensor": ("racket_shuttle_contact",),
     "key": ("serve_ready",),
 }
 
 _OBJ = {
     "joint": mujoco.mjtObj.mjOBJ_JOINT,
     "body": mujoco.mjtObj.mjOBJ_BODY,
+    "geom": mujoco.mjtObj.mjOBJ_GEOM,
     "site": mujoco.mjtObj.mjOBJ_SITE,
     "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
     "equality": mujoco.mjtObj.mjOBJ_EQUALITY,
@@ -67,6 +72,15 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     if missing:
         raise TwinError(f"MJCF {scene} lacks {', '.join(missing)}")
     return model
+
+
+def tilt_shuttle(quat: np.ndarray, tilt_deg: float) -> None:
+    """Turn the orientation ``quat`` (a view, w x y z) by ``tilt_deg`` about world -x, in place."""
+    if tilt_deg:
+        half = math.radians(tilt_deg) / 2
+        out = np.zeros(4)
+        mujoco.mju_mulQuat(out, np.array([math.cos(half), -math.sin(half), 0.0, 0.0]), quat.copy())
+        quat[:] = out
 
 
 @dataclass(frozen=True)
@@ -135,6 +149,8 @@ class Twin:
         *,
         scene_path: str | Path | None = None,
         variation: ModelVariation | None = None,
+        aero: AeroConfig | None = None,
+        contact_substeps: int = 8,
     ) -> None:
         self.model = model if model is not None else load_model(scene_path)
         if variation is not None:
@@ -144,6 +160,13 @@ class Twin:
         #: MuJoCo array indices of the named joints, actuator, sensor, ... (read only)
         self.addresses: TwinAddresses = TwinAddresses.of(m)
         a = self.addresses
+        #: steps with the shuttle's aerodynamics and fine substeps around racket contacts
+        self.stepper = ShuttleStepper(m, self.data, aero, substeps=contact_substeps)
+        #: string-bed contacts since the last reset or release
+        self.contacts = ContactLog()
+        self._bed_geom = int(m.geom("string_bed").id)
+        self._cork_geom = int(m.geom("shuttle_cork").id)
+        self._cork_hit: np.ndarray | None = None
         lo, hi = m.actuator_ctrlrange[a.ctrl_hit]
         self.drive_limit_v: float = float(min(-lo, hi))
         lo, hi = m.jnt_range[m.joint("hit").id]
@@ -156,6 +179,8 @@ class Twin:
     def reset(self, hit_angle_rad: float | None = None) -> None:
         """Reset to the ``serve_ready`` keyframe (eq. 1), shuttle held, axes locked."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.addresses.serve_ready_key)
+        self.contacts.clear()
+        self.stepper.reset()
         if hit_angle_rad is not None:
             self.data.qpos[self.addresses.hit_qpos] = self._checked_hit_angle(hit_angle_rad)
         mujoco.mj_forward(self.model, self.data)
@@ -181,7 +206,8 @@ class Twin:
         return q
 
     def step(self, nstep: int = 1) -> None:
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        """Advance ``nstep`` physics steps (the shuttle's aerodynamics and contact substeps included)."""
+        self.stepper.step(nstep, self.contacts)
 
     @property
     def timestep_s(self) -> float:
@@ -278,14 +304,14 @@ class Twin:
 
     # ------------------------------------------------------------------ shuttle
     def shuttle_position(self) -> np.ndarray:
-        """Centre of the shuttle's skirt, m (world)."""
+        """The shuttle's centre of mass, m (world)."""
         return self.data.site_xpos[self.addresses.shuttle_centre_site].copy()
 
     def shuttle_cork_position(self) -> np.ndarray:
         return self.data.site_xpos[self.addresses.shuttle_cork_site].copy()
 
     def shuttle_velocity(self) -> np.ndarray:
-        """Linear velocity of the shuttle's skirt centre, m/s (world)."""
+        """Linear velocity of the shuttle's centre of mass (``shuttle_centre``), m/s (world)."""
         vel = np.zeros(6)
         mujoco.mj_objectVelocity(
             self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.addresses.shuttle_centre_site, vel, 0
@@ -308,19 +334,47 @@ class Twin:
     def shuttle_mass_kg(self) -> float:
         return float(self.model.body_subtreemass[self.addresses.shuttle_body])
 
-    def release_shuttle(self, offset_m: np.ndarray | None = None) -> None:
+    def shuttle_axis(self) -> np.ndarray:
+        """Unit vector from the cork towards the skirt (world); (0, 0, 1) when held cork-down."""
+        return self.data.xmat[self.addresses.shuttle_body].reshape(3, 3)[:, 2].copy()
+
+    def cork_hit_position(self) -> np.ndarray:
+        """Where the cork centre is when it touches the sweet spot of the racket at q = 0."""
+        if self._cork_hit is None:
+            d = self._scratch
+            mujoco.mj_resetDataKeyframe(self.model, d, self.addresses.serve_ready_key)
+            d.qpos[self.addresses.hit_qpos] = 0.0
+            d.qpos[self.addresses.flex_qpos] = 0.0
+            mujoco.mj_kinematics(self.model, d)
+            normal = d.geom_xmat[self._bed_geom].reshape(3, 3)[:, 1]
+            radius = float(self.model.geom_size[self._cork_geom][0])
+            self._cork_hit = d.site_xpos[self.addresses.sweet_spot_site] + radius * normal
+        return self._cork_hit.copy()
+
+    def release_shuttle(self, offset_m: np.ndarray | None = None, tilt_deg: float = 0.0) -> None:
         """Open the drop mechanism: the shuttle falls from rest.
 
-        ``offset_m`` (3,) moves the point of release, for studies of release jitter.
+        ``offset_m`` (3,) moves the point of release, for studies of release jitter;
+        ``tilt_deg`` tilts the shuttle about its centre of mass and the world x axis (the
+        racket's length at the hit), the skirt leaning towards +y (away from the racket).
         """
+        a = self.addresses
+        q = self.data.qpos
         if offset_m is not None:
             off = np.asarray(offset_m, dtype=float)
             if off.shape != (3,) or not np.all(np.isfinite(off)):
                 raise TwinError(f"release offset must be 3 finite numbers in m, got {offset_m!r}")
-            self.data.qpos[self.addresses.shuttle_qpos : self.addresses.shuttle_qpos + 3] += off
-        self.data.qvel[self.addresses.shuttle_qvel : self.addresses.shuttle_qvel + 6] = 0.0
-        self.data.eq_active[self.addresses.hold_eq] = 0
+            q[a.shuttle_qpos : a.shuttle_qpos + 3] += off
+        tilt_shuttle(q[a.shuttle_qpos + 3 : a.shuttle_qpos + 7], require_finite("tilt_deg", tilt_deg))
+        self.data.qvel[a.shuttle_qvel : a.shuttle_qvel + 6] = 0.0
+        self.data.eq_active[a.hold_eq] = 0
+        self.contacts.clear()
+        self.stepper.reset()
         mujoco.mj_forward(self.model, self.data)
+
+    def first_racket_contact(self) -> RacketContact | None:
+        """The first string-bed contact since the last reset or release (or None)."""
+        return self.contacts.first
 
     def shuttle_held(self) -> bool:
         return bool(self.data.eq_active[self.addresses.hold_eq])

@@ -13,20 +13,24 @@ Timeline of one serve, in simulation time:
   racket (``brake_delay_s`` after the hit, full reverse voltage, proportional near rest);
 * the simulation ends ``follow_through_s`` after the later of t_h and the hit.
 
-The score comes from MuJoCo's racket-shuttle contact sensor, not from the joint angle.
+The score comes from the racket-shuttle contacts the twin logs at every (contact) substep,
+not from the joint angle. The shuttle's fall before the motion starts is the same for every
+controller of a scenario: it is simulated once per runner and the motion starts from the
+cached state (:meth:`ServeRunner.fall`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from badminton_twin.twin.controllers import Controller
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
-from badminton_twin.twin.model import Twin
+from badminton_twin.twin.model import Twin, tilt_shuttle
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import (
     ContactRecord,
@@ -72,6 +76,7 @@ class ServeConfig:
     start_delay_s: float = 0.0  #: extra delay of the controller start (a timing error)
     drive_delay_s: float = 0.0  #: transport delay from the controller to the drive
     release_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: jitter of the release point
+    release_tilt_deg: float = 0.0  #: the shuttle's tilt at release (Twin.release_shuttle)
     brake_delay_s: float = 0.03  #: from the hit to the post-hit brake
     follow_through_s: float = 0.10  #: simulated after the later of t_h and the hit
     reward_dt_s: float = 0.01  #: sampling time h at which eq. (9) is summed [paper, IV-B]
@@ -83,6 +88,7 @@ class ServeConfig:
         if self.assumed_sensor_latency_s is not None:
             require_non_negative("assumed_sensor_latency_s", self.assumed_sensor_latency_s)
         require_finite("start_delay_s", self.start_delay_s)
+        require_finite("release_tilt_deg", self.release_tilt_deg)
         require_non_negative("drive_delay_s", self.drive_delay_s)
         require_non_negative("brake_delay_s", self.brake_delay_s)
         require_positive("follow_through_s", self.follow_through_s)
@@ -93,26 +99,29 @@ class ServeConfig:
             require_finite(f"release_offset_m[{i}]", v)
 
 
-def measure_drop_time(twin: Twin) -> float:
-    """T_drop: time from release until the shuttle's centre falls to the hit point height.
+def measure_drop_time(twin: Twin, tilt_deg: float = 0.0) -> float:
+    """T_drop: time from release until the cork centre falls to its place at the hit
+    (:meth:`Twin.cork_hit_position`), the shuttle released with ``tilt_deg``.
 
-    Simulated on a scratch copy of the twin's data (the racket at rest), interpolated
-    between physics steps.
+    Simulated on a scratch copy of the twin's data (the racket at rest), with the shuttle's
+    aerodynamics, interpolated between physics steps.
     """
     m = twin.model
     a = twin.addresses
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, a.serve_ready_key)
+    tilt_shuttle(d.qpos[a.shuttle_qpos + 3 : a.shuttle_qpos + 7], tilt_deg)
     d.eq_active[a.hold_eq] = 0
     mujoco.mj_forward(m, d)
-    site = a.shuttle_centre_site
-    z_hit = float(twin.hit_point()[2])
+    site = a.shuttle_cork_site
+    z_hit = float(twin.cork_hit_position()[2])
     z_prev = float(d.site_xpos[site, 2])
     if z_prev <= z_hit:
         raise TwinError("the shuttle is released below the hit point: check the drop mechanism")
     t_prev = float(d.time)
+    stepper = twin.stepper.for_data(d)
     for _ in range(int(DROP_TIMEOUT_S / m.opt.timestep)):
-        mujoco.mj_step(m, d)
+        stepper.step()
         mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step (mj_step leaves the one before)
         z = float(d.site_xpos[site, 2])
         if z <= z_hit:
@@ -120,6 +129,21 @@ def measure_drop_time(twin: Twin) -> float:
             return t_prev + frac * (float(d.time) - t_prev)
         z_prev, t_prev = z, float(d.time)
     raise TwinError(f"the shuttle did not reach the hit point within {DROP_TIMEOUT_S:g} s of release")
+
+
+#: The part of MuJoCo's state a cached fall restores (everything the next step depends on).
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass(frozen=True)
+class _Fall:
+    """The controller-independent waiting phase: state i at t0 + i dt."""
+
+    qpos: np.ndarray  #: (n + 1, nq)
+    qdot: np.ndarray  #: (n + 1,) of the hit joint
+    states: np.ndarray  #: (n + 1, nstate) MuJoCo integration state
+    wrenches: np.ndarray  #: (m, 6) the shuttle's aerodynamic wrench during step i -> i + 1
+    key: tuple[Any, ...]  #: (ServeConfig, physics fingerprint) it was simulated for
 
 
 @dataclass(frozen=True)
@@ -155,7 +179,9 @@ class ServeRunner:
         for name, q in (("start", task.start_angle_rad), ("hit", task.hit_angle_rad)):
             if not lo <= q <= hi:
                 raise TwinError(f"{name} angle {q:.4f} rad outside the hit joint range [{lo:.4f}, {hi:.4f}]")
-        self.drop_time_s = measure_drop_time(twin)
+        self._drop_tilt_deg = self.config.release_tilt_deg
+        self.drop_time_s = measure_drop_time(twin, self._drop_tilt_deg)
+        self._fall: _Fall | None = None
 
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
@@ -177,6 +203,9 @@ class ServeRunner:
         """When the shuttle is released, the controller started, the hit due (on the grid)."""
         cfg = self.config
         dt = self.twin.timestep_s
+        if cfg.release_tilt_deg != self._drop_tilt_deg:  # the configuration was swapped
+            self._drop_tilt_deg = cfg.release_tilt_deg
+            self.drop_time_s = measure_drop_time(self.twin, self._drop_tilt_deg)
         T = require_positive("controller motion time", controller.motion_time_s)
         n_ctrl = _steps(controller.control_dt_s, dt, "controller period")
         if n_ctrl < 1:
@@ -226,22 +255,60 @@ class ServeRunner:
         return rec
 
     def _wait(self, rec: ServeRecording, plan: _Schedule) -> None:
-        """The shuttle is held, then falls; the racket rests at q0 until the start."""
+        """The shuttle is held, then falls; the racket rests at q0 until the start. The same
+        for every controller: replayed from :meth:`fall` up to the start step."""
+        fall = self.fall(plan)
+        i_start = plan.times.start_step
+        if i_start >= fall.qpos.shape[0]:  # later than the cached fall: simulate it
+            self._fall = None
+            fall = self.fall(plan, i_start)
         twin = self.twin
+        rec.qpos[: i_start + 1] = fall.qpos[: i_start + 1]
+        rec.qdot[: i_start + 1] = fall.qdot[: i_start + 1]
+        mujoco.mj_setState(twin.model, twin.data, fall.states[i_start], _STATE)
+        twin.data.ctrl[twin.addresses.ctrl_hit] = 0.0
+        mujoco.mj_forward(twin.model, twin.data)
+        twin.contacts.clear()
+        twin.stepper.reset()
+        twin.stepper.prescribe(fall.wrenches[i_start:])
+        rec.steps = i_start
+
+    def fall(self, plan: _Schedule, last_step: int | None = None) -> _Fall:
+        """The waiting phase (release at ``plan.release_step``, racket at rest at the start
+        state), simulated once up to ``last_step`` (default: the hit step) and cached for the
+        runner's configuration and the twin's physics (:meth:`Twin.physics_fingerprint`)."""
+        twin = self.twin
+        key = (self.config, twin.physics_fingerprint())
+        if self._fall is not None and self._fall.key == key:
+            return self._fall
         m, d = twin.model, twin.data
-        hv = twin.addresses.hit_qvel
-        qpos, qvel = d.qpos, d.qvel
-        r_qpos, r_qd = rec.qpos, rec.qdot
+        n = max(plan.hit_step, plan.times.start_step) if last_step is None else last_step
+        n_more = plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s)  # wrenches beyond t_h
+        qpos = np.empty((n + 1, m.nq))
+        qdot = np.empty(n + 1)
+        states = np.empty((n + 1, mujoco.mj_stateSize(m, _STATE)))
+        wrenches = np.empty((n + n_more, 6))
+        body = twin.addresses.shuttle_body
+        task = self.config.task
+        twin.reset(task.start_angle_rad)
+        twin.set_hit_state(task.start_angle_rad, task.start_velocity_rad_s)
+        twin.lock_axes(True)
         d.ctrl[twin.addresses.ctrl_hit] = 0.0
-        i, i_start, i_release = rec.steps, plan.times.start_step, plan.release_step
-        while i < i_start:
-            if i == i_release:
-                twin.release_shuttle(np.asarray(self.config.release_offset_m))
-            mujoco.mj_step(m, d)
-            i += 1
-            r_qpos[i] = qpos
-            r_qd[i] = qvel[hv]
-        rec.steps = i
+        hv = twin.addresses.hit_qvel
+        for i in range(n + 1):
+            qpos[i] = d.qpos
+            qdot[i] = d.qvel[hv]
+            mujoco.mj_getState(m, d, states[i], _STATE)
+            if i == plan.release_step:
+                twin.release_shuttle(np.asarray(self.config.release_offset_m), self.config.release_tilt_deg)
+            if i < n:
+                twin.step()
+                wrenches[i] = d.xfrc_applied[body]
+        for i in range(n, n + n_more):  # the free fall goes on beside the resting racket
+            twin.step()
+            wrenches[i] = d.xfrc_applied[body]
+        self._fall = _Fall(qpos, qdot, states, wrenches, key)
+        return self._fall
 
     def _motion(
         self,
@@ -253,9 +320,10 @@ class ServeRunner:
     ) -> None:
         """From the start until q crosses the hit angle or enters a buffer (eq. 8), or the cap."""
         twin = self.twin
-        m, d, a = twin.model, twin.data, twin.addresses
-        hq, hv, act, cadr = a.hit_qpos, a.hit_qvel, a.ctrl_hit, a.contact_sensor
-        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        d, a = twin.data, twin.addresses
+        hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        log = twin.contacts
         r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
         contact = rec.contact
         limit = twin.drive_limit_v
@@ -279,7 +347,7 @@ class ServeRunner:
             ctrl[act] = u_drive
             r_ucmd[i] = u_cmd  # applied during [t_i, t_i + dt)
             r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
-            mujoco.mj_step(m, d)
+            twin.step()
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = vel = qvel[hv]
@@ -294,7 +362,7 @@ class ServeRunner:
                 rec.buffer_time_s = d.time
             else:
                 ended = False
-            if sdata[cadr] > 0.0 or watching:
+            if log.first is not None or watching:
                 watching = self._watch_contact(contact, i, plan.settle_steps)
             if ended:
                 rec.after_step = i
@@ -306,9 +374,10 @@ class ServeRunner:
         """After the hit: coast brake_delay_s, then brake (at once after a buffer stop), and
         follow through until follow_through_s after the later of t_h and the hit."""
         twin = self.twin
-        m, d, a = twin.model, twin.data, twin.addresses
-        hq, hv, act, cadr = a.hit_qpos, a.hit_qvel, a.ctrl_hit, a.contact_sensor
-        qpos, qvel, ctrl, sdata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        d, a = twin.data, twin.addresses
+        hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        log = twin.contacts
         r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
         contact = rec.contact
         limit = twin.drive_limit_v
@@ -328,35 +397,34 @@ class ServeRunner:
             ctrl[act] = u_drive
             r_ucmd[i] = u_cmd
             r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
-            mujoco.mj_step(m, d)
+            twin.step()
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = qvel[hv]
             if not in_buffer_after and in_buffer(qpos[hq]):
                 in_buffer_after = True
-            if sdata[cadr] > 0.0 or watching:
+            if log.first is not None or watching:
                 watching = self._watch_contact(contact, i, plan.settle_steps)
         rec.steps = i
         rec.buffer_entered_after_hit = in_buffer_after
 
     # ------------------------------------------------------------------ contact
     def _watch_contact(self, c: ContactRecord, i: int, settle_steps: int) -> bool:
-        """After physics step i: note the first racket-shuttle contact, and the shuttle's
-        flight ``settle_steps`` after it once it no longer touches.
-
-        mj_step leaves sensors, site positions and velocities of the state it started from
-        (index i - 1): the contact is labelled with that state. Returns whether to go on
-        watching through steps without contact (:attr:`ContactRecord.pending`).
-        """
+        """After physics step i: note the first racket-shuttle contact (the twin logs them at
+        every contact substep, so a 1 ms contact between two samples is not missed), and the
+        shuttle's flight ``settle_steps`` after it once it no longer touches. Returns whether
+        to go on watching (:attr:`ContactRecord.pending`)."""
         twin = self.twin
-        adr = twin.addresses.contact_sensor
-        if twin.data.sensordata[adr] > 0.0:
-            if c.first_step < 0:
-                c.first_step = i - 1
-                c.point_m = twin.data.sensordata[adr + 1 : adr + 4].copy()
-                c.sweet_spot_m = twin.sweet_spot_position()
-                c.racket_speed_m_s = float(np.linalg.norm(twin.sweet_spot_velocity()))
-        elif c.pending and i - 1 - c.first_step >= settle_steps:
+        log = twin.contacts
+        first = log.first
+        if first is not None and c.first_step < 0:
+            c.first_step = min(i - 1, math.floor(first.time_s / twin.timestep_s + _GRID_TOL_S))
+            c.time_s = first.time_s
+            c.point_m = first.point_m
+            c.sweet_spot_m = first.sweet_spot_m
+            c.racket_speed_m_s = first.racket_speed_m_s
+            c.part = first.part
+        if not log.touching and c.pending and i - 1 - c.first_step >= settle_steps:
             c.shuttle_velocity_m_s, c.shuttle_spin_rad_s = (
                 twin.shuttle_com_velocity(),
                 twin.shuttle_spin_rad_s(),

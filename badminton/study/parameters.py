@@ -108,6 +108,9 @@ PARAMETERS: dict[str, Parameter] = {
         Parameter("release_offset_y_m", float, 0.0, "release point offset along y, m", -0.2, maximum=0.2),
         Parameter("release_offset_z_m", float, 0.0, "release point offset along z, m", -0.2, maximum=0.2),
         Parameter(
+            "release_tilt_deg", float, 0.0, "the shuttle's tilt at release, deg", -180.0, maximum=180.0
+        ),
+        Parameter(
             "encoder_counts_per_rev", int, 0, "encoder counts per revolution (0: unquantized)", 0, maximum=1e9
         ),
         Parameter("angle_noise_std_rad", float, 0.0, "encoder angle noise (std), rad", 0.0, maximum=1.0),

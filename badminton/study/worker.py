@@ -59,6 +59,7 @@ def serve_config(task: Any, params: dict[str, Any]) -> Any:
             float(params["release_offset_y_m"]),
             float(params["release_offset_z_m"]),
         ),
+        release_tilt_deg=float(params["release_tilt_deg"]),
         encoder=EncoderConfig(
             counts_per_rev=counts if counts > 0 else None,
             angle_noise_std_rad=float(params["angle_noise_std_rad"]),
