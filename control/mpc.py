@@ -69,7 +69,7 @@ class MpcConfig:
     soft_qdot_rad_s: float = 1e-3  #: softness of the qdot row
     soft_head_rad: float = 1e-3  #: softness of the head rows (modal coordinates, in rad of q)
     overrun_horizon_s: float = 0.005  #: past t_h: the horizon still given to reach the target
-    hard_max_iter: int = 30  #: Newton iterations of the exact (hard) solve before the fallback
+    hard_max_iter: int = 12  #: Newton iterations of the exact (hard) solve before the fallback
     soft_max_iter: int = 50
     filter: FilterConfig = field(default_factory=FilterConfig)
 
