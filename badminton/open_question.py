@@ -23,6 +23,8 @@ from typing import Any
 
 #: Combined-mismatch serves of compare's verdicts (``badminton validate``: 300).
 VERDICT_SERVES = 100
+#: Controller kinds compare gives no verdict (validating them takes minutes, not seconds).
+SLOW_KINDS = ("mpc",)
 SWITCHING_EPISODES = 200
 
 
@@ -102,8 +104,14 @@ def section(
         ),
         ("intercepted", lambda c: _cell(c["score"].get("intercepted"), "yn")),
         ("learning episodes", lambda c: _cell(c.get("episodes"), "d")),
-        ("validation verdict", lambda c: "pass" if c["verdict"]["passed"] else "FAIL"),
-        ("combined success rate", lambda c: _cell(c["verdict"]["success_rate"], ".3f")),
+        (
+            "validation verdict",
+            lambda c: "-" if c["verdict"] is None else "pass" if c["verdict"]["passed"] else "FAIL",
+        ),
+        (
+            "combined success rate",
+            lambda c: "-" if c["verdict"] is None else _cell(c["verdict"]["success_rate"], ".3f"),
+        ),
     )
     for name, get in rows:
         lines.append(f"| {name} | " + " | ".join(get(columns[k]) for k in labels) + " |")
@@ -113,6 +121,11 @@ def section(
         f"and {VERDICT_SERVES} combined-mismatch serves (the full check: `badminton validate`, 300).",
     ]
     for k in labels:
+        if columns[k]["verdict"] is None:
+            lines.append(
+                f"{k}: no verdict here (its solve every period makes it slow): `badminton validate --controller mpc`."
+            )
+            continue
         failed = columns[k]["verdict"]["failed_checks"]
         if failed:
             lines.append(f"{k} fails: {'; '.join(failed)}.")
@@ -139,39 +152,34 @@ def add_to_report(
     out: Path,
     summary: dict[str, Any],
     *,
-    twin: Any,
-    task: Any,
     model: Any,
-    seed: int,
+    task: Any,
     columns: dict[str, tuple[str, Path | None, dict[str, Any], int | None]],
 ) -> dict[str, Any]:
-    """Train and serve the switching learner, give every column a verdict, append the section
-    to ``out/README.md`` and the numbers to ``out/summary.json`` (and ``summary``).
+    """Give every column a verdict, append the section to ``out/README.md`` and the numbers
+    to ``out/summary.json`` (and ``summary``).
 
-    ``columns``: label -> (controller kind, file, serve score dict, learning episodes) of the
-    controllers compare already served (plan, MPC, mNAC); the switching column is added here.
+    ``columns``: key -> (controller kind, file, serve score dict, learning episodes) of the
+    controllers compare served (the table's keys: plan, mnac, mpc, switching; the first is
+    the plan, whose motion time is T*).
     """
     import json
 
-    import numpy as np
-
     from badminton_twin.atomic import write_text_atomic
-    from badminton_twin.controllers import build_controller
-    from badminton_twin.twin import ServeRunner
+    from badminton_twin.compare_report import COLUMNS
 
-    sw = train_switching_column(out / "switching", seed)
-    sw_file = Path(sw["policy_file"])
-    ctrl = build_controller("policy", twin, task, file=sw_file)
-    score = ServeRunner(twin).run(ctrl, np.random.default_rng(seed)).score.to_dict()
-    cols = dict(columns)
-    cols["model-free time-optimal (switching)"] = ("policy", sw_file, score, sw["episodes"])
+    headers = {c.key: c.header for c in COLUMNS}
     table = {
-        label: {"score": sc, "episodes": n, "verdict": verdict(label.split(" ")[0], kind, file)}
-        for label, (kind, file, sc, n) in cols.items()
+        headers.get(key, key): {
+            "score": sc,
+            "episodes": n,
+            "verdict": None if kind in SLOW_KINDS else verdict(key, kind, file),
+        }
+        for key, (kind, file, sc, n) in columns.items()
     }
     optimum = reward_optimum_summary(model, task)
-    mnac = next((c[2] for k, c in columns.items() if "mnac" in k.lower()), None)
-    mnac_total = None if mnac is None else mnac.get("total_reward")
+    mnac = columns.get("mnac")
+    mnac_total = None if mnac is None else mnac[2].get("total_reward")
     t_star = float(columns[next(iter(columns))][2]["motion_time_s"])
     text = section(table, optimum, t_star, mnac_total)
     readme = out / "README.md"
@@ -179,11 +187,14 @@ def add_to_report(
     summary["open_question"] = {
         "t_star_s": t_star,
         "columns": {
-            k: {"motion_time_s": v["score"].get("motion_time_s"), "episodes": v["episodes"], **v["verdict"]}
+            k: {
+                "motion_time_s": v["score"].get("motion_time_s"),
+                "episodes": v["episodes"],
+                **(v["verdict"] or {}),
+            }
             for k, v in table.items()
         },
         "reward_optimum": optimum,
-        "switching_policy_file": str(sw_file),
     }
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
     return summary
