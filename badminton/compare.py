@@ -108,15 +108,15 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     ctrls["mnac"] = build_controller("policy", twin, task, file=policy_path)
     ctrls["mnac"].name = "mnac"
 
-    # 3b. the model-free time-optimal learner (the paper's open question; open_question.py)
+    # 4. the MPC serve on the model just identified (beyond the paper)
+    ctrls["mpc"] = build_controller("mpc", twin, task, file=out / "model.json")
+
+    # 4b. the model-free time-optimal learner (the paper's open question; open_question.py)
     from badminton_twin.open_question import train_switching_column
 
     sw_summary = train_switching_column(out / "switching", config.seed)
     ctrls["switching"] = build_controller("policy", twin, task, file=Path(sw_summary["policy_file"]))
     ctrls["switching"].name = "switching"
-
-    # 4. the MPC serve on the model just identified (beyond the paper)
-    ctrls["mpc"] = build_controller("mpc", twin, task, file=out / "model.json")
     serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
 
     # 5. figures 5, 7, 8, 9, 10 and every motion in one figure

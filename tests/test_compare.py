@@ -59,7 +59,7 @@ def test_report_folder_has_table_figures_recording_and_readme(quick_report):
 
 def test_table_numbers_come_from_the_serves(quick_report):
     summary = json.loads((quick_report / "summary.json").read_text())
-    assert summary["columns"] == ["plan", "plan_paper", "mnac", "mpc"]
+    assert summary["columns"] == ["plan", "plan_paper", "mnac", "mpc", "switching"]
     for ctrl in summary["columns"]:
         row, score = summary["table"][ctrl], summary["scores"][ctrl]
         for key in ("motion_time_s", "total_reward", "intercepted", "peak_abs_u_v", "contact_offset_m"):
