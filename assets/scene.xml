@@ -1,6 +1,7 @@
 <!--
-  Serve scene: the robot (badminton_robot.xml), the floor, the drop mechanism above the hit
-  point and the shuttle (Figure 3 of the paper). Derivations and sources: assets/README.md.
+  Serve scene: the robot (badminton_robot.xml), the court with its floor and net (court.xml,
+  placed relative to the robot), the drop mechanism above the hit point and the shuttle
+  (Figure 3 of the paper). Derivations and sources: assets/README.md.
   The shuttle's aerodynamics are a passive force at its centre of pressure applied by
   twin/aero.py, so MuJoCo's fluid model is off (density 0).
 -->
@@ -48,6 +49,25 @@
       <!-- Feathers on strings: soft and critically damped, friction 0.3 [design; README 7]. -->
       <pair condim="3" friction="0.3 0.3 0.005 0.0001 0.0001" solref="0.004 1" solimp="0.9 0.95 0.002"/>
     </default>
+    <default class="court">
+      <geom contype="0" conaffinity="0" group="2"/>
+      <default class="court_floor">
+        <geom rgba="0.25 0.45 0.35 1"/>
+      </default>
+      <default class="court_line">
+        <geom type="box" rgba="0.95 0.95 0.95 1"/>
+      </default>
+      <default class="court_post">
+        <geom type="cylinder" rgba="0.3 0.3 0.3 1"/>
+      </default>
+      <default class="court_net">
+        <geom type="box" rgba="0.9 0.9 0.9 0.35"/>
+      </default>
+    </default>
+    <default class="net_contact">
+      <!-- Net on shuttle: soft and critically damped, friction 0.5 [design]. -->
+      <pair condim="3" friction="0.5 0.5 0.005 0.0001 0.0001" solref="0.01 1"/>
+    </default>
     <default class="floor_contact">
       <pair condim="3" friction="0.8 0.8 0.005 0.0001 0.0001" solref="0.01 1"/>
     </default>
@@ -64,8 +84,12 @@
     <camera name="side" pos="1.0 -1.47 2.1" xyaxes="0.926 0.378 0 -0.134 0.327 0.935" fovy="45"/>
     <camera name="shuttle_fall" pos="0.60 -0.22 2.7" xyaxes="0.993 0 -0.115 0.016 0.990 0.138"
             fovy="45"/>
-    <geom name="floor" type="plane" size="4 4 0.05" rgba="0.3 0.45 0.3 1"
-          contype="0" conaffinity="0"/>
+    <!-- Robot placement: the court seen from the robot, which stands in the right service
+         court 0.6 m behind the short service line, turned 25 deg so that it serves diagonally
+         (twin/court.py DEFAULT_PLACEMENT: base at court (1.25, -2.60), yaw 25 deg) [README 12]. -->
+    <frame name="court" pos="-0.0340773 2.8846731 0" euler="0 0 -0.4363323">
+      <include file="court.xml"/>
+    </frame>
 
     <!-- Drop mechanism: the cork centre is released 1.0 m above its place at the hit [paper Fig. 3; README 10]. -->
     <body name="drop_mechanism" pos="0.54 0.0145 2.2828">
@@ -95,6 +119,10 @@
     <pair name="strings_skirt" class="feather_contact" geom1="string_bed" geom2="shuttle_skirt"/>
     <pair name="floor_cork" class="floor_contact" geom1="floor" geom2="shuttle_cork"/>
     <pair name="floor_skirt" class="floor_contact" geom1="floor" geom2="shuttle_skirt"/>
+    <pair name="net_left_cork" class="net_contact" geom1="net_left" geom2="shuttle_cork"/>
+    <pair name="net_left_skirt" class="net_contact" geom1="net_left" geom2="shuttle_skirt"/>
+    <pair name="net_right_cork" class="net_contact" geom1="net_right" geom2="shuttle_cork"/>
+    <pair name="net_right_skirt" class="net_contact" geom1="net_right" geom2="shuttle_skirt"/>
   </contact>
 
   <equality>

@@ -15,7 +15,8 @@ from badminton_twin.twin.model import Twin, TwinAddresses, load_model
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from badminton_twin.twin.serve import ServeConfig, ServeRunner, measure_drop_time
+from badminton_twin.twin.drop import measure_drop_time
+from badminton_twin.twin.serve import ServeConfig, ServeRunner
 from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 register()

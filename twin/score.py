@@ -12,8 +12,11 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
 
+from badminton_twin.twin.court import BWF, DEFAULT_PLACEMENT, CourtPlacement, serve_fault
+from badminton_twin.twin.flight import FlightPath, FreeFlight
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
 
@@ -50,6 +53,12 @@ class ServeScore:
     )  #: of its centre of mass, 20 ms after the first contact (later if still touching)
     shuttle_speed_after_hit_m_s: float | None
     shuttle_spin_after_hit_rad_s: float | None  #: its angular speed then
+    contact_height_m: float | None  #: the shuttle's highest point above the floor at the first contact
+    apex_height_m: float | None  #: its centre of mass's highest point above the floor after the contact
+    net_clearance_m: float | None  #: its lowest point above the net's top as it crosses (None: never)
+    landing_point_m: list[float] | None  #: court [x, y] where it touches the floor (twin.court)
+    serve_legal: bool  #: a legal singles serve from the right service court (twin.court.serve_fault)
+    serve_fault: str | None  #: why not (None: legal)
     total_reward: float  #: eq. (9) summed every reward_dt_s from the start to the hit
     reward_steps: int
     peak_abs_u_v: float  #: largest |commanded voltage| during the motion
@@ -90,6 +99,7 @@ class ServeTrace:
     contact_time_s: float | None
     t_start_s: float
     t_hit_s: float
+    flight: FlightPath | None = None  #: the flight after the simulation's end (twin.flight), to the floor
 
 
 @dataclass
@@ -193,6 +203,58 @@ def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, An
     }
 
 
+def _shuttle_pose(twin: Twin, qpos: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+    """(centre of mass, axis) of the shuttle in one qpos row (world)."""
+    a = twin.addresses.shuttle_qpos
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, qpos[a + 3 : a + 7])
+    rot = rot.reshape(3, 3)
+    com = qpos[a : a + 3] + rot @ twin.model.body_ipos[twin.addresses.shuttle_body]
+    return (float(com[0]), float(com[1]), float(com[2])), tuple(float(v) for v in rot[:, 2])
+
+
+def _outcome_fields(
+    twin: Twin, rec: ServeRecording, t: np.ndarray, placement: CourtPlacement, flight: FreeFlight
+) -> tuple[dict[str, Any], FlightPath | None]:
+    """The serve's outcome on the court: the height at the hit, the flight on from the last
+    state (:class:`~badminton_twin.twin.flight.FreeFlight`), and the verdict of
+    :func:`~badminton_twin.twin.court.serve_fault`."""
+    c = rec.contact
+    floor = placement.floor_z_world_m
+    out: dict[str, Any] = dict.fromkeys(
+        ("contact_height_m", "apex_height_m", "net_clearance_m", "landing_point_m")
+    )
+    path = None
+    if c.first_step >= 0:
+        i = c.first_step
+        j = min(i + 1, rec.steps)
+        frac = 0.0 if c.time_s is None or j == i else min(1.0, max(0.0, (c.time_s - t[i]) / (t[j] - t[i])))
+        (p0, axis), (p1, _) = _shuttle_pose(twin, rec.qpos[i]), _shuttle_pose(twin, rec.qpos[j])
+        p = (p0[0] + frac * (p1[0] - p0[0]), p0[1] + frac * (p1[1] - p0[1]), p0[2] + frac * (p1[2] - p0[2]))
+        out["contact_height_m"] = flight.shape.highest_z(p, axis) - floor  # type: ignore[arg-type]
+        d, a = twin.data, twin.addresses
+        path = flight.fly(
+            d.qpos[a.shuttle_qpos : a.shuttle_qpos + 7],
+            d.qvel[a.shuttle_qvel : a.shuttle_qvel + 6],
+            placement,
+        )
+        z_sim = float(np.max(rec.qpos[i : rec.steps + 1, a.shuttle_qpos + 2])) - floor
+        out["apex_height_m"] = max(z_sim, path.apex_height_m)
+        out["net_clearance_m"] = path.net_clearance_m
+        out["landing_point_m"] = None if path.landing_point_m is None else list(path.landing_point_m)
+    fault = serve_fault(
+        BWF,
+        intercepted=c.first_step >= 0,
+        contact_height_m=out["contact_height_m"],
+        net_clearance_m=out["net_clearance_m"],
+        net_crossing_x_m=None if path is None else path.net_crossing_x_m,
+        landing_point_m=None if path is None else path.landing_point_m,
+    )
+    out["serve_legal"] = fault is None
+    out["serve_fault"] = fault
+    return out, path
+
+
 def _hit_fields(rec: ServeRecording, times: ServeTimes, task: ServeTask) -> dict[str, Any]:
     t_cross, qd_cross = rec.cross_time_s, rec.cross_velocity_rad_s
     return {
@@ -213,9 +275,17 @@ def _phases(rec: ServeRecording, times: ServeTimes, n: int) -> np.ndarray:
 
 
 def score_serve(
-    twin: Twin, rec: ServeRecording, times: ServeTimes, task: ServeTask, reward_dt_s: float, controller: str
+    twin: Twin,
+    rec: ServeRecording,
+    times: ServeTimes,
+    task: ServeTask,
+    reward_dt_s: float,
+    controller: str,
+    placement: CourtPlacement = DEFAULT_PLACEMENT,
+    flight: FreeFlight | None = None,
 ) -> ServeResult:
-    """The score and trace of the serve recorded in ``rec`` (on ``twin``, just run)."""
+    """The score and trace of the serve recorded in ``rec`` (on ``twin``, just run; its
+    state is the end of the serve, where the shuttle's own flight takes over)."""
     a = twin.addresses
     dt = twin.timestep_s
     limit = twin.drive_limit_v
@@ -229,6 +299,9 @@ def score_serve(
     u_motion = rec.u_cmd[times.start_step : (rec.after_step if rec.after_step >= 0 else n)]
     i_h = min(n - 1, max(0, round((times.hit_time_s - t[0]) / dt)))
     contact = _contact_fields(rec.contact, t, times.hit_time_s)
+    if flight is None:
+        flight = FreeFlight(twin.model, twin.stepper.aero.config)
+    outcome, path = _outcome_fields(twin, rec, t, placement, flight)
     score = ServeScore(
         controller=controller,
         motion_time_s=float(times.motion_time_s),
@@ -253,6 +326,7 @@ def score_serve(
         mujoco_warnings=twin.warnings(),
         **_hit_fields(rec, times, task),
         **contact,
+        **outcome,
     )
     trace = ServeTrace(
         time_s=t.copy(),
@@ -269,5 +343,6 @@ def score_serve(
         contact_time_s=contact["contact_time_s"],
         t_start_s=times.start_time_s,
         t_hit_s=times.hit_time_s,
+        flight=path,
     )
     return ServeResult(score, trace)

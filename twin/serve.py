@@ -29,8 +29,11 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.controllers import Controller
+from badminton_twin.twin.court import CourtPlacement
+from badminton_twin.twin.drop import drop_raise_m, measure_drop_time
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
-from badminton_twin.twin.model import Twin, tilt_shuttle
+from badminton_twin.twin.flight import FreeFlight
+from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import (
     ContactRecord,
@@ -54,8 +57,6 @@ __all__ = [
 
 #: The simulation is cut this long after the motion time T at the latest (a hard cap).
 MAX_OVERRUN_S = 3.0
-#: :func:`measure_drop_time` gives up when the shuttle has not reached the hit point by then.
-DROP_TIMEOUT_S = 5.0
 #: The post-hit brake is proportional to qdot, saturating at the drive limit above this speed.
 BRAKE_SATURATION_RAD_S = 0.5
 #: The shuttle's flight is read this long after the first contact (once it is not touching):
@@ -77,10 +78,12 @@ class ServeConfig:
     drive_delay_s: float = 0.0  #: transport delay from the controller to the drive
     release_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: jitter of the release point
     release_tilt_deg: float = 0.0  #: the shuttle's tilt at release (Twin.release_shuttle)
+    drop_height_m: float | None = None  #: the cork centre's fall from release to the hit (None: the scene's)
     brake_delay_s: float = 0.03  #: from the hit to the post-hit brake
     follow_through_s: float = 0.10  #: simulated after the later of t_h and the hit
     reward_dt_s: float = 0.01  #: sampling time h at which eq. (9) is summed [paper, IV-B]
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    placement: CourtPlacement = field(default_factory=CourtPlacement)  #: the robot on the court (twin.court)
 
     def __post_init__(self) -> None:
         require_non_negative("release_time_s", self.release_time_s)
@@ -89,6 +92,8 @@ class ServeConfig:
             require_non_negative("assumed_sensor_latency_s", self.assumed_sensor_latency_s)
         require_finite("start_delay_s", self.start_delay_s)
         require_finite("release_tilt_deg", self.release_tilt_deg)
+        if self.drop_height_m is not None:
+            require_positive("drop_height_m", self.drop_height_m)
         require_non_negative("drive_delay_s", self.drive_delay_s)
         require_non_negative("brake_delay_s", self.brake_delay_s)
         require_positive("follow_through_s", self.follow_through_s)
@@ -97,38 +102,6 @@ class ServeConfig:
             raise TwinError("release_offset_m must have 3 components")
         for i, v in enumerate(self.release_offset_m):
             require_finite(f"release_offset_m[{i}]", v)
-
-
-def measure_drop_time(twin: Twin, tilt_deg: float = 0.0) -> float:
-    """T_drop: time from release until the cork centre falls to its place at the hit
-    (:meth:`Twin.cork_hit_position`), the shuttle released with ``tilt_deg``.
-
-    Simulated on a scratch copy of the twin's data (the racket at rest), with the shuttle's
-    aerodynamics, interpolated between physics steps.
-    """
-    m = twin.model
-    a = twin.addresses
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, a.serve_ready_key)
-    tilt_shuttle(d.qpos[a.shuttle_qpos + 3 : a.shuttle_qpos + 7], tilt_deg)
-    d.eq_active[a.hold_eq] = 0
-    mujoco.mj_forward(m, d)
-    site = a.shuttle_cork_site
-    z_hit = float(twin.cork_hit_position()[2])
-    z_prev = float(d.site_xpos[site, 2])
-    if z_prev <= z_hit:
-        raise TwinError("the shuttle is released below the hit point: check the drop mechanism")
-    t_prev = float(d.time)
-    stepper = twin.stepper.for_data(d)
-    for _ in range(int(DROP_TIMEOUT_S / m.opt.timestep)):
-        stepper.step()
-        mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step (mj_step leaves the one before)
-        z = float(d.site_xpos[site, 2])
-        if z <= z_hit:
-            frac = (z_prev - z_hit) / (z_prev - z)
-            return t_prev + frac * (float(d.time) - t_prev)
-        z_prev, t_prev = z, float(d.time)
-    raise TwinError(f"the shuttle did not reach the hit point within {DROP_TIMEOUT_S:g} s of release")
 
 
 #: The part of MuJoCo's state a cached fall restores (everything the next step depends on).
@@ -179,9 +152,11 @@ class ServeRunner:
         for name, q in (("start", task.start_angle_rad), ("hit", task.hit_angle_rad)):
             if not lo <= q <= hi:
                 raise TwinError(f"{name} angle {q:.4f} rad outside the hit joint range [{lo:.4f}, {hi:.4f}]")
-        self._drop_tilt_deg = self.config.release_tilt_deg
-        self.drop_time_s = measure_drop_time(twin, self._drop_tilt_deg)
+        self._drop = (self.config.release_tilt_deg, self.config.drop_height_m)
+        self.drop_time_s = measure_drop_time(twin, *self._drop)
         self._fall: _Fall | None = None
+        #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
+        self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config)
 
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
@@ -196,16 +171,25 @@ class ServeRunner:
         if rec.after_step >= 0:
             self._after_hit(rec, plan, delay_line)
         self._finish_contact(rec)
-        return score_serve(self.twin, rec, plan.times, cfg.task, cfg.reward_dt_s, controller.name)
+        return score_serve(
+            self.twin,
+            rec,
+            plan.times,
+            cfg.task,
+            cfg.reward_dt_s,
+            controller.name,
+            cfg.placement,
+            self.free_flight,
+        )
 
     # ------------------------------------------------------------------ timeline
     def _schedule(self, controller: Controller) -> _Schedule:
         """When the shuttle is released, the controller started, the hit due (on the grid)."""
         cfg = self.config
         dt = self.twin.timestep_s
-        if cfg.release_tilt_deg != self._drop_tilt_deg:  # the configuration was swapped
-            self._drop_tilt_deg = cfg.release_tilt_deg
-            self.drop_time_s = measure_drop_time(self.twin, self._drop_tilt_deg)
+        if (cfg.release_tilt_deg, cfg.drop_height_m) != self._drop:  # the configuration was swapped
+            self._drop = (cfg.release_tilt_deg, cfg.drop_height_m)
+            self.drop_time_s = measure_drop_time(self.twin, *self._drop)
         T = require_positive("controller motion time", controller.motion_time_s)
         n_ctrl = _steps(controller.control_dt_s, dt, "controller period")
         if n_ctrl < 1:
@@ -300,7 +284,9 @@ class ServeRunner:
             qdot[i] = d.qvel[hv]
             mujoco.mj_getState(m, d, states[i], _STATE)
             if i == plan.release_step:
-                twin.release_shuttle(np.asarray(self.config.release_offset_m), self.config.release_tilt_deg)
+                raise_m = drop_raise_m(twin, self.config.drop_height_m)
+                offset = np.asarray(self.config.release_offset_m) + np.array([0.0, 0.0, raise_m])
+                twin.release_shuttle(offset, self.config.release_tilt_deg)
             if i < n:
                 twin.step()
                 wrenches[i] = d.xfrc_applied[body]

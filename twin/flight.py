@@ -1,0 +1,236 @@
+"""The shuttle's flight after the hit, to the floor: apex, net crossing, landing point.
+
+Once the racket contact has ended and the racket is braked, the shuttle's flight no longer
+depends on the robot, so the serve's MuJoCo simulation of the whole twin stops at the end of
+the follow-through (``ServeConfig.follow_through_s`` after the hit) and :class:`FreeFlight`
+flies the shuttle on from there in a MuJoCo model of its own: the same rigid body (mass,
+inertia, centre of pressure) with the same wrench of :mod:`.aero` applied before every
+step, without the robot, at a 4 ms step (about 6 us a step, a millisecond a flight).
+
+Why not a point mass: 0.1 s after the hit the shuttle still swings 15 deg about its flight
+direction (it weathervanes slowly at 3 m/s), and the cross-flow force of :mod:`.aero`
+(C_N = 6, ten times the drag coefficient) then bends the path: a drag-only point mass lands
+up to 9 cm from the full model, the shuttle alone within 5 mm (``tests/test_flight.py``).
+
+:func:`fly_in_mujoco` continues the full twin instead (the robot frozen, the floor and net
+contacts of ``assets/court.xml``, 1 ms steps) until the shuttle touches the floor: the
+reference the test holds :class:`FreeFlight` to.
+
+The shuttle's extent (cork sphere, skirt rims) comes from the model: the landing point is
+where its lowest point touches the floor, the net clearance that of its lowest point as its
+centre of mass crosses the net's plane (both interpolated between steps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
+
+__all__ = ["FlightPath", "FreeFlight", "ShuttleShape", "fly_in_mujoco"]
+
+#: A flight is given up after this long (a shuttle balanced on the net cannot hang forever).
+MAX_FLIGHT_S = 10.0
+
+
+@dataclass(frozen=True)
+class ShuttleShape:
+    """The shuttle's extent along its axis (body z, from the cork to the skirt), from its
+    centre of mass: the cork sphere and the skirt's two rim circles."""
+
+    cork_centre_m: float  #: along the axis (negative: the cork leads)
+    cork_radius_m: float
+    circles: tuple[tuple[float, float], ...]  #: (along the axis, radius) of the skirt's rims
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> ShuttleShape:
+        body = int(model.body("shuttle").id)
+        ipos = np.asarray(model.body_ipos[body])
+        cork = int(model.geom("shuttle_cork").id)
+        skirt = int(model.geom("shuttle_skirt").id)
+        mesh = int(model.geom_dataid[skirt])
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        vert = np.asarray(model.mesh_vert[v0 : v0 + nv])
+        z = np.round(vert[:, 2] + model.geom_pos[skirt][2] - ipos[2], 6)
+        r = np.hypot(vert[:, 0], vert[:, 1])
+        circles = tuple((float(zc), float(r[z == zc].max())) for zc in np.unique(z))
+        return cls(float(model.geom_pos[cork][2] - ipos[2]), float(model.geom_size[cork][0]), circles)
+
+    def lowest_point(
+        self, p: tuple[float, float, float], axis: tuple[float, float, float]
+    ) -> tuple[float, ...]:
+        """The shuttle's lowest point (x, y, z) with its centre of mass at p, axis ``axis``."""
+        ax, ay, az = axis
+        c = self.cork_centre_m
+        best = (p[0] + c * ax, p[1] + c * ay, p[2] + c * az - self.cork_radius_m)
+        across = math.sqrt(max(0.0, 1.0 - az * az))
+        for zc, rc in self.circles:
+            z = p[2] + zc * az - rc * across
+            if z < best[2]:
+                # the rim's lowest point: from its centre, down within the rim's plane
+                dx, dy = (az * ax / across, az * ay / across) if across > 1e-12 else (0.0, 0.0)
+                best = (p[0] + zc * ax + rc * dx, p[1] + zc * ay + rc * dy, z)
+        return best
+
+    def highest_z(self, p: tuple[float, float, float], axis: tuple[float, float, float]) -> float:
+        """Height of the shuttle's highest point with its centre of mass at p."""
+        az = axis[2]
+        across = math.sqrt(max(0.0, 1.0 - az * az))
+        top = p[2] + self.cork_centre_m * az + self.cork_radius_m
+        return max([top] + [p[2] + zc * az + rc * across for zc, rc in self.circles])
+
+
+@dataclass(frozen=True)
+class FlightPath:
+    """A flight from the hand-off to the floor (or the net). Positions are the centre of
+    mass in the MJCF world; the outcome is in court coordinates."""
+
+    time_s: np.ndarray  #: (n,) from the hand-off
+    position_m: np.ndarray  #: (n, 3) world
+    axis: np.ndarray  #: (n, 3) the shuttle's axis (cork to skirt), world
+    apex_height_m: float  #: the centre of mass's highest point above the floor
+    net_clearance_m: float | None  #: lowest point above the net's top at the crossing (None: never crossed)
+    net_crossing_x_m: float | None  #: court x of the crossing
+    landing_point_m: (
+        tuple[float, float] | None
+    )  #: court (x, y) of the touch-down (the net's foot after a net hit)
+    landed: bool  #: touched the floor (False: stopped by the net, or timed out)
+    hit_net: bool
+
+
+def _free_flight_xml(model: mujoco.MjModel, timestep_s: float) -> str:
+    """MJCF of the shuttle alone (its mass, inertia and centre of pressure from ``model``)."""
+    b = int(model.body("shuttle").id)
+    site = int(model.site("shuttle_pressure").id)
+
+    def fmt(v: np.ndarray) -> str:
+        return " ".join(repr(float(x)) for x in v)
+
+    return (
+        f'<mujoco model="shuttle_alone"><option timestep="{timestep_s!r}" integrator="Euler" '
+        'density="0" viscosity="0" gravity="0 0 -9.81"/><worldbody><body name="shuttle">'
+        '<freejoint name="shuttle_free"/>'
+        f'<inertial pos="{fmt(model.body_ipos[b])}" quat="{fmt(model.body_iquat[b])}" '
+        f'mass="{float(model.body_mass[b])!r}" diaginertia="{fmt(model.body_inertia[b])}"/>'
+        f'<site name="shuttle_pressure" pos="{fmt(model.site_pos[site])}"/>'
+        "</body></worldbody></mujoco>"
+    )
+
+
+class FreeFlight:
+    """The shuttle alone in a MuJoCo model of its own: the same rigid body and the same
+    :class:`~badminton_twin.twin.aero.ShuttleAero` wrench as in the twin, without the robot,
+    stepped at ``timestep_s`` until its lowest point touches the floor or it meets the net."""
+
+    def __init__(
+        self, model: mujoco.MjModel, aero: AeroConfig | None = None, timestep_s: float = 0.004
+    ) -> None:
+        self.model = mujoco.MjModel.from_xml_string(_free_flight_xml(model, timestep_s))
+        self.model.opt.gravity[:] = model.opt.gravity
+        self.data = mujoco.MjData(self.model)
+        self.aero = ShuttleAero(self.model, aero)
+        self.shape = ShuttleShape.of(model)
+        self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
+
+    def fly(
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        placement: CourtPlacement,
+        court: CourtDimensions = BWF,
+        max_flight_s: float = MAX_FLIGHT_S,
+    ) -> FlightPath:
+        """The flight from the shuttle free joint's state (``qpos`` (7,), ``qvel`` (6,))."""
+        m, d = self.model, self.data
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.time = 0.0
+        mujoco.mj_kinematics(m, d)
+        shape, floor = self.shape, placement.floor_z_world_m
+        cy, sy = (
+            math.cos(math.radians(placement.robot_yaw_deg)),
+            math.sin(math.radians(placement.robot_yaw_deg)),
+        )
+        xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench, float(m.opt.timestep)
+        xpos, xmat = d.xipos[1], d.xmat[1]
+        times, pos, axes = [], [], []
+        crossing: tuple[float, float] | None = None
+        prev_y = prev_low = None
+        landed = hit_net = False
+        for k in range(int(max_flight_s / h) + 1):
+            p = (float(xpos[0]), float(xpos[1]), float(xpos[2]))
+            ax = (float(xmat[2]), float(xmat[5]), float(xmat[8]))
+            low = shape.lowest_point(p, ax)
+            y = sy * p[0] + cy * p[1] + placement.robot_y_m
+            times.append(k * h)
+            pos.append(p)
+            axes.append(ax)
+            if crossing is None and prev_y is not None and prev_y < 0.0 <= y:
+                f = -prev_y / (y - prev_y)
+                x_c = placement.to_court(tuple(u + f * (v - u) for u, v in zip(pos[-2], p, strict=True)))[0]
+                z_low = prev_low[2] + f * (low[2] - prev_low[2])
+                crossing = (x_c, z_low - floor - court.net_height_m(x_c))
+                if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m:
+                    hit_net = True
+                    break
+            if low[2] <= floor:
+                landed = True
+                if prev_low is not None and prev_low[2] > floor:  # between the last two samples
+                    f = (prev_low[2] - floor) / (prev_low[2] - low[2])
+                    low = tuple(u + f * (v - u) for u, v in zip(prev_low, low, strict=True))
+                break
+            prev_y, prev_low = y, low
+            xfrc[:] = wrench(d.qpos, d.qvel)
+            mujoco.mj_step(m, d)
+        arr = np.array(pos)
+        if landed:
+            landing = placement.to_court(low)[:2]
+        elif hit_net and crossing is not None:
+            landing = (crossing[0], 0.0)  # it drops at the net's foot, on the server's side
+        else:
+            landing = None
+        return FlightPath(
+            time_s=np.array(times),
+            position_m=arr,
+            axis=np.array(axes),
+            apex_height_m=float(arr[:, 2].max() - floor),
+            net_clearance_m=None if crossing is None else float(crossing[1]),
+            net_crossing_x_m=None if crossing is None else float(crossing[0]),
+            landing_point_m=None if landing is None else (float(landing[0]), float(landing[1])),
+            landed=landed,
+            hit_net=hit_net,
+        )
+
+
+def fly_in_mujoco(
+    twin, placement: CourtPlacement, max_flight_s: float = MAX_FLIGHT_S
+) -> tuple[float, float] | None:
+    """The reference: continue the twin's MuJoCo simulation from its current state with the
+    robot frozen (its joints held where they are, at rest) until the shuttle first touches the
+    floor; returns the court (x, y) of that contact point, or None (timed out, or the net
+    touched first). The court must be where the MJCF draws it (``placement`` is only used to
+    express the point in court coordinates)."""
+    m, d = twin.model, twin.data
+    a = twin.addresses
+    floor = int(m.geom("floor").id)
+    net = {int(m.geom(n).id) for n in ("net_left", "net_right")}
+    robot_q = [a.hit_qpos, a.flex_qpos, a.rail_qpos, a.roll_qpos]
+    robot_v = [a.hit_qvel, a.flex_qvel, int(m.joint("rail").dofadr[0]), int(m.joint("roll").dofadr[0])]
+    held = d.qpos[robot_q].copy()
+    d.ctrl[:] = 0.0
+    for _ in range(round(max_flight_s / m.opt.timestep)):
+        d.qpos[robot_q] = held
+        d.qvel[robot_v] = 0.0
+        twin.step()
+        for i in range(d.ncon):
+            g = {int(d.contact.geom1[i]), int(d.contact.geom2[i])}
+            if g & net:
+                return None
+            if floor in g:
+                return placement.to_court(d.contact.pos[i])[:2]
+    return None
