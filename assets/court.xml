@@ -4,7 +4,8 @@
   by scene.xml inside the frame that places it relative to the robot. Dimensions to the outer
   edges of the 40 mm lines; twin/court.py holds the same numbers for the score
   (tests/test_court.py compares them with this file, compiled). Lines: thin visual boxes,
-  group 2, no contacts; only the floor and the net collide, through scene.xml's pairs.
+  group 2, no contacts; only the floor and the net (net_left, net_right: group 3,
+  the visual net beside them in group 2) collide, through scene.xml's pairs.
 -->
 <mujoco model="court">
   <!-- The court surface; the robot's base stands on it at the default placement [README 12]. -->
@@ -34,6 +35,12 @@
   <!-- Net, 760 mm deep, its top 1.524 m at the centre and 1.55 m at the posts: two straight
        halves tilted by atan(0.026 / 3.05); 20 mm thick so a 1 ms step cannot pass through
        it [BWF Law 1.8-1.10; design]. -->
-  <geom name="net_left" class="court_net" pos="-1.525 0 1.157" size="1.52506 0.01 0.38" euler="0 0.0085244 0"/>
-  <geom name="net_right" class="court_net" pos="1.525 0 1.157" size="1.52506 0.01 0.38" euler="0 -0.0085244 0"/>
+  <geom name="net_left" class="court_net_collision" pos="-1.525 0 1.157" size="1.52506 0.01 0.38"
+        euler="0 0.0085244 0"/>
+  <geom name="net_right" class="court_net_collision" pos="1.525 0 1.157" size="1.52506 0.01 0.38"
+        euler="0 -0.0085244 0"/>
+  <geom name="court_net_left" class="court_net" pos="-1.525 0 1.157" size="1.52506 0.002 0.38"
+        euler="0 0.0085244 0"/>
+  <geom name="court_net_right" class="court_net" pos="1.525 0 1.157" size="1.52506 0.002 0.38"
+        euler="0 -0.0085244 0"/>
 </mujoco>

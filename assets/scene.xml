@@ -49,11 +49,15 @@
       <!-- Feathers on strings: soft and critically damped, friction 0.3 [design; README 7]. -->
       <pair condim="3" friction="0.3 0.3 0.005 0.0001 0.0001" solref="0.004 1" solimp="0.9 0.95 0.002"/>
     </default>
+    <default class="court_floor">
+      <!-- Collides only through the explicit pairs below; group 0 like MuJoCo's ground planes. -->
+      <geom contype="0" conaffinity="0" group="0" rgba="0.25 0.45 0.35 1"/>
+    </default>
+    <default class="court_net_collision">
+      <geom type="box" contype="0" conaffinity="0" group="3" rgba="0.9 0.3 0.3 0.3"/>
+    </default>
     <default class="court">
       <geom contype="0" conaffinity="0" group="2"/>
-      <default class="court_floor">
-        <geom rgba="0.25 0.45 0.35 1"/>
-      </default>
       <default class="court_line">
         <geom type="box" rgba="0.95 0.95 0.95 1"/>
       </default>

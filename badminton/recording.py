@@ -5,8 +5,13 @@ One ``.rrd`` file holds any number of serves, each under ``/serves/<label>``:
 * ``/serves/<label>/world/<body>`` — every body's pose over time (``Transform3D``), its
   geoms as static children (``Boxes3D``, ``Capsules3D``, ``Cylinders3D``,
   ``Ellipsoids3D``) in the body frame, taken from the compiled MuJoCo model;
-* ``/serves/<label>/world/shuttle_path`` — the shuttle's trajectory, and
-  ``/serves/<label>/world/contact`` the first racket-shuttle contact point;
+* ``/serves/<label>/world/shuttle_path`` — the shuttle's trajectory from the release to the
+  floor (the simulated serve, then its own flight, ``twin/flight.py``: the shuttle body keeps
+  moving on the timeline until it lands), ``/serves/<label>/world/contact`` the first
+  racket-shuttle contact point and ``/serves/<label>/world/landing`` where it lands;
+* ``/serves/<label>/world/court`` — the court of ``twin/court.py`` where the serve put the
+  robot: its lines (line strips 40 mm wide), the net (a translucent box, its top cord and the
+  posts) and the singles service court the serve must land in;
 * ``/serves/<label>/plots/{q,qdot,flex,u,reward}`` — hit angle (rad), hit velocity
   (rad/s), racket flex (rad), drive voltage (V, applied) and the reward of eq. (9);
 * ``/serves/<label>/score`` — the score table as a text document.
@@ -31,6 +36,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 TIMELINE = "sim_time"
+#: MJCF geoms of assets/court.xml drawn from twin/court.py instead (at the serve's placement).
+COURT_GEOM_PREFIXES = ("court_", "net_")
 SIGNALS = (
     ("q", "hit angle q [rad]"),
     ("qdot", "hit velocity qdot [rad/s]"),
@@ -117,6 +124,78 @@ def _body_poses(m: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np.nda
     return pos, quat
 
 
+def _log_flight(rec: rr.RecordingStream, entity: str, tr: Any, m: mujoco.MjModel) -> None:
+    """The shuttle body's pose over its own flight after the simulated serve (axis along the path)."""
+    fl = tr.flight
+    quat = np.zeros((fl.axis.shape[0], 4))
+    for i, axis in enumerate(fl.axis):
+        mujoco.mju_quatZ2Vec(quat[i], np.asarray(axis, dtype=float))
+    ipos = np.asarray(m.body_ipos[m.body("shuttle").id])
+    origin = fl.position_m - np.array([_rotate(q, ipos) for q in quat]) if ipos.any() else fl.position_m
+    rec.send_columns(
+        entity,
+        indexes=[rr.TimeColumn(TIMELINE, duration=tr.time_s[-1] + fl.time_s)],
+        columns=rr.Transform3D.columns(translation=origin, quaternion=_quat_xyzw(quat)),
+    )
+
+
+def _rotate(q_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, dtype=float), q_wxyz)
+    return out
+
+
+def _log_court(rec: rr.RecordingStream, entity: str, placement: Any) -> None:
+    """The court of twin/court.py in the robot's world: lines, net, posts, the serve's target."""
+    from badminton_twin.twin.court import BWF, line_segments
+
+    def world(x: float, y: float, z: float) -> list[float]:
+        return list(placement.to_world((x, y, z)))
+
+    z = 0.002
+    strips = [[world(*a, z), world(*b, z)] for _n, a, b in line_segments(BWF)]
+    rec.log(
+        f"{entity}/lines",
+        rr.LineStrips3D(strips, radii=[BWF.line_width_m / 2], colors=[[240, 240, 240, 255]]),
+        static=True,
+    )
+    px, top, bottom = BWF.post_x_m, BWF.net_centre_height_m, BWF.net_centre_height_m - BWF.net_depth_m
+    cord = [
+        world(-px, 0.0, BWF.net_post_height_m),
+        world(0.0, 0.0, top),
+        world(px, 0.0, BWF.net_post_height_m),
+    ]
+    posts = [[world(s * px, 0.0, 0.0), world(s * px, 0.0, BWF.net_post_height_m)] for s in (-1, 1)]
+    rec.log(
+        f"{entity}/net_cord",
+        rr.LineStrips3D([cord, *posts], radii=[0.01], colors=[[60, 60, 60, 255]]),
+        static=True,
+    )
+    yaw = np.radians(placement.robot_yaw_deg)
+    rec.log(
+        f"{entity}/net",
+        rr.Boxes3D(
+            centers=[world(0.0, 0.0, (top + bottom) / 2)],
+            half_sizes=[[px, 0.005, (top - bottom) / 2]],
+            quaternions=[[0.0, 0.0, float(np.sin(-yaw / 2)), float(np.cos(-yaw / 2))]],
+            colors=[[230, 230, 230, 90]],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    t = BWF.serve_target()
+    corners = [(t.x_min_m, t.y_min_m), (t.x_max_m, t.y_min_m), (t.x_max_m, t.y_max_m), (t.x_min_m, t.y_max_m)]
+    rec.log(
+        f"{entity}/serve_target",
+        rr.LineStrips3D(
+            [[world(x, y, 0.004) for x, y in [*corners, corners[0]]]],
+            radii=[0.01],
+            colors=[[80, 200, 255, 255]],
+        ),
+        static=True,
+    )
+
+
 def blueprint(labels: Sequence[str]) -> rrb.Blueprint:
     plots = [
         rrb.TimeSeriesView(
@@ -171,6 +250,8 @@ def record_serves(
         rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         # static geometry in body frames (and the world body's own geoms)
         for g in range(m.ngeom):
+            if m.geom(g).name.startswith(COURT_GEOM_PREFIXES):
+                continue
             arch = _geom_archetype(m, g)
             if arch is None:
                 continue
@@ -187,13 +268,26 @@ def record_serves(
                 indexes=[times],
                 columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_quat_xyzw(quat[:, b])),
             )
-        # shuttle path and the contact point
+        # shuttle path (the serve, then its flight to the floor) and the contact point
         shuttle = m.body("shuttle").id
+        path = pos[:, shuttle]
+        if tr.flight is not None:
+            _log_flight(rec, f"{root}/world/shuttle", tr, m)
+            path = np.concatenate([path, tr.flight.position_m])
         rec.log(
             f"{root}/world/shuttle_path",
-            rr.LineStrips3D([pos[:, shuttle]], radii=[0.002], colors=[[255, 200, 40, 255]]),
+            rr.LineStrips3D([path], radii=[0.002], colors=[[255, 200, 40, 255]]),
             static=True,
         )
+        _log_court(rec, f"{root}/world/court", tr.placement)
+        landing = result.score.landing_point_m
+        if landing is not None:
+            p = tr.placement.to_world((landing[0], landing[1], 0.0))
+            rec.log(
+                f"{root}/world/landing",
+                rr.Points3D([p], radii=[0.03], colors=[[255, 60, 200, 255]], labels=["landing"]),
+                static=True,
+            )
         if tr.contact_point is not None:
             rec.set_time(TIMELINE, duration=float(tr.contact_time_s))
             rec.log(

@@ -9,13 +9,13 @@ from badminton_twin.twin.controllers import (
     bang_bang_double_integrator,
     nominal_bang_bang,
 )
+from badminton_twin.twin.drop import measure_drop_time
 from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
 from badminton_twin.twin.errors import TwinError
 from badminton_twin.twin.model import Twin, TwinAddresses, load_model
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from badminton_twin.twin.drop import measure_drop_time
 from badminton_twin.twin.serve import ServeConfig, ServeRunner
 from badminton_twin.twin.variation import ModelVariation, VariationApplier
 

@@ -24,6 +24,7 @@ __all__ = [
     "CourtDimensions",
     "CourtPlacement",
     "ServiceCourt",
+    "line_segments",
     "serve_fault",
 ]
 
@@ -186,3 +187,22 @@ def serve_fault(
     if y > target.y_max_m:
         return "beyond the back boundary line"
     return "wide of the singles side line" if x < target.x_min_m else "in the wrong service court"
+
+
+def line_segments(court: CourtDimensions = BWF) -> list[tuple[str, tuple[float, float], tuple[float, float]]]:
+    """Every painted line as (name, start, end) of its centre line (court frame, m); each is
+    ``line_width_m`` wide. For drawings (the Rerun recording); assets/court.xml has the same."""
+    w2 = court.line_width_m / 2
+    hl, hw, sw = court.half_length_m, court.doubles_width_m / 2, court.singles_width_m / 2
+    out: list[tuple[str, tuple[float, float], tuple[float, float]]] = []
+    for side, sx in (("left", -1.0), ("right", 1.0)):
+        out.append((f"side_doubles_{side}", (sx * (hw - w2), -hl), (sx * (hw - w2), hl)))
+        out.append((f"side_singles_{side}", (sx * (sw - w2), -hl), (sx * (sw - w2), hl)))
+    for half, sy in (("server", -1.0), ("receiver", 1.0)):
+        out.append((f"back_{half}", (-hw, sy * (hl - w2)), (hw, sy * (hl - w2))))
+        y_long = sy * (hl - court.doubles_long_service_m + w2)
+        out.append((f"long_doubles_{half}", (-hw, y_long), (hw, y_long)))
+        y_short = sy * (court.short_service_m + w2)
+        out.append((f"short_{half}", (-hw, y_short), (hw, y_short)))
+        out.append((f"centre_{half}", (0.0, sy * court.short_service_m), (0.0, sy * hl)))
+    return out

@@ -93,6 +93,7 @@ class FlightPath:
     time_s: np.ndarray  #: (n,) from the hand-off
     position_m: np.ndarray  #: (n, 3) world
     axis: np.ndarray  #: (n, 3) the shuttle's axis (cork to skirt), world
+    flight_time_s: float | None  #: from the hand-off to the touch-down (or the net; None: timed out)
     apex_height_m: float  #: the centre of mass's highest point above the floor
     net_clearance_m: float | None  #: lowest point above the net's top at the crossing (None: never crossed)
     net_crossing_x_m: float | None  #: court x of the crossing
@@ -136,6 +137,21 @@ class FreeFlight:
         self.aero = ShuttleAero(self.model, aero)
         self.shape = ShuttleShape.of(model)
         self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
+        self._ipos = tuple(float(v) for v in self.model.body_ipos[1])
+
+    def _pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(centre of mass, axis) of the current state, from qpos (mj_step leaves the
+        kinematics of the state before the step)."""
+        px, py, pz, w, x, y, z = self.data.qpos.tolist()
+        ax = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        ix, iy, iz = self._ipos
+        if ix or iy:
+            r0 = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+            r1 = (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
+            px, py, pz = (px + r0[k] * ix + r1[k] * iy + ax[k] * iz for k in range(3))
+        elif iz:
+            px, py, pz = px + ax[0] * iz, py + ax[1] * iz, pz + ax[2] * iz
+        return (px, py, pz), ax
 
     def fly(
         self,
@@ -149,61 +165,71 @@ class FreeFlight:
         m, d = self.model, self.data
         d.qpos[:] = qpos
         d.qvel[:] = qvel
-        d.time = 0.0
-        mujoco.mj_kinematics(m, d)
         shape, floor = self.shape, placement.floor_z_world_m
-        cy, sy = (
-            math.cos(math.radians(placement.robot_yaw_deg)),
-            math.sin(math.radians(placement.robot_yaw_deg)),
-        )
+        yaw = math.radians(placement.robot_yaw_deg)
+        cy, sy = math.cos(yaw), math.sin(yaw)
         xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench, float(m.opt.timestep)
-        xpos, xmat = d.xipos[1], d.xmat[1]
-        times, pos, axes = [], [], []
+        times: list[float] = []
+        pos: list[tuple[float, float, float]] = []
+        axes: list[tuple[float, float, float]] = []
         crossing: tuple[float, float] | None = None
-        prev_y = prev_low = None
-        landed = hit_net = False
+        prev_y, prev_low = math.nan, (math.nan, math.nan, math.inf)
+        t_end, end = math.nan, "timeout"
         for k in range(int(max_flight_s / h) + 1):
-            p = (float(xpos[0]), float(xpos[1]), float(xpos[2]))
-            ax = (float(xmat[2]), float(xmat[5]), float(xmat[8]))
+            p, ax = self._pose()
             low = shape.lowest_point(p, ax)
             y = sy * p[0] + cy * p[1] + placement.robot_y_m
             times.append(k * h)
             pos.append(p)
             axes.append(ax)
-            if crossing is None and prev_y is not None and prev_y < 0.0 <= y:
+            if crossing is None and prev_y < 0.0 <= y:
                 f = -prev_y / (y - prev_y)
                 x_c = placement.to_court(tuple(u + f * (v - u) for u, v in zip(pos[-2], p, strict=True)))[0]
-                z_low = prev_low[2] + f * (low[2] - prev_low[2])
-                crossing = (x_c, z_low - floor - court.net_height_m(x_c))
+                crossing = (x_c, prev_low[2] + f * (low[2] - prev_low[2]) - floor - court.net_height_m(x_c))
                 if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m:
-                    hit_net = True
+                    t_end, end = (k - 1 + f) * h, "net"
                     break
             if low[2] <= floor:
-                landed = True
-                if prev_low is not None and prev_low[2] > floor:  # between the last two samples
+                f = 1.0
+                if prev_low[2] < math.inf:  # between the last two samples
                     f = (prev_low[2] - floor) / (prev_low[2] - low[2])
                     low = tuple(u + f * (v - u) for u, v in zip(prev_low, low, strict=True))
+                t_end, end = (k - 1 + f) * h, "floor"
                 break
             prev_y, prev_low = y, low
             xfrc[:] = wrench(d.qpos, d.qvel)
             mujoco.mj_step(m, d)
+        return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end)
+
+    @staticmethod
+    def _path(
+        times: list[float],
+        pos: list[tuple[float, float, float]],
+        axes: list[tuple[float, float, float]],
+        floor: float,
+        crossing: tuple[float, float] | None,
+        placement: CourtPlacement,
+        low: tuple[float, ...],
+        t_end: float,
+        end: str,
+    ) -> FlightPath:
         arr = np.array(pos)
-        if landed:
-            landing = placement.to_court(low)[:2]
-        elif hit_net and crossing is not None:
+        landing: tuple[float, ...] | None = None
+        if end == "floor":
+            landing = placement.to_court(low)[:2]  # type: ignore[arg-type]
+        elif end == "net" and crossing is not None:
             landing = (crossing[0], 0.0)  # it drops at the net's foot, on the server's side
-        else:
-            landing = None
         return FlightPath(
             time_s=np.array(times),
             position_m=arr,
             axis=np.array(axes),
+            flight_time_s=None if end == "timeout" else float(t_end),
             apex_height_m=float(arr[:, 2].max() - floor),
             net_clearance_m=None if crossing is None else float(crossing[1]),
             net_crossing_x_m=None if crossing is None else float(crossing[0]),
             landing_point_m=None if landing is None else (float(landing[0]), float(landing[1])),
-            landed=landed,
-            hit_net=hit_net,
+            landed=end == "floor",
+            hit_net=end == "net",
         )
 
 

@@ -100,6 +100,7 @@ class ServeTrace:
     t_start_s: float
     t_hit_s: float
     flight: FlightPath | None = None  #: the flight after the simulation's end (twin.flight), to the floor
+    placement: CourtPlacement = DEFAULT_PLACEMENT  #: where the robot stood on the court
 
 
 @dataclass
@@ -230,8 +231,9 @@ def _outcome_fields(
         j = min(i + 1, rec.steps)
         frac = 0.0 if c.time_s is None or j == i else min(1.0, max(0.0, (c.time_s - t[i]) / (t[j] - t[i])))
         (p0, axis), (p1, _) = _shuttle_pose(twin, rec.qpos[i]), _shuttle_pose(twin, rec.qpos[j])
+        frac = float(frac)
         p = (p0[0] + frac * (p1[0] - p0[0]), p0[1] + frac * (p1[1] - p0[1]), p0[2] + frac * (p1[2] - p0[2]))
-        out["contact_height_m"] = flight.shape.highest_z(p, axis) - floor  # type: ignore[arg-type]
+        out["contact_height_m"] = float(flight.shape.highest_z(p, axis) - floor)  # type: ignore[arg-type]
         d, a = twin.data, twin.addresses
         path = flight.fly(
             d.qpos[a.shuttle_qpos : a.shuttle_qpos + 7],
@@ -239,7 +241,7 @@ def _outcome_fields(
             placement,
         )
         z_sim = float(np.max(rec.qpos[i : rec.steps + 1, a.shuttle_qpos + 2])) - floor
-        out["apex_height_m"] = max(z_sim, path.apex_height_m)
+        out["apex_height_m"] = float(max(z_sim, path.apex_height_m))
         out["net_clearance_m"] = path.net_clearance_m
         out["landing_point_m"] = None if path.landing_point_m is None else list(path.landing_point_m)
     fault = serve_fault(
@@ -344,5 +346,6 @@ def score_serve(
         t_start_s=times.start_time_s,
         t_hit_s=times.hit_time_s,
         flight=path,
+        placement=placement,
     )
     return ServeResult(score, trace)

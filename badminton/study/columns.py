@@ -12,7 +12,7 @@ from badminton_twin.study.scenarios import ServeJob
 #: Columns every row has before the parameters and the scores.
 ID_COLUMNS = ("serve_id", "scenario", "controller", "seed", "status", "error", "success")
 #: Score keys (ServeScore) that are not scalar and are flattened or dropped.
-SCORE_SKIP = ("controller", "shuttle_velocity_after_hit_m_s", "mujoco_warnings")
+SCORE_SKIP = ("controller", "shuttle_velocity_after_hit_m_s", "landing_point_m", "mujoco_warnings")
 
 
 def score_columns() -> list[str]:
@@ -24,6 +24,8 @@ def score_columns() -> list[str]:
         "shuttle_vx_after_hit_m_s",
         "shuttle_vy_after_hit_m_s",
         "shuttle_vz_after_hit_m_s",
+        "landing_x_m",  #: landing_point_m, court frame (twin.court)
+        "landing_y_m",
         "mujoco_warnings",
     ]
     cols += [f"check_{name}" for name in CHECK_NAMES]

@@ -145,6 +145,8 @@ def _fill_score(row: dict[str, Any], score: dict[str, Any]) -> list[str]:
     sv = score["shuttle_velocity_after_hit_m_s"]
     if sv is not None:
         row["shuttle_vx_after_hit_m_s"], row["shuttle_vy_after_hit_m_s"], row["shuttle_vz_after_hit_m_s"] = sv
+    if score["landing_point_m"] is not None:
+        row["landing_x_m"], row["landing_y_m"] = score["landing_point_m"]
     row["mujoco_warnings"] = ";".join(f"{k}={v}" for k, v in sorted(score["mujoco_warnings"].items())) or None
     return [k for k, v in row.items() if isinstance(v, float) and not math.isfinite(v)]
 

@@ -1,0 +1,155 @@
+"""The shuttle's flight after the hit (twin/flight.py) against bounds derived from physics,
+the fast free flight against the full MuJoCo twin, and the serve's verdict at the net."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from badminton_twin.twin import ServeConfig, ServeRunner, ServeTask, Twin, nominal_bang_bang
+from badminton_twin.twin.aero import AeroConfig
+from badminton_twin.twin.court import BWF, CourtPlacement, serve_fault
+from badminton_twin.twin.flight import FreeFlight, fly_in_mujoco
+
+G = 9.81
+#: A placement with the court's y along the world's: the net 20 m away (never reached).
+FAR_NET = CourtPlacement(robot_x_m=0.0, robot_y_m=-20.0, robot_yaw_deg=0.0)
+
+
+@pytest.fixture(scope="module")
+def twin() -> Twin:
+    return Twin()
+
+
+@pytest.fixture(scope="module")
+def free(twin: Twin) -> FreeFlight:
+    return FreeFlight(twin.model, twin.stepper.aero.config)
+
+
+def _reach(free: FreeFlight) -> float:
+    """No point of the shuttle is further than this from its centre of mass."""
+    s = free.shape
+    return max([abs(s.cork_centre_m) + s.cork_radius_m] + [math.hypot(z, r) for z, r in s.circles])
+
+
+def _launch(free: FreeFlight, height_m: float, v: tuple[float, float, float], placement=FAR_NET):
+    """A shuttle launched by hand from ``height_m`` (its centre of mass), cork first along v."""
+    speed = float(np.linalg.norm(v))
+    axis = -np.asarray(v) / speed  # cork leads
+    quat = np.zeros(4)
+    mujoco.mju_quatZ2Vec(quat, axis)
+    qpos = np.array([0.0, 0.0, height_m, *quat])
+    return free.fly(qpos, np.array([*v, 0.0, 0.0, 0.0]), placement)
+
+
+def _fall_time_1d(height_m: float, w0: float, vt: float) -> float:
+    """Closed form: time for a body with quadratic drag, dw/dt = g (1 - w^2 / vt^2), to fall
+    height_m from a downward speed w0 < vt (w = vt tanh(g t / vt + atanh(w0 / vt)))."""
+    a = math.atanh(w0 / vt)
+    return vt / G * (math.acosh(math.cosh(a) * math.exp(G * height_m / vt**2)) - a)
+
+
+@pytest.mark.parametrize("speed", [2.0, 5.0, 9.0])
+@pytest.mark.parametrize("dip_deg", [0.0, 20.0])
+def test_hand_launch_lands_within_the_drag_free_and_drag_bound_bounds(free: FreeFlight, speed, dip_deg):
+    """Launched level or downwards from 1.2 m. Bounds (u horizontal, w downward speed):
+
+    * range <= the drag-free range u0 t_free, t_free from h = w0 t + g t^2 / 2 (drag only slows);
+    * flight time >= the closed-form vertical fall with quadratic drag: dw/dt = g - k |v| w
+      <= g - k w^2 because |v| >= w, so w stays below the 1-D solution and the fall takes longer;
+    * range >= u0 (1 - exp(-k V T)) / (k V): du/dt = -k |v| u >= -k V u, with the speed never
+      above V = max(v0, v_t) (at |v| >= v_t drag outweighs gravity), over T >= the 1-D time.
+
+    The centre of mass lands between 0 and ``reach`` above the floor, within ``reach``
+    horizontally of the lowest point."""
+    dip = math.radians(dip_deg)
+    u0, w0 = speed * math.cos(dip), speed * math.sin(dip)
+    h = 1.2
+    path = _launch(free, h, (0.0, u0, -w0))
+    assert path.landed and not path.hit_net and path.flight_time_s is not None
+    reach = _reach(free)
+    rng = path.landing_point_m[1] - FAR_NET.robot_y_m
+    t_free = (-w0 + math.sqrt(w0 * w0 + 2 * G * h)) / G
+    assert rng <= u0 * t_free + reach
+    aero = AeroConfig()
+    vt = aero.terminal_velocity_m_s(free.mass_kg)
+    k = G / vt**2
+    if w0 < vt:
+        t_min = _fall_time_1d(h - reach, w0, vt)
+        assert path.flight_time_s >= t_min - 1e-3
+        big_v = max(speed, vt)
+        assert rng >= u0 * (1 - math.exp(-k * big_v * t_min)) / (k * big_v) - reach
+    assert path.apex_height_m == pytest.approx(h, abs=0.01)  # it never rises
+
+
+def test_upward_launch_stays_under_the_drag_free_parabola(free: FreeFlight):
+    """An upward launch: apex below h + w0^2 / 2g, range below the drag-free range."""
+    h, u0, w0 = 1.0, 4.0, 4.0
+    path = _launch(free, h, (0.0, u0, w0))
+    assert path.landed
+    assert h < path.apex_height_m < h + w0 * w0 / (2 * G)
+    t_free = (w0 + math.sqrt(w0 * w0 + 2 * G * h)) / G
+    assert path.landing_point_m[1] - FAR_NET.robot_y_m < u0 * t_free + _reach(free)
+
+
+@pytest.mark.parametrize("hit_velocity", [3.0, 5.0])
+def test_free_flight_lands_where_the_full_twin_does(twin: Twin, hit_velocity):
+    """From the end of a real serve: the shuttle alone (4 ms steps) and the whole MuJoCo twin
+    continued with the robot frozen (1 ms steps, floor contact) land within 1.5 cm."""
+    task = ServeTask(hit_velocity_rad_s=hit_velocity)
+    runner = ServeRunner(twin, ServeConfig(task=task))
+    result = runner.run(nominal_bang_bang(twin, task))
+    assert result.score.intercepted
+    fast = result.score.landing_point_m
+    ref = fly_in_mujoco(twin, runner.config.placement)
+    assert ref is not None
+    assert math.dist(fast, ref) < 0.015
+    assert result.trace.flight is not None and result.trace.flight.landed
+
+
+def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
+    """Launched level at 1.0 m, 1.5 m before the net: it meets the net (below its top), the
+    flight ends there, and the serve is a fault; the full twin's net stops it too."""
+    placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-1.5, robot_yaw_deg=0.0)
+    path = _launch(free, 1.0, (0.0, 6.0, 0.0), placement)
+    assert path.hit_net and not path.landed
+    assert path.net_clearance_m is not None and path.net_clearance_m < 0
+    assert path.landing_point_m[1] == 0.0
+    fault = serve_fault(
+        BWF,
+        intercepted=True,
+        contact_height_m=1.0,
+        net_clearance_m=path.net_clearance_m,
+        net_crossing_x_m=path.net_crossing_x_m,
+        landing_point_m=path.landing_point_m,
+    )
+    assert fault == "hit the net"
+    # the same launch in the full twin, towards its MJCF net (at the default placement)
+    from badminton_twin.twin.court import DEFAULT_PLACEMENT as P
+
+    d = twin.data
+    a = twin.addresses
+    twin.reset()
+    d.eq_active[a.hold_eq] = 0
+    start = np.array(P.to_world((0.0, -1.0, 1.0)))
+    towards = np.array(P.to_world((0.0, 1.0, 1.0))) - start
+    towards /= np.linalg.norm(towards)
+    quat = np.zeros(4)
+    mujoco.mju_quatZ2Vec(quat, -towards)
+    d.qpos[a.shuttle_qpos : a.shuttle_qpos + 7] = [*start, *quat]
+    d.qvel[a.shuttle_qvel : a.shuttle_qvel + 6] = [*(6.0 * towards), 0, 0, 0]
+    mujoco.mj_forward(twin.model, d)
+    assert fly_in_mujoco(twin, P, max_flight_s=2.0) is None  # the net, not the floor
+
+
+def test_clearing_the_net_reports_the_clearance(free: FreeFlight):
+    """A lob over the net: positive clearance, equal to the path's lowest point minus the net there."""
+    placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-2.0, robot_yaw_deg=0.0)
+    path = _launch(free, 1.0, (0.0, 6.0, 6.0), placement)
+    assert not path.hit_net and path.landed
+    assert path.net_clearance_m is not None and path.net_clearance_m > 0.0
+    assert path.net_crossing_x_m == pytest.approx(0.0, abs=1e-6)
+    assert path.landing_point_m[1] > 0.0
