@@ -79,15 +79,9 @@
 
   <worldbody>
     <light name="sun" pos="0 -1 4" dir="0 0.3 -1" directional="true"/>
-
-    <!-- Cameras for render_mode="rgb_array"/"human" and `badminton serve --video`
-         (twin/render.py): "side", an elevated view of the swing (the hit axis is vertical,
-         so the racket sweeps a horizontal plane) with the drop above the hit point;
-         "shuttle_fall", looking down along the shuttle's fall onto the hit point, a
-         little off the vertical so the drop clamp does not hide it [design]. -->
+    <!-- Cameras (twin/render.py): "side" views the swing, "shuttle_fall" looks down the fall [design]. -->
     <camera name="side" pos="1.0 -1.47 2.1" xyaxes="0.926 0.378 0 -0.134 0.327 0.935" fovy="45"/>
-    <camera name="shuttle_fall" pos="0.60 -0.22 2.7" xyaxes="0.993 0 -0.115 0.016 0.990 0.138"
-            fovy="45"/>
+    <camera name="shuttle_fall" pos="0.60 -0.22 2.7" xyaxes="0.993 0 -0.115 0.016 0.990 0.138" fovy="45"/>
     <!-- Robot placement: the court seen from the robot, which stands in the right service
          court 0.6 m behind the short service line, turned 25 deg so that it serves diagonally
          (twin/court.py DEFAULT_PLACEMENT: base at court (1.25, -2.60), yaw 25 deg) [README 12]. -->
