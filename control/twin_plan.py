@@ -18,8 +18,9 @@ import numpy as np
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.lti import LtiModel, load_model_file
 from badminton_twin.control.model_cache import twin_model
-from badminton_twin.control.plan_file import load_profile, save_profile, warn_if_other_physics
+from badminton_twin.control.plan_file import load_profile, save_profile
 from badminton_twin.control.planner import PlanResult, PlanSpec, plan_paper, plan_time_optimal
+from badminton_twin.control.planner_spec import Method, Smoothing
 from badminton_twin.twin.controllers import OpenLoopProfile
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
@@ -71,7 +72,7 @@ def plan_controller(twin: Twin, task: ServeTask, plan_file: Path | None = None) 
             raise ControlError(
                 f"plan file {plan_file} was made for {name} (q, qdot) = {got}, the serve asks {want}"
             )
-    warn_if_other_physics(plan_file, prof.twin_fingerprint, twin)
+    twin.warn_if_other_physics(plan_file, prof.twin_fingerprint)
     return OpenLoopProfile(prof.voltages_v, prof.ts_s, motion_time_s=prof.motion_time_s, name="plan")
 
 
@@ -109,8 +110,8 @@ class PlanRequest:
     target_angle_rad: float
     target_velocity_rad_s: float
     max_motion_time_s: float
-    method: str = "fast"
-    smoothing: str = "energy"
+    method: Method = "fast"
+    smoothing: Smoothing = "energy"
     ts_s: float | None = None
     drive_limit_v: float | None = None
     model_file: Path | None = None  #: plan on this model (default: the twin's identified model)

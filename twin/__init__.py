@@ -11,7 +11,7 @@ from badminton_twin.twin.controllers import (
 )
 from badminton_twin.twin.drop import measure_drop_time
 from badminton_twin.twin.env import ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
-from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.errors import TwinError, TwinWarning
 from badminton_twin.twin.model import Twin, TwinAddresses, load_model
 from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import ServeResult, ServeScore, ServeTrace
@@ -41,6 +41,7 @@ __all__ = [
     "Twin",
     "TwinAddresses",
     "TwinError",
+    "TwinWarning",
     "VariationApplier",
     "bang_bang_controller",
     "bang_bang_double_integrator",
