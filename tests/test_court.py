@@ -71,7 +71,8 @@ def test_net_top_is_1524_at_the_centre_and_155_at_the_posts(model):
             x, _y, z = DEFAULT_PLACEMENT.to_court(top)
             assert z == pytest.approx(BWF.net_height_m(x), abs=1e-3)
         assert sign * (lo[0] + hi[0]) > 0
-    assert BWF.net_height_m(0.0) == 1.524 and BWF.net_height_m(BWF.post_x_m) == pytest.approx(1.55)
+    assert BWF.net_height_m(0.0) == 1.524
+    assert BWF.net_height_m(BWF.post_x_m) == pytest.approx(1.55)
 
 
 def test_only_the_floor_and_net_collide_besides_the_strings(model):
@@ -84,7 +85,9 @@ def test_only_the_floor_and_net_collide_besides_the_strings(model):
     }
     for name in court:
         g = model.geom(name).id
-        assert model.geom_group[g] == 2 and model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+        assert model.geom_group[g] == 2
+        assert model.geom_contype[g] == 0
+        assert model.geom_conaffinity[g] == 0
         assert g not in paired
     others = {
         model.geom(int(model.pair_geom1[i])).name
@@ -101,8 +104,10 @@ def test_the_robot_stands_in_the_right_service_court(model):
     w = BWF.line_width_m
     for name in ("guide", "carriage_box"):
         lo, hi = _box_in_court(model, name)
-        assert right.x_min_m + w / 2 < lo[0] and hi[0] < right.x_max_m - w
-        assert right.y_min_m + w < lo[1] and hi[1] < right.y_max_m - w
+        assert right.x_min_m + w / 2 < lo[0]
+        assert hi[0] < right.x_max_m - w
+        assert right.y_min_m + w < lo[1]
+        assert hi[1] < right.y_max_m - w
 
 
 def test_placement_round_trip_and_the_diagonal():
@@ -112,9 +117,11 @@ def test_placement_round_trip_and_the_diagonal():
     assert p.floor_z_world_m == pytest.approx(0.2)
     # the robot's serve direction +y turns towards -x, across the centre line
     vx, vy, _ = p.vector_to_court((0.0, 1.0, 0.0))
-    assert vx < 0 < vy and math.hypot(vx, vy) == pytest.approx(1.0)
+    assert vx < 0 < vy
+    assert math.hypot(vx, vy) == pytest.approx(1.0)
     target = BWF.serve_target()
-    assert target.x_max_m == 0.0 and target.x_min_m == pytest.approx(-2.59)
+    assert target.x_max_m == 0.0
+    assert target.x_min_m == pytest.approx(-2.59)
     assert (target.y_min_m, target.y_max_m) == pytest.approx((1.98, 6.70))
 
 

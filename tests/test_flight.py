@@ -69,7 +69,9 @@ def test_hand_launch_lands_within_the_drag_free_and_drag_bound_bounds(free: Free
     u0, w0 = speed * math.cos(dip), speed * math.sin(dip)
     h = 1.2
     path = _launch(free, h, (0.0, u0, -w0))
-    assert path.landed and not path.hit_net and path.flight_time_s is not None
+    assert path.landed
+    assert not path.hit_net
+    assert path.flight_time_s is not None
     reach = _reach(free)
     rng = path.landing_point_m[1] - FAR_NET.robot_y_m
     t_free = (-w0 + math.sqrt(w0 * w0 + 2 * G * h)) / G
@@ -107,7 +109,8 @@ def test_free_flight_lands_where_the_full_twin_does(twin: Twin, hit_velocity):
     ref = fly_in_mujoco(twin, runner.config.placement)
     assert ref is not None
     assert math.dist(fast, ref) < 0.015
-    assert result.trace.flight is not None and result.trace.flight.landed
+    assert result.trace.flight is not None
+    assert result.trace.flight.landed
 
 
 def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
@@ -115,8 +118,10 @@ def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
     flight ends there, and the serve is a fault; the full twin's net stops it too."""
     placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-1.5, robot_yaw_deg=0.0)
     path = _launch(free, 1.0, (0.0, 6.0, 0.0), placement)
-    assert path.hit_net and not path.landed
-    assert path.net_clearance_m is not None and path.net_clearance_m < 0
+    assert path.hit_net
+    assert not path.landed
+    assert path.net_clearance_m is not None
+    assert path.net_clearance_m < 0
     assert path.landing_point_m[1] == 0.0
     fault = serve_fault(
         BWF,
@@ -149,7 +154,9 @@ def test_clearing_the_net_reports_the_clearance(free: FreeFlight):
     """A lob over the net: positive clearance, equal to the path's lowest point minus the net there."""
     placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-2.0, robot_yaw_deg=0.0)
     path = _launch(free, 1.0, (0.0, 6.0, 6.0), placement)
-    assert not path.hit_net and path.landed
-    assert path.net_clearance_m is not None and path.net_clearance_m > 0.0
+    assert not path.hit_net
+    assert path.landed
+    assert path.net_clearance_m is not None
+    assert path.net_clearance_m > 0.0
     assert path.net_crossing_x_m == pytest.approx(0.0, abs=1e-6)
     assert path.landing_point_m[1] > 0.0

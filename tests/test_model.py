@@ -99,7 +99,8 @@ def test_visual_geoms_do_not_collide_and_collision_geoms_are_in_group_3(twin):
 def test_keyframes_carry_ctrl_and_the_scene_has_no_fluid(twin):
     m = twin.model
     assert m.key_ctrl.shape == (m.nkey, m.nu)
-    assert m.opt.density == 0.0 and m.opt.viscosity == 0.0
+    assert m.opt.density == 0.0
+    assert m.opt.viscosity == 0.0
 
 
 def test_hit_joint_range_is_the_papers(twin):

@@ -108,7 +108,8 @@ def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_sp
         tw.step()
         touching.append(tw.contacts.touching)
     first = tw.contacts.first
-    assert first is not None and first.part == "cork"
+    assert first is not None
+    assert first.part == "cork"
     out = float(tw.shuttle_com_velocity() @ n)
     ratio = out / speed + 1.0
     assert 1.35 <= ratio <= 1.6
@@ -150,7 +151,8 @@ def test_scene_runs_one_second_of_quasi_random_controls_without_warnings():
         tw.data.ctrl[:] = u
         tw.step(10)
     assert tw.warnings() == {}
-    assert np.all(np.isfinite(tw.data.qpos)) and np.all(np.isfinite(tw.data.qvel))
+    assert np.all(np.isfinite(tw.data.qpos))
+    assert np.all(np.isfinite(tw.data.qvel))
 
 
 def test_the_nominal_serve_meets_the_strings_cork_first_at_the_sweet_spot(baseline_serve):
