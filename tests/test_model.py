@@ -90,7 +90,8 @@ def test_visual_geoms_do_not_collide_and_collision_geoms_are_in_group_3(twin):
     pair_geoms = set(m.pair_geom1) | set(m.pair_geom2)
     for g in range(m.ngeom):
         if m.geom_group[g] == 2:
-            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0, m.geom(g).name
+            assert m.geom_contype[g] == 0, m.geom(g).name
+            assert m.geom_conaffinity[g] == 0, m.geom(g).name
             assert g not in pair_geoms, m.geom(g).name
     for name in ("string_bed", "shuttle_cork", "shuttle_skirt"):
         assert m.geom_group[m.geom(name).id] == 3
