@@ -1,5 +1,6 @@
 """Figures of a study (matplotlib, Agg): success rate over one or two varied parameters,
-and the distributions of the contact offset and of the hit velocity error."""
+the distributions of the contact offset and of the hit velocity error, and where the
+shuttles landed on the court with the fraction of legal serves (``landing.png``)."""
 
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ def _fmt(v: Any) -> str:
 
 
 def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> list[Path]:
-    """Write ``success_rate.png`` and ``distributions.png`` into ``out_dir``; return their paths."""
+    """Write ``success_rate.png``, ``distributions.png`` and ``landing.png`` into ``out_dir``;
+    return their paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -72,7 +74,108 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     fig.savefig(p, dpi=110, bbox_inches="tight")
     plt.close(fig)
     paths.append(p)
+
+    # ---- landing points on the court, legal fraction
+    fig = _landing(plt, by_ctrl, spec, exact)
+    p = out / "landing.png"
+    fig.savefig(p, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    paths.append(p)
     return paths
+
+
+def _draw_court(ax: Any) -> None:
+    """The court of twin.court (lines, net, the serve's target court shaded), court frame."""
+    from matplotlib.patches import Rectangle
+
+    from badminton_twin.twin.court import BWF, line_segments
+
+    for _name, a, b in line_segments(BWF):
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="0.35", lw=1.0, zorder=1)
+    ax.plot([-BWF.post_x_m, BWF.post_x_m], [0, 0], color="k", lw=2.5, zorder=1, label="net")
+    t = BWF.serve_target()
+    ax.add_patch(
+        Rectangle(
+            (t.x_min_m, t.y_min_m),
+            t.x_max_m - t.x_min_m,
+            t.y_max_m - t.y_min_m,
+            color="tab:green",
+            alpha=0.12,
+            zorder=0,
+            label="target service court",
+        )
+    )
+    ax.set_aspect("equal")
+    ax.set_xlim(-BWF.doubles_width_m / 2 - 0.5, BWF.doubles_width_m / 2 + 0.5)
+    ax.set_ylim(-BWF.half_length_m - 0.5, BWF.half_length_m + 0.5)
+    ax.set_xlabel("x across the court [m]")
+    ax.set_ylabel("y towards the receiver [m]")
+
+
+def _legal(r: dict[str, Any]) -> bool:
+    return bool(r.get("serve_legal"))
+
+
+def _landing(plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], spec: Any, exact: int) -> Any:
+    """Per controller: the landing points over the court (legal / fault), and the fraction of
+    legal serves over (plot_x, plot_y) with the best net clearance of each cell."""
+    labels = list(by_ctrl)
+    px, py = spec.plot_x, spec.plot_y
+    cols = 2 if px is not None else 1
+    fig, axes = plt.subplots(len(labels), cols, figsize=(5.0 * cols + 1, 6.4 * len(labels)), squeeze=False)
+    for k, lab in enumerate(labels):
+        rs = by_ctrl[lab]
+        ax = axes[k][0]
+        _draw_court(ax)
+        for legal, color, name in ((False, "tab:red", "fault"), (True, "tab:green", "legal")):
+            pts = [
+                (r["landing_x_m"], r["landing_y_m"])
+                for r in rs
+                if r.get("landing_x_m") is not None and _legal(r) == legal
+            ]
+            if pts:
+                xy = np.array(pts, dtype=float)
+                ax.scatter(xy[:, 0], xy[:, 1], s=10, color=color, label=f"{name} ({len(pts)})", zorder=2)
+        n_legal = sum(_legal(r) for r in rs)
+        ax.set_title(f"{lab}: {n_legal} of {len(rs)} serves legal")
+        ax.legend(fontsize=7, loc="lower left")
+        if px is not None:
+            _legal_map(axes[k][1], rs, px, py, exact, lab)
+    fig.tight_layout()
+    return fig
+
+
+def _legal_map(ax: Any, rs: list[dict[str, Any]], px: str, py: str | None, exact: int, lab: str) -> None:
+    """Legal fraction over px (and py), each cell annotated with its best net clearance [m]."""
+    xs, xi, xt = _axis([r[px] for r in rs], exact)
+    if py is None:
+        ys, yi, yt = [0], np.zeros(len(rs), dtype=int), [""]
+    else:
+        ys, yi, yt = _axis([r[py] for r in rs], exact)
+    legal = np.zeros((len(ys), len(xs)))
+    cnt = np.zeros((len(ys), len(xs)))
+    best = np.full((len(ys), len(xs)), np.nan)
+    for r, a, b in zip(rs, xi, yi, strict=True):
+        cnt[b, a] += 1
+        legal[b, a] += _legal(r)
+        c = r.get("net_clearance_m")
+        if c is not None and (not np.isfinite(best[b, a]) or c > best[b, a]):
+            best[b, a] = c
+    rate = np.where(cnt > 0, legal / np.maximum(cnt, 1), np.nan)
+    im = ax.imshow(rate, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
+    if len(xs) <= 24 and len(ys) <= 24:
+        for b, a in zip(*np.nonzero(cnt), strict=True):
+            txt = "-" if not np.isfinite(best[b, a]) else f"{best[b, a]:+.2f}"
+            ax.text(a, b, txt, ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(len(xs)), xt, rotation=45, fontsize=7)
+    ax.set_yticks(range(len(ys)), yt, fontsize=7)
+    ax.set_xlabel(px)
+    if py is not None:
+        ax.set_ylabel(py)
+    ax.set_title(
+        f"{lab}: legal fraction (text: best net clearance [m], - = never reached the net)", fontsize=8
+    )
+    ax.figure.colorbar(im, ax=ax, shrink=0.8, label="legal fraction")
 
 
 def _success_maps(plt: Any, by_ctrl: dict[str, list[dict[str, Any]]], px: str, py: str, exact: int) -> Any:
@@ -130,7 +233,7 @@ def _success_curves(
         xv, rate, lo, hi = _rate_by_value(rs, px, exact)
         ax.plot(xv, rate, "o-", label=lab)
         ax.fill_between(xv, lo, hi, alpha=0.2)
-    if px in PARAMETERS and PARAMETERS[px].kind is not str:
+    if px in PARAMETERS and PARAMETERS[px].kind is not str and PARAMETERS[px].nominal is not None:
         ax.axvline(PARAMETERS[px].nominal, color="0.5", ls=":", lw=1, label="nominal")
     ax.set_xlabel(px)
     ax.set_ylabel("success rate (95 % Wilson band)")

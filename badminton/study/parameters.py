@@ -25,7 +25,7 @@ class Parameter:
 
     name: str
     kind: type  #: float, int or str
-    nominal: float | int | str
+    nominal: float | int | str | None  #: None: what the task or the scene sets
     doc: str
     minimum: float | None = None  #: smallest allowed value (inclusive unless ``exclusive_min``)
     exclusive_min: bool = False
@@ -124,8 +124,63 @@ PARAMETERS: dict[str, Parameter] = {
             "velocity the controller sees: ideal, or backward_difference of the encoder angle",
             choices=("ideal", "backward_difference"),
         ),
+        # ---- the serve's outcome on the court (twin.court, twin.flight): what and where to serve
+        Parameter(
+            "target_hit_velocity_rad_s",
+            float,
+            None,
+            "target hit velocity, rad/s (None: the [task]'s; the controllers are built for each value)",
+            0.0,
+            exclusive_min=True,
+            maximum=20.0,
+        ),
+        Parameter(
+            "target_hit_angle_rad",
+            float,
+            None,
+            "target hit angle, rad, between the buffers of eq. (8) (None: the [task]'s)",
+            -1.4,
+            maximum=0.7,
+        ),
+        Parameter(
+            "drop_height_m",
+            float,
+            None,
+            "the cork centre's fall from release to its place at the hit, m (None: the scene's 1.0 m)",
+            0.0,
+            exclusive_min=True,
+            maximum=3.0,
+        ),
+        Parameter(
+            "robot_x_m", float, 1.25, "the robot's base across the court, m (twin.court)", -3.05, maximum=3.05
+        ),
+        Parameter(
+            "robot_y_m", float, -2.60, "the robot's base along the court, m (the net at 0)", -6.7, maximum=0.0
+        ),
+        Parameter(
+            "robot_yaw_deg",
+            float,
+            25.0,
+            "the serve direction turned from +y towards -x, deg",
+            -90.0,
+            maximum=90.0,
+        ),
+        Parameter(
+            "robot_base_height_m",
+            float,
+            0.0,
+            "the robot's base above the court (negative: a shorter column, the hit point lower), m",
+            -1.0,
+            maximum=1.0,
+        ),
     )
 }
+
+#: Parameters of the serve's task -> the ServeTask field a scenario's value replaces (None keeps
+#: the [task]'s). Named "target_" apart from the scores hit_velocity_rad_s, the measured ones.
+TASK_PARAMETERS = {"target_hit_velocity_rad_s": "hit_velocity_rad_s", "target_hit_angle_rad": "hit_angle_rad"}
+#: Parameters of the robot's place on the court (twin.court.CourtPlacement's fields).
+PLACEMENT_PARAMETERS = ("robot_x_m", "robot_y_m", "robot_yaw_deg", "robot_base_height_m")
 
 
 def nominal_parameters() -> dict[str, float | int | str]:

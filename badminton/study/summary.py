@@ -1,8 +1,11 @@
-"""A finished study in brief: where its files are, and each controller's success rate."""
+"""A finished study in brief: where its files are, each controller's success rate and its
+serves' outcome on the court (legal fraction, faults, landing spread)."""
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from badminton_twin.study.criteria import wilson_interval
 from badminton_twin.study.run import StudyRun
@@ -40,5 +43,40 @@ def summarize(spec: StudySpec, res: StudyRun) -> dict[str, Any]:
             "success_interval_95": [lo, hi],
             "intercepted": sum(bool(r["intercepted"]) for r in rs),
             "status": statuses,
+            **serve_outcomes(rs),
         }
     return summary
+
+
+def serve_outcomes(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The serves' outcome on the court: the legal fraction (95 % Wilson interval), the count
+    of each fault, the landing points' spread (court frame: mean, std, min, max of x and y)
+    and the best net clearance (by how much the closest serve cleared or missed the net)."""
+    legal = sum(bool(r.get("serve_legal")) for r in rows)
+    lo, hi = wilson_interval(legal, len(rows))
+    faults: dict[str, int] = {}
+    for r in rows:
+        if r.get("serve_fault"):
+            faults[r["serve_fault"]] = faults.get(r["serve_fault"], 0) + 1
+    landing: dict[str, Any] = {"n": 0}
+    pts = [(r["landing_x_m"], r["landing_y_m"]) for r in rows if r.get("landing_x_m") is not None]
+    if pts:
+        xy = np.array(pts, dtype=float)
+        landing = {"n": len(pts)}
+        for k, axis in (("x_m", 0), ("y_m", 1)):
+            v = xy[:, axis]
+            landing[k] = {
+                "mean": float(v.mean()),
+                "std": float(v.std()),
+                "min": float(v.min()),
+                "max": float(v.max()),
+            }
+    clear = [float(r["net_clearance_m"]) for r in rows if r.get("net_clearance_m") is not None]
+    return {
+        "legal": legal,
+        "legal_fraction": legal / len(rows) if rows else None,
+        "legal_interval_95": [lo, hi],
+        "faults": faults,
+        "landing": landing,
+        "best_net_clearance_m": max(clear) if clear else None,
+    }

@@ -8,6 +8,7 @@ from it.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import threading
 from collections.abc import Callable, Sequence
@@ -18,7 +19,7 @@ from badminton_twin.controllers import ControllerSpec, build_from_spec
 from badminton_twin.study.columns import SCORE_SKIP, blank_row
 from badminton_twin.study.criteria import ERROR_CHECKS, Tolerances, serve_checks
 from badminton_twin.study.errors import StudyError
-from badminton_twin.study.parameters import NOMINAL_SENSOR_LATENCY_S
+from badminton_twin.study.parameters import NOMINAL_SENSOR_LATENCY_S, PLACEMENT_PARAMETERS, TASK_PARAMETERS
 from badminton_twin.study.scenarios import ServeJob, scenario_generator
 from badminton_twin.study.task import TaskSpec
 
@@ -43,13 +44,27 @@ def one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {msg}"[:300]
 
 
+def scenario_task(task: Any, params: dict[str, Any]) -> Any:
+    """The scenario's :class:`ServeTask`: ``task`` with the values of :data:`TASK_PARAMETERS`
+    the scenario sets (None keeps the task's)."""
+    given = {field: float(params[k]) for k, field in TASK_PARAMETERS.items() if params.get(k) is not None}
+    return dataclasses.replace(task, **given) if given else task
+
+
 def serve_config(task: Any, params: dict[str, Any]) -> Any:
-    """The :class:`ServeConfig` of one scenario: its sensor, timing and release mismatch."""
+    """The :class:`ServeConfig` of one scenario: its sensor, timing and release mismatch, the
+    drop height and where the robot stands on the court."""
     from badminton_twin.twin import EncoderConfig, ServeConfig
+    from badminton_twin.twin.court import DEFAULT_PLACEMENT, CourtPlacement
 
     counts = int(params["encoder_counts_per_rev"])
+    drop = params.get("drop_height_m")
     return ServeConfig(
-        task=task,
+        task=scenario_task(task, params),
+        drop_height_m=None if drop is None else float(drop),
+        placement=CourtPlacement(
+            **{k: float(params.get(k, getattr(DEFAULT_PLACEMENT, k))) for k in PLACEMENT_PARAMETERS}
+        ),
         release_sensor_latency_s=NOMINAL_SENSOR_LATENCY_S + float(params["sensor_latency_error_s"]),
         assumed_sensor_latency_s=NOMINAL_SENSOR_LATENCY_S,
         start_delay_s=float(params["start_delay_s"]),
@@ -93,6 +108,7 @@ class WorkerState:
         self.twin = Twin(copy.deepcopy(self.base_model))
         self._runner: Any = None
         self._variations = VariationApplier(self.twin.model)
+        self._per_task: dict[tuple[str, Any], Any] = {}
 
     def _build_controllers(self) -> None:
         factories = dict(self.ctx.factories)
@@ -106,6 +122,21 @@ class WorkerState:
                     self.controllers[c.label] = build_from_spec(c, self.nominal, self.task)
             except Exception as exc:  # recorded in every row of this controller
                 self.controller_errors[c.label] = one_line(exc)
+
+    def controller(self, label: str, task: Any) -> Any:
+        """The controller ``label`` for ``task``: built once per task (the study's own task's
+        at the start; a scenario that varies the hit velocity or angle gets its own)."""
+        if task == self.task:
+            return self.controllers[label]
+        key = (label, task)
+        if key not in self._per_task:
+            factories = dict(self.ctx.factories)
+            if label in factories:
+                self._per_task[key] = factories[label](self.nominal, task)
+            else:
+                spec = next(c for c in self.ctx.controllers if c.label == label)
+                self._per_task[key] = build_from_spec(spec, self.nominal, task)
+        return self._per_task[key]
 
     def _vary(self, params: dict[str, Any]) -> None:
         from badminton_twin.twin import ModelVariation
@@ -180,8 +211,8 @@ def run_serve(state: WorkerState, job: ServeJob, keep_result: bool = False) -> t
     try:
         if job.controller in state.controller_errors:
             raise TwinError(f"controller could not be built: {state.controller_errors[job.controller]}")
-        controller = state.controllers[job.controller]
         runner = state.runner(params)
+        controller = state.controller(job.controller, runner.config.task)
         result = runner.run(controller, scenario_generator(job.seed, job.index, 1))
         score = result.score.to_dict()
     except Exception as exc:
