@@ -160,3 +160,45 @@ def test_clearing_the_net_reports_the_clearance(free: FreeFlight):
     assert path.net_clearance_m > 0.0
     assert path.net_crossing_x_m == pytest.approx(0.0, abs=1e-6)
     assert path.landing_point_m[1] > 0.0
+
+
+def test_a_study_varies_the_task_drop_and_placement(tmp_path):
+    """target_hit_velocity_rad_s gets a controller of its own per value (the racket hits
+    faster), drop_height_m a longer fall (a later, faster shuttle), robot_base_height_m
+    lowers the hit; every row carries the outcome and the summary its legal fraction."""
+    from badminton_twin.study import load_study, run_study
+    from badminton_twin.study.store import read_rows
+    from badminton_twin.study.summary import serve_outcomes
+
+    text = (
+        'name = "outcome"\nsampling = "grid"\ncontrollers = ["bangbang"]\n[parameters]\n'
+        "target_hit_velocity_rad_s = { values = [3.0, 5.0] }\n"
+        "drop_height_m = { values = [0.5, 1.0] }\n"
+        "robot_base_height_m = { values = [0.0, -0.1] }\n"
+        '[output]\nplot_x = "target_hit_velocity_rad_s"\nplot_y = "drop_height_m"\n'
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    res = run_study(load_study(path), tmp_path / "o", workers=1, progress=False)
+    rows = read_rows(res.rows_path)
+    assert len(rows) == 8
+    assert all(r["status"] == "ok" for r in rows)
+
+    def pick(v, h, z):
+        (r,) = [
+            r
+            for r in rows
+            if (r["target_hit_velocity_rad_s"], r["drop_height_m"], r["robot_base_height_m"]) == (v, h, z)
+        ]
+        return r
+
+    assert pick(5.0, 1.0, 0.0)["hit_velocity_rad_s"] > pick(3.0, 1.0, 0.0)["hit_velocity_rad_s"] + 1.5
+    assert pick(3.0, 1.0, 0.0)["drop_time_s"] > pick(3.0, 0.5, 0.0)["drop_time_s"]
+    low, high = pick(3.0, 1.0, -0.1), pick(3.0, 1.0, 0.0)
+    assert low["contact_height_m"] == pytest.approx(high["contact_height_m"] - 0.1, abs=1e-9)
+    assert high["serve_fault"] == "above 1.15 m at the hit"
+    assert all(r["landing_x_m"] is not None and r["serve_legal"] is not None for r in rows)
+    out = serve_outcomes(rows)
+    assert out["legal"] == sum(bool(r["serve_legal"]) for r in rows)
+    assert out["landing"]["n"] == 8
+    assert "landing.png" in [p.name for p in res.figures]

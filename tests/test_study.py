@@ -392,5 +392,5 @@ def test_figures_when_no_serve_or_every_serve_succeeds(
             load_study(_write(tmp_path, text, f"f{n}.toml")), tmp_path / f"o{n}", workers=1, progress=False
         )
         assert [r["success"] for r in read_rows(res.rows_path)] == [success] * n
-        assert sorted(p.name for p in res.figures) == ["distributions.png", "success_rate.png"]
+        assert sorted(p.name for p in res.figures) == ["distributions.png", "landing.png", "success_rate.png"]
         assert all(p.stat().st_size > 1000 for p in res.figures)
