@@ -4,8 +4,10 @@
   environment steps (racket moving, shuttle held in the drop mechanism);
 * the environment: ``HitMotionEnv.step`` (10 physics substeps each) and the same through
   ``gym.make`` (with gymnasium's wrappers), as a ratio to raw MuJoCo for the same substeps;
-* complete serves per second (drop, bang-bang motion, contact, follow-through), beside the
-  raw MuJoCo rate of the same run. The fall before the motion starts is the same for every
+* complete serves per second (drop, bang-bang motion, contact, follow-through, then the
+  shuttle's own flight to the floor, ``twin/flight.py``), beside the raw MuJoCo rate of the
+  same run, and the same serves without the flight (``ServeConfig(fly_to_floor=False)``,
+  the serve before issue 15) interleaved with them: the flight's cost, before/after. The fall before the motion starts is the same for every
   controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
   so a serve costs its motion, contact substeps (0.125 ms, ``twin/stepping.py``) and
   follow-through.
@@ -28,7 +30,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin import twin
-from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
+from badminton_twin.twin import ServeConfig, ServeRunner, Twin, nominal_bang_bang
 
 
 def raw_steps_per_s(env: twin.HitMotionEnv, n_calls: int) -> float:
@@ -68,18 +70,21 @@ def main() -> None:
     wrapped = gym.make(twin.ENV_ID)
     tw = Twin()
     runner = ServeRunner(tw)
+    no_flight = ServeRunner(Twin(), ServeConfig(fly_to_floor=False))
     task = runner.config.task
     ctrl = nominal_bang_bang(tw, task)
     # 60 env steps = 0.6 s: the racket reaches the joint limit in no case at 0.02 V
     n_env = 60
-    rows: dict[str, list[float]] = {"raw": [], "env": [], "env_wrapped": [], "serves": []}
+    rows: dict[str, list[float]] = {"raw": [], "env": [], "env_wrapped": [], "serves": [], "no_flight": []}
     serves_per_s(runner, ctrl, 3)  # warm up
+    serves_per_s(no_flight, ctrl, 3)
     for _ in range(args.repeats):
         for _ in range(20):
             rows["raw"].append(raw_steps_per_s(bare, n_env))
             rows["env"].append(env_steps_per_s(bare, n_env))
             rows["env_wrapped"].append(env_steps_per_s(wrapped, n_env))
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
+        rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
     motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
@@ -91,6 +96,8 @@ def main() -> None:
         "gym_make_env_steps_per_s": med["env_wrapped"],
         "gym_make_env_ratio_to_raw": med["env_wrapped"] * 10 / med["raw"],
         "serves_per_s": med["serves"],
+        "serves_without_flight_per_s": med["no_flight"],
+        "flight_steps_per_serve": int(runner.run(ctrl).trace.flight.time_s.size - 1),
         "physics_steps_per_serve": steps_per_serve,
         "simulated_steps_per_serve": motion_steps,
         "contact_substeps_per_serve": substeps,
@@ -114,6 +121,11 @@ def main() -> None:
         f"{out['serve_ms']:.2f} ms each, {steps_per_serve} physics steps of which {motion_steps:.0f} "
         f"simulated (the fall is cached) and {substeps} contact substeps "
         f"({100 * out['serve_physics_share']:.0f} % of it in mj_step)  (target >= 300)"
+    )
+    print(
+        f"  the same without the flight    {out['serves_without_flight_per_s']:10.1f} serves/s      "
+        f"(before issue 15; the flight adds {out['flight_steps_per_serve']} steps of the shuttle alone, "
+        f"{1e3 / out['serves_per_s'] - 1e3 / out['serves_without_flight_per_s']:.2f} ms)"
     )
 
 

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.court import BWF, DEFAULT_PLACEMENT, CourtPlacement, serve_fault
-from badminton_twin.twin.flight import FlightPath, FreeFlight
+from badminton_twin.twin.flight import FlightPath, FreeFlight, ShuttleShape
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
 
@@ -215,11 +215,11 @@ def _shuttle_pose(twin: Twin, qpos: np.ndarray) -> tuple[tuple[float, float, flo
 
 
 def _outcome_fields(
-    twin: Twin, rec: ServeRecording, t: np.ndarray, placement: CourtPlacement, flight: FreeFlight
+    twin: Twin, rec: ServeRecording, t: np.ndarray, placement: CourtPlacement, flight: FreeFlight | None
 ) -> tuple[dict[str, Any], FlightPath | None]:
     """The serve's outcome on the court: the height at the hit, the flight on from the last
-    state (:class:`~badminton_twin.twin.flight.FreeFlight`), and the verdict of
-    :func:`~badminton_twin.twin.court.serve_fault`."""
+    state (:class:`~badminton_twin.twin.flight.FreeFlight`; None: not flown, no verdict), and
+    the verdict of :func:`~badminton_twin.twin.court.serve_fault`."""
     c = rec.contact
     floor = placement.floor_z_world_m
     out: dict[str, Any] = dict.fromkeys(
@@ -233,7 +233,10 @@ def _outcome_fields(
         (p0, axis), (p1, _) = _shuttle_pose(twin, rec.qpos[i]), _shuttle_pose(twin, rec.qpos[j])
         frac = float(frac)
         p = (p0[0] + frac * (p1[0] - p0[0]), p0[1] + frac * (p1[1] - p0[1]), p0[2] + frac * (p1[2] - p0[2]))
-        out["contact_height_m"] = float(flight.shape.highest_z(p, axis) - floor)  # type: ignore[arg-type]
+        shape = flight.shape if flight is not None else ShuttleShape.of(twin.model)
+        out["contact_height_m"] = float(shape.highest_z(p, axis) - floor)  # type: ignore[arg-type]
+        if flight is None:
+            return {**out, "serve_legal": False, "serve_fault": "flight not simulated"}, None
         d, a = twin.data, twin.addresses
         path = flight.fly(
             d.qpos[a.shuttle_qpos : a.shuttle_qpos + 7],
@@ -287,7 +290,8 @@ def score_serve(
     flight: FreeFlight | None = None,
 ) -> ServeResult:
     """The score and trace of the serve recorded in ``rec`` (on ``twin``, just run; its
-    state is the end of the serve, where the shuttle's own flight takes over)."""
+    state is the end of the serve, where ``flight`` flies the shuttle on to the floor; None:
+    the outcome stops at the hit)."""
     a = twin.addresses
     dt = twin.timestep_s
     limit = twin.drive_limit_v
@@ -301,8 +305,6 @@ def score_serve(
     u_motion = rec.u_cmd[times.start_step : (rec.after_step if rec.after_step >= 0 else n)]
     i_h = min(n - 1, max(0, round((times.hit_time_s - t[0]) / dt)))
     contact = _contact_fields(rec.contact, t, times.hit_time_s)
-    if flight is None:
-        flight = FreeFlight(twin.model, twin.stepper.aero.config)
     outcome, path = _outcome_fields(twin, rec, t, placement, flight)
     score = ServeScore(
         controller=controller,

@@ -84,6 +84,7 @@ class ServeConfig:
     reward_dt_s: float = 0.01  #: sampling time h at which eq. (9) is summed [paper, IV-B]
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     placement: CourtPlacement = field(default_factory=CourtPlacement)  #: the robot on the court (twin.court)
+    fly_to_floor: bool = True  #: fly the shuttle on to the floor after the simulation (twin.flight)
 
     def __post_init__(self) -> None:
         require_non_negative("release_time_s", self.release_time_s)
