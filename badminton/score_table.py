@@ -25,6 +25,11 @@ TABLE_ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("max_flex_angle_rad", "peak racket flex", "rad", ".4f"),
     ("buffer_entered", "safety buffer (8) entered", "", "yn"),
     ("drop_time_s", "T_drop (simulated)", "s", ".4f"),
+    ("contact_height_m", "shuttle's top above the floor at the hit", "m", ".3f"),
+    ("apex_height_m", "apex of the flight", "m", ".3f"),
+    ("net_clearance_m", "clearance over the net", "m", "+.3f"),
+    ("serve_legal", "legal singles serve", "", "yn"),
+    ("serve_fault", "  fault", "", "s"),
 )
 
 

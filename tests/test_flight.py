@@ -202,3 +202,29 @@ def test_a_study_varies_the_task_drop_and_placement(tmp_path):
     assert out["legal"] == sum(bool(r["serve_legal"]) for r in rows)
     assert out["landing"]["n"] == 8
     assert "landing.png" in [p.name for p in res.figures]
+
+
+def test_serve_json_reports_where_the_shuttle_goes(capsys):
+    """`badminton serve --json` has the outcome keys; the paper's tap (3 rad/s, 1 m drop)
+    leaves forwards and down and lands on the server's side within about a metre of the
+    hit, a fault (the skirt's rim above 1.15 m at the hit)."""
+    import json
+
+    from badminton_twin.cli import main
+    from badminton_twin.twin.court import DEFAULT_PLACEMENT
+
+    assert main(["serve", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("contact_height_m", "apex_height_m", "landing_point_m", "serve_legal", "serve_fault"):
+        assert out[key] is not None, key
+    assert "net_clearance_m" in out
+    assert out["net_clearance_m"] is None  # it never reaches the net
+    assert out["serve_legal"] is False
+    assert out["serve_fault"] == "above 1.15 m at the hit"
+    assert out["contact_height_m"] > BWF.service_height_m
+    x, y = out["landing_point_m"]
+    assert y < 0.0  # the server's own side
+    hit = Twin().cork_hit_position()
+    hx, hy, _ = DEFAULT_PLACEMENT.to_court(hit)
+    assert 0.2 < math.hypot(x - hx, y - hy) < 1.2
+    assert out["apex_height_m"] < out["contact_height_m"]  # it leaves downwards
