@@ -228,3 +228,20 @@ def test_serve_json_reports_where_the_shuttle_goes(capsys):
     hx, hy, _ = DEFAULT_PLACEMENT.to_court(hit)
     assert 0.2 < math.hypot(x - hx, y - hy) < 1.2
     assert out["apex_height_m"] < out["contact_height_m"]  # it leaves downwards
+
+
+def test_the_serve_scenario_is_low_enough_but_hits_the_net(capsys):
+    """`--scenario serve`, the platform's best attempt (studies/serve_legality.toml): the
+    whole shuttle below 1.15 m at the hit, it reaches the net but meets it far below its top."""
+    import json
+
+    from badminton_twin.cli import main
+
+    assert main(["serve", "--scenario", "serve", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["contact_height_m"] < BWF.service_height_m
+    assert out["apex_height_m"] > out["contact_height_m"]  # it leaves upwards
+    assert out["net_clearance_m"] < -0.5
+    assert out["serve_fault"] == "hit the net"
+    assert main(["serve", "--scenario", "serve", "--robot-height", "0.0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["serve_fault"] == "above 1.15 m at the hit"

@@ -21,8 +21,10 @@ from badminton_twin.twin.errors import require_finite
 __all__ = [
     "BWF",
     "DEFAULT_PLACEMENT",
+    "SCENARIOS",
     "CourtDimensions",
     "CourtPlacement",
+    "ServeScenario",
     "ServiceCourt",
     "line_segments",
     "serve_fault",
@@ -206,3 +208,42 @@ def line_segments(court: CourtDimensions = BWF) -> list[tuple[str, tuple[float, 
         out.append((f"short_{half}", (-hw, y_short), (hw, y_short)))
         out.append((f"centre_{half}", (0.0, sy * court.short_service_m), (0.0, sy * hl)))
     return out
+
+
+@dataclass(frozen=True)
+class ServeScenario:
+    """A named serve setting: the task's target, the drop and where the robot stands."""
+
+    name: str
+    doc: str
+    hit_velocity_rad_s: float
+    hit_angle_rad: float
+    drop_height_m: float | None  #: None: the scene's drop mechanism (1.0 m)
+    placement: CourtPlacement
+
+
+#: The serve scenarios of ``badminton serve --scenario``: the paper's (the default) and the
+#: platform's best attempt at a legal singles serve, the best of ``studies/serve_legality.toml``.
+SCENARIOS: dict[str, ServeScenario] = {
+    s.name: s
+    for s in (
+        ServeScenario(
+            "paper",
+            "the paper's target, 3 rad/s at q = 0, the scene's 1 m drop and placement",
+            3.0,
+            0.0,
+            None,
+            DEFAULT_PLACEMENT,
+        ),
+        ServeScenario(
+            "serve",
+            "the best attempt at a legal singles serve (studies/serve_legality.toml): 9 rad/s, "
+            "a 1.5 m drop, the robot 10 cm lower so the whole shuttle is below 1.15 m at the hit; "
+            "still a fault: it passes 0.93 m below the net's top",
+            9.0,
+            0.0,
+            1.5,
+            CourtPlacement(robot_base_height_m=-0.10),
+        ),
+    )
+}

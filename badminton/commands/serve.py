@@ -65,17 +65,62 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--start-angle", type=float, default=None, help="start angle q(0) in rad (default -pi/4)")
     p.add_argument("--hit-angle", type=float, default=None, help="hit angle q(T) in rad (default 0)")
     p.add_argument("--hit-velocity", type=float, default=None, help="hit velocity in rad/s (default 3)")
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        help="paper (default: 3 rad/s, 1 m drop) or serve (the best attempt at a legal singles serve: "
+        "9 rad/s, 1.5 m drop, the robot 10 cm lower); the options below and --hit-velocity, "
+        "--hit-angle override it",
+    )
+    p.add_argument("--drop-height", type=float, default=None, help="drop of the cork centre to the hit, m")
+    p.add_argument("--robot-x", type=float, default=None, help="the robot's base across the court, m")
+    p.add_argument(
+        "--robot-y", type=float, default=None, help="the robot's base along the court, m (net at 0)"
+    )
+    p.add_argument(
+        "--robot-yaw", type=float, default=None, help="the serve direction from +y towards -x, deg"
+    )
+    p.add_argument(
+        "--robot-height",
+        type=float,
+        default=None,
+        help="the robot's base above the court, m (negative: lower)",
+    )
     return p
+
+
+def _scenario(args: argparse.Namespace):
+    """The serve scenario of --scenario with the placement and drop options applied."""
+    from dataclasses import replace
+
+    from badminton_twin.twin import TwinError
+    from badminton_twin.twin.court import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        raise TwinError(f"unknown scenario {args.scenario!r} (one of {', '.join(SCENARIOS)})")
+    sc = SCENARIOS[args.scenario]
+    moves = {
+        "robot_x_m": args.robot_x,
+        "robot_y_m": args.robot_y,
+        "robot_yaw_deg": args.robot_yaw,
+        "robot_base_height_m": args.robot_height,
+    }
+    placement = replace(sc.placement, **{k: v for k, v in moves.items() if v is not None})
+    drop = sc.drop_height_m if args.drop_height is None else args.drop_height
+    return replace(sc, placement=placement, drop_height_m=drop)
 
 
 def task_from_args(args: argparse.Namespace):
     from badminton_twin.twin import ServeTask
 
     defaults = ServeTask()
+    sc = _scenario(args) if hasattr(args, "scenario") else None
+    hit_angle = defaults.hit_angle_rad if sc is None else sc.hit_angle_rad
+    hit_velocity = defaults.hit_velocity_rad_s if sc is None else sc.hit_velocity_rad_s
     return ServeTask(
         start_angle_rad=defaults.start_angle_rad if args.start_angle is None else args.start_angle,
-        hit_angle_rad=defaults.hit_angle_rad if args.hit_angle is None else args.hit_angle,
-        hit_velocity_rad_s=defaults.hit_velocity_rad_s if args.hit_velocity is None else args.hit_velocity,
+        hit_angle_rad=hit_angle if args.hit_angle is None else args.hit_angle,
+        hit_velocity_rad_s=hit_velocity if args.hit_velocity is None else args.hit_velocity,
     )
 
 
@@ -93,7 +138,10 @@ def run(args: argparse.Namespace) -> int:
         angle_noise_std_rad=args.angle_noise,
         velocity_noise_std_rad_s=args.velocity_noise,
     )
-    config = ServeConfig(task=task, encoder=encoder, **kwargs)
+    sc = _scenario(args)
+    config = ServeConfig(
+        task=task, encoder=encoder, drop_height_m=sc.drop_height_m, placement=sc.placement, **kwargs
+    )
     file = {"plan": args.plan, "policy": args.policy}.get(args.controller)
     if args.controller == "policy" and file is None:
         raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")
