@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -32,10 +33,19 @@ import numpy as np
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
 
+if TYPE_CHECKING:
+    from badminton_twin.twin.model import Twin
+
 __all__ = ["FlightPath", "FreeFlight", "ShuttleShape", "fly_in_mujoco"]
 
 #: A flight is given up after this long (a shuttle balanced on the net cannot hang forever).
 MAX_FLIGHT_S = 10.0
+
+Vec3 = tuple[float, float, float]
+
+
+def _lerp(a: Vec3, b: Vec3, f: float) -> Vec3:
+    return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
 
 
 @dataclass(frozen=True)
@@ -61,9 +71,7 @@ class ShuttleShape:
         circles = tuple((float(zc), float(r[z == zc].max())) for zc in np.unique(z))
         return cls(float(model.geom_pos[cork][2] - ipos[2]), float(model.geom_size[cork][0]), circles)
 
-    def lowest_point(
-        self, p: tuple[float, float, float], axis: tuple[float, float, float]
-    ) -> tuple[float, ...]:
+    def lowest_point(self, p: Vec3, axis: Vec3) -> Vec3:
         """The shuttle's lowest point (x, y, z) with its centre of mass at p, axis ``axis``."""
         ax, ay, az = axis
         c = self.cork_centre_m
@@ -184,7 +192,7 @@ class FreeFlight:
             axes.append(ax)
             if crossing is None and prev_y < 0.0 <= y:
                 f = -prev_y / (y - prev_y)
-                x_c = placement.to_court(tuple(u + f * (v - u) for u, v in zip(pos[-2], p, strict=True)))[0]
+                x_c = placement.to_court(_lerp(pos[-2], p, f))[0]
                 crossing = (x_c, prev_low[2] + f * (low[2] - prev_low[2]) - floor - court.net_height_m(x_c))
                 if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m:
                     t_end, end = (k - 1 + f) * h, "net"
@@ -193,7 +201,7 @@ class FreeFlight:
                 f = 1.0
                 if prev_low[2] < math.inf:  # between the last two samples
                     f = (prev_low[2] - floor) / (prev_low[2] - low[2])
-                    low = tuple(u + f * (v - u) for u, v in zip(prev_low, low, strict=True))
+                    low = _lerp(prev_low, low, f)
                 t_end, end = (k - 1 + f) * h, "floor"
                 break
             prev_y, prev_low = y, low
@@ -234,7 +242,7 @@ class FreeFlight:
 
 
 def fly_in_mujoco(
-    twin, placement: CourtPlacement, max_flight_s: float = MAX_FLIGHT_S
+    twin: Twin, placement: CourtPlacement, max_flight_s: float = MAX_FLIGHT_S
 ) -> tuple[float, float] | None:
     """The reference: continue the twin's MuJoCo simulation from its current state with the
     robot frozen (its joints held where they are, at rest) until the shuttle first touches the

@@ -207,9 +207,9 @@ def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, An
 def _shuttle_pose(twin: Twin, qpos: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, ...]]:
     """(centre of mass, axis) of the shuttle in one qpos row (world)."""
     a = twin.addresses.shuttle_qpos
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, qpos[a + 3 : a + 7])
-    rot = rot.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, qpos[a + 3 : a + 7])
+    rot = flat.reshape(3, 3)
     com = qpos[a : a + 3] + rot @ twin.model.body_ipos[twin.addresses.shuttle_body]
     return (float(com[0]), float(com[1]), float(com[2])), tuple(float(v) for v in rot[:, 2])
 
