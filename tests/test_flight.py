@@ -245,3 +245,34 @@ def test_the_serve_scenario_is_low_enough_but_hits_the_net(capsys):
     assert out["serve_fault"] == "hit the net"
     assert main(["serve", "--scenario", "serve", "--robot-height", "0.0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["serve_fault"] == "above 1.15 m at the hit"
+
+
+def test_the_recording_shows_the_court_and_the_whole_flight(tmp_path, twin: Twin):
+    """The Rerun file holds the court (lines, net, posts, target court), the landing point and
+    the shuttle's pose through its own flight (a second transform chunk after the serve's)."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from badminton_twin.recording import record_serves
+
+    runner = ServeRunner(twin)
+    result = runner.run(nominal_bang_bang(twin, runner.config.task))
+    path = record_serves(tmp_path / "s.rrd", twin, [("bangbang", result)])
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    done = subprocess.run([exe, "rrd", "print", str(path)], capture_output=True, text=True, check=True)
+    out = done.stdout + done.stderr
+    for entity in (
+        "world/court/lines",
+        "world/court/net ",
+        "world/court/net_cord",
+        "world/court/serve_target",
+    ):
+        assert f"/serves/bangbang/{entity}" in out, entity
+    assert "/serves/bangbang/world/landing" in out
+    shuttle = [line for line in out.splitlines() if "/serves/bangbang/world/shuttle -" in line]
+    assert len(shuttle) >= 2  # the serve's poses and the flight's
+    assert sum(int(line.split(" with ")[1].split(" rows")[0]) for line in shuttle) >= (
+        result.trace.time_s.size // 2 + result.trace.flight.time_s.size
+    )
