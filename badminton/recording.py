@@ -270,13 +270,13 @@ def record_serves(
             )
         # shuttle path (the serve, then its flight to the floor) and the contact point
         shuttle = m.body("shuttle").id
-        path = pos[:, shuttle]
+        trajectory = pos[:, shuttle]
         if tr.flight is not None:
             _log_flight(rec, f"{root}/world/shuttle", tr, m)
-            path = np.concatenate([path, tr.flight.position_m])
+            trajectory = np.concatenate([trajectory, tr.flight.position_m])
         rec.log(
             f"{root}/world/shuttle_path",
-            rr.LineStrips3D([path], radii=[0.002], colors=[[255, 200, 40, 255]]),
+            rr.LineStrips3D([trajectory], radii=[0.002], colors=[[255, 200, 40, 255]]),
             static=True,
         )
         _log_court(rec, f"{root}/world/court", tr.placement)
