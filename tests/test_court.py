@@ -166,6 +166,18 @@ def test_a_landing_off_the_lines_is_out(landing, why):
 def test_the_faults_at_the_hit_and_the_net():
     assert _fault((-1.0, 3.0), height=1.15) == "above 1.15 m at the hit"
     assert _fault((-1.0, 3.0), clearance=-0.01) == "hit the net"
+    assert (
+        serve_fault(
+            BWF,
+            intercepted=True,
+            contact_height_m=1.1,
+            net_clearance_m=-1.2,
+            net_crossing_x_m=0.5,
+            landing_point_m=(0.5, 0.4),
+            under_net=True,
+        )
+        == "passed under the net"
+    )
     assert _fault((-1.0, 3.0), clearance=None) == "did not reach the net"
     assert _fault((-1.0, 3.0), crossing_x=3.2) == "passed outside the net posts"
     assert serve_fault(

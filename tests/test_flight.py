@@ -97,10 +97,11 @@ def test_upward_launch_stays_under_the_drag_free_parabola(free: FreeFlight):
     assert path.landing_point_m[1] - FAR_NET.robot_y_m < u0 * t_free + _reach(free)
 
 
-@pytest.mark.parametrize("hit_velocity", [3.0, 5.0])
+@pytest.mark.parametrize("hit_velocity", [3.0, 5.0, 7.0])
 def test_free_flight_lands_where_the_full_twin_does(twin: Twin, hit_velocity):
     """From the end of a real serve: the shuttle alone (4 ms steps) and the whole MuJoCo twin
-    continued with the robot frozen (1 ms steps, floor contact) land within 1.5 cm."""
+    continued with the robot frozen (1 ms steps, floor and net contacts) land within 1.5 cm
+    (at 7 rad/s both under the net's mesh, beyond it)."""
     task = ServeTask(hit_velocity_rad_s=hit_velocity)
     runner = ServeRunner(twin, ServeConfig(task=task))
     result = runner.run(nominal_bang_bang(twin, task))
@@ -114,10 +115,11 @@ def test_free_flight_lands_where_the_full_twin_does(twin: Twin, hit_velocity):
 
 
 def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
-    """Launched level at 1.0 m, 1.5 m before the net: it meets the net (below its top), the
-    flight ends there, and the serve is a fault; the full twin's net stops it too."""
+    """Launched level at 1.3 m, 1.5 m before the net: it meets the net's mesh (below its top,
+    above its bottom edge at 0.764 m), the flight ends there, and the serve is a fault; the
+    full twin's net stops it too."""
     placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-1.5, robot_yaw_deg=0.0)
-    path = _launch(free, 1.0, (0.0, 6.0, 0.0), placement)
+    path = _launch(free, 1.3, (0.0, 6.0, 0.0), placement)
     assert path.hit_net
     assert not path.landed
     assert path.net_clearance_m is not None
@@ -139,8 +141,8 @@ def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
     a = twin.addresses
     twin.reset()
     d.eq_active[a.hold_eq] = 0
-    start = np.array(P.to_world((0.0, -1.0, 1.0)))
-    towards = np.array(P.to_world((0.0, 1.0, 1.0))) - start
+    start = np.array(P.to_world((0.0, -1.0, 1.3)))
+    towards = np.array(P.to_world((0.0, 1.0, 1.3))) - start
     towards /= np.linalg.norm(towards)
     quat = np.zeros(4)
     mujoco.mju_quatZ2Vec(quat, -towards)
@@ -148,6 +150,26 @@ def test_a_shuttle_into_the_net_is_a_fault(free: FreeFlight, twin: Twin):
     d.qvel[a.shuttle_qvel : a.shuttle_qvel + 6] = [*(6.0 * towards), 0, 0, 0]
     mujoco.mj_forward(twin.model, d)
     assert fly_in_mujoco(twin, P, max_flight_s=2.0) is None  # the net, not the floor
+
+
+def test_a_low_shuttle_passes_under_the_net_and_it_is_a_fault(free: FreeFlight):
+    """Launched level at 0.4 m, below the mesh (open below 1.524 - 0.76 m): it flies on and
+    lands beyond the net, and the serve is a fault."""
+    placement = CourtPlacement(robot_x_m=0.0, robot_y_m=-0.5, robot_yaw_deg=0.0)
+    path = _launch(free, 0.4, (0.0, 6.0, 0.0), placement)
+    assert path.under_net
+    assert path.landed
+    assert path.landing_point_m[1] > 0.0
+    fault = serve_fault(
+        BWF,
+        intercepted=True,
+        contact_height_m=1.0,
+        net_clearance_m=path.net_clearance_m,
+        net_crossing_x_m=path.net_crossing_x_m,
+        landing_point_m=path.landing_point_m,
+        under_net=path.under_net,
+    )
+    assert fault == "passed under the net"
 
 
 def test_clearing_the_net_reports_the_clearance(free: FreeFlight):
@@ -230,9 +252,10 @@ def test_serve_json_reports_where_the_shuttle_goes(capsys):
     assert out["apex_height_m"] < out["contact_height_m"]  # it leaves downwards
 
 
-def test_the_serve_scenario_is_low_enough_but_hits_the_net(capsys):
+def test_the_serve_scenario_is_low_enough_but_passes_under_the_net(capsys):
     """`--scenario serve`, the platform's best attempt (studies/serve_legality.toml): the
-    whole shuttle below 1.15 m at the hit, it reaches the net but meets it far below its top."""
+    whole shuttle below 1.15 m at the hit, it reaches the net far below its top, under the
+    mesh, and lands beyond it."""
     import json
 
     from badminton_twin.cli import main
@@ -242,7 +265,8 @@ def test_the_serve_scenario_is_low_enough_but_hits_the_net(capsys):
     assert out["contact_height_m"] < BWF.service_height_m
     assert out["apex_height_m"] > out["contact_height_m"]  # it leaves upwards
     assert out["net_clearance_m"] < -0.5
-    assert out["serve_fault"] == "hit the net"
+    assert out["serve_fault"] == "passed under the net"
+    assert out["landing_point_m"][1] > 0.0
     assert main(["serve", "--scenario", "serve", "--robot-height", "0.0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["serve_fault"] == "above 1.15 m at the hit"
 

@@ -160,13 +160,15 @@ def serve_fault(
     net_clearance_m: float | None,
     net_crossing_x_m: float | None,
     landing_point_m: tuple[float, float] | None,
+    under_net: bool = False,
 ) -> str | None:
     """Why a singles serve from the right service court is a fault, or None when it is legal.
 
     Checked in the order the shuttle meets them: hit at all, whole shuttle below
     ``service_height_m`` at the hit (``contact_height_m``: its top above the floor), over
     the net between the posts (``net_clearance_m`` > 0: its lowest point above the net's
-    top as it crosses), landing in the diagonally opposite singles service court, lines in.
+    top as it crosses; below it, ``under_net`` tells passing under the 760 mm mesh from
+    hitting it), landing in the diagonally opposite singles service court, lines in.
     """
     if not intercepted:
         return "not hit"
@@ -177,7 +179,7 @@ def serve_fault(
     if abs(net_crossing_x_m) > court.post_x_m:
         return "passed outside the net posts"
     if net_clearance_m <= 0.0:
-        return "hit the net"
+        return "passed under the net" if under_net else "hit the net"
     if landing_point_m is None:
         return "did not land"
     x, y = landing_point_m
@@ -239,7 +241,7 @@ SCENARIOS: dict[str, ServeScenario] = {
             "serve",
             "the best attempt at a legal singles serve (studies/serve_legality.toml): 9 rad/s, "
             "a 1.5 m drop, the robot 10 cm lower so the whole shuttle is below 1.15 m at the hit; "
-            "still a fault: it passes 0.93 m below the net's top",
+            "still a fault: it passes under the net, 0.93 m below its top",
             9.0,
             0.0,
             1.5,

@@ -105,6 +105,7 @@ class FlightPath:
     apex_height_m: float  #: the centre of mass's highest point above the floor
     net_clearance_m: float | None  #: lowest point above the net's top at the crossing (None: never crossed)
     net_crossing_x_m: float | None  #: court x of the crossing
+    under_net: bool  #: it crossed below the net's mesh (760 mm deep: open below 0.764 m) and flew on
     landing_point_m: (
         tuple[float, float] | None
     )  #: court (x, y) of the touch-down (the net's foot after a net hit)
@@ -181,6 +182,7 @@ class FreeFlight:
         pos: list[tuple[float, float, float]] = []
         axes: list[tuple[float, float, float]] = []
         crossing: tuple[float, float] | None = None
+        under = False
         prev_y, prev_low = math.nan, (math.nan, math.nan, math.inf)
         t_end, end = math.nan, "timeout"
         for k in range(int(max_flight_s / h) + 1):
@@ -194,7 +196,9 @@ class FreeFlight:
                 f = -prev_y / (y - prev_y)
                 x_c = placement.to_court(_lerp(pos[-2], p, f))[0]
                 crossing = (x_c, prev_low[2] + f * (low[2] - prev_low[2]) - floor - court.net_height_m(x_c))
-                if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m:
+                top = shape.highest_z(_lerp(pos[-2], p, f), ax) - floor
+                under = top < court.net_centre_height_m - court.net_depth_m  # below the mesh: flies on
+                if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m and not under:
                     t_end, end = (k - 1 + f) * h, "net"
                     break
             if low[2] <= floor:
@@ -207,7 +211,7 @@ class FreeFlight:
             prev_y, prev_low = y, low
             xfrc[:] = wrench(d.qpos, d.qvel)
             mujoco.mj_step(m, d)
-        return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end)
+        return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)
 
     @staticmethod
     def _path(
@@ -220,6 +224,7 @@ class FreeFlight:
         low: tuple[float, ...],
         t_end: float,
         end: str,
+        under: bool,
     ) -> FlightPath:
         arr = np.array(pos)
         landing: tuple[float, ...] | None = None
@@ -235,6 +240,7 @@ class FreeFlight:
             apex_height_m=float(arr[:, 2].max() - floor),
             net_clearance_m=None if crossing is None else float(crossing[1]),
             net_crossing_x_m=None if crossing is None else float(crossing[0]),
+            under_net=under and crossing is not None,
             landing_point_m=None if landing is None else (float(landing[0]), float(landing[1])),
             landed=end == "floor",
             hit_net=end == "net",

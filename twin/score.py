@@ -254,6 +254,7 @@ def _outcome_fields(
         net_clearance_m=out["net_clearance_m"],
         net_crossing_x_m=None if path is None else path.net_crossing_x_m,
         landing_point_m=None if path is None else path.landing_point_m,
+        under_net=path is not None and path.under_net,
     )
     out["serve_legal"] = fault is None
     out["serve_fault"] = fault
