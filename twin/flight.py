@@ -1,0 +1,276 @@
+"""The shuttle's flight after the hit, to the floor: apex, net crossing, landing point.
+
+Once the racket contact has ended and the racket is braked, the shuttle's flight no longer
+depends on the robot, so the serve's MuJoCo simulation of the whole twin stops at the end of
+the follow-through (``ServeConfig.follow_through_s`` after the hit) and :class:`FreeFlight`
+flies the shuttle on from there in a MuJoCo model of its own: the same rigid body (mass,
+inertia, centre of pressure) with the same wrench of :mod:`.aero` applied before every
+step, without the robot, at a 4 ms step (about 6 us a step, a millisecond a flight).
+
+Why not a point mass: 0.1 s after the hit the shuttle still swings 15 deg about its flight
+direction (it weathervanes slowly at 3 m/s), and the cross-flow force of :mod:`.aero`
+(C_N = 6, ten times the drag coefficient) then bends the path: a drag-only point mass lands
+up to 9 cm from the full model, the shuttle alone within 5 mm (``tests/test_flight.py``).
+
+:func:`fly_in_mujoco` continues the full twin instead (the robot frozen, the floor and net
+contacts of ``assets/court.xml``, 1 ms steps) until the shuttle touches the floor: the
+reference the test holds :class:`FreeFlight` to.
+
+The shuttle's extent (cork sphere, skirt rims) comes from the model: the landing point is
+where its lowest point touches the floor, the net clearance that of its lowest point as its
+centre of mass crosses the net's plane (both interpolated between steps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
+
+if TYPE_CHECKING:
+    from badminton_twin.twin.model import Twin
+
+__all__ = ["FlightPath", "FreeFlight", "ShuttleShape", "fly_in_mujoco"]
+
+#: A flight is given up after this long (a shuttle balanced on the net cannot hang forever).
+MAX_FLIGHT_S = 10.0
+
+Vec3 = tuple[float, float, float]
+
+
+def _lerp(a: Vec3, b: Vec3, f: float) -> Vec3:
+    return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
+
+
+@dataclass(frozen=True)
+class ShuttleShape:
+    """The shuttle's extent along its axis (body z, from the cork to the skirt), from its
+    centre of mass: the cork sphere and the skirt's two rim circles."""
+
+    cork_centre_m: float  #: along the axis (negative: the cork leads)
+    cork_radius_m: float
+    circles: tuple[tuple[float, float], ...]  #: (along the axis, radius) of the skirt's rims
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> ShuttleShape:
+        body = int(model.body("shuttle").id)
+        ipos = np.asarray(model.body_ipos[body])
+        cork = int(model.geom("shuttle_cork").id)
+        skirt = int(model.geom("shuttle_skirt").id)
+        mesh = int(model.geom_dataid[skirt])
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        vert = np.asarray(model.mesh_vert[v0 : v0 + nv])
+        z = np.round(vert[:, 2] + model.geom_pos[skirt][2] - ipos[2], 6)
+        r = np.hypot(vert[:, 0], vert[:, 1])
+        circles = tuple((float(zc), float(r[z == zc].max())) for zc in np.unique(z))
+        return cls(float(model.geom_pos[cork][2] - ipos[2]), float(model.geom_size[cork][0]), circles)
+
+    def lowest_point(self, p: Vec3, axis: Vec3) -> Vec3:
+        """The shuttle's lowest point (x, y, z) with its centre of mass at p, axis ``axis``."""
+        ax, ay, az = axis
+        c = self.cork_centre_m
+        best = (p[0] + c * ax, p[1] + c * ay, p[2] + c * az - self.cork_radius_m)
+        across = math.sqrt(max(0.0, 1.0 - az * az))
+        for zc, rc in self.circles:
+            z = p[2] + zc * az - rc * across
+            if z < best[2]:
+                # the rim's lowest point: from its centre, down within the rim's plane
+                dx, dy = (az * ax / across, az * ay / across) if across > 1e-12 else (0.0, 0.0)
+                best = (p[0] + zc * ax + rc * dx, p[1] + zc * ay + rc * dy, z)
+        return best
+
+    def highest_z(self, p: tuple[float, float, float], axis: tuple[float, float, float]) -> float:
+        """Height of the shuttle's highest point with its centre of mass at p."""
+        az = axis[2]
+        across = math.sqrt(max(0.0, 1.0 - az * az))
+        top = p[2] + self.cork_centre_m * az + self.cork_radius_m
+        return max([top] + [p[2] + zc * az + rc * across for zc, rc in self.circles])
+
+
+@dataclass(frozen=True)
+class FlightPath:
+    """A flight from the hand-off to the floor (or the net). Positions are the centre of
+    mass in the MJCF world; the outcome is in court coordinates."""
+
+    time_s: np.ndarray  #: (n,) from the hand-off
+    position_m: np.ndarray  #: (n, 3) world
+    axis: np.ndarray  #: (n, 3) the shuttle's axis (cork to skirt), world
+    flight_time_s: float | None  #: from the hand-off to the touch-down (or the net; None: timed out)
+    apex_height_m: float  #: the centre of mass's highest point above the floor
+    net_clearance_m: float | None  #: lowest point above the net's top at the crossing (None: never crossed)
+    net_crossing_x_m: float | None  #: court x of the crossing
+    under_net: bool  #: it crossed below the net's mesh (760 mm deep: open below 0.764 m) and flew on
+    landing_point_m: (
+        tuple[float, float] | None
+    )  #: court (x, y) of the touch-down (the net's foot after a net hit)
+    landed: bool  #: touched the floor (False: stopped by the net, or timed out)
+    hit_net: bool
+
+
+def _free_flight_xml(model: mujoco.MjModel, timestep_s: float) -> str:
+    """MJCF of the shuttle alone (its mass, inertia and centre of pressure from ``model``)."""
+    b = int(model.body("shuttle").id)
+    site = int(model.site("shuttle_pressure").id)
+
+    def fmt(v: np.ndarray) -> str:
+        return " ".join(repr(float(x)) for x in v)
+
+    return (
+        f'<mujoco model="shuttle_alone"><option timestep="{timestep_s!r}" integrator="Euler" '
+        'density="0" viscosity="0" gravity="0 0 -9.81"/><worldbody><body name="shuttle">'
+        '<freejoint name="shuttle_free"/>'
+        f'<inertial pos="{fmt(model.body_ipos[b])}" quat="{fmt(model.body_iquat[b])}" '
+        f'mass="{float(model.body_mass[b])!r}" diaginertia="{fmt(model.body_inertia[b])}"/>'
+        f'<site name="shuttle_pressure" pos="{fmt(model.site_pos[site])}"/>'
+        "</body></worldbody></mujoco>"
+    )
+
+
+class FreeFlight:
+    """The shuttle alone in a MuJoCo model of its own: the same rigid body and the same
+    :class:`~badminton_twin.twin.aero.ShuttleAero` wrench as in the twin, without the robot,
+    stepped at ``timestep_s`` until its lowest point touches the floor or it meets the net."""
+
+    def __init__(
+        self, model: mujoco.MjModel, aero: AeroConfig | None = None, timestep_s: float = 0.004
+    ) -> None:
+        self.model = mujoco.MjModel.from_xml_string(_free_flight_xml(model, timestep_s))
+        self.model.opt.gravity[:] = model.opt.gravity
+        self.data = mujoco.MjData(self.model)
+        self.aero = ShuttleAero(self.model, aero)
+        self.shape = ShuttleShape.of(model)
+        self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
+        self._ipos = tuple(float(v) for v in self.model.body_ipos[1])
+
+    def _pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(centre of mass, axis) of the current state, from qpos (mj_step leaves the
+        kinematics of the state before the step)."""
+        px, py, pz, w, x, y, z = self.data.qpos.tolist()
+        ax = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        ix, iy, iz = self._ipos
+        if ix or iy:
+            r0 = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+            r1 = (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
+            px, py, pz = (px + r0[k] * ix + r1[k] * iy + ax[k] * iz for k in range(3))
+        elif iz:
+            px, py, pz = px + ax[0] * iz, py + ax[1] * iz, pz + ax[2] * iz
+        return (px, py, pz), ax
+
+    def fly(
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        placement: CourtPlacement,
+        court: CourtDimensions = BWF,
+        max_flight_s: float = MAX_FLIGHT_S,
+    ) -> FlightPath:
+        """The flight from the shuttle free joint's state (``qpos`` (7,), ``qvel`` (6,))."""
+        m, d = self.model, self.data
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        shape, floor = self.shape, placement.floor_z_world_m
+        yaw = math.radians(placement.robot_yaw_deg)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench, float(m.opt.timestep)
+        times: list[float] = []
+        pos: list[tuple[float, float, float]] = []
+        axes: list[tuple[float, float, float]] = []
+        crossing: tuple[float, float] | None = None
+        under = False
+        prev_y, prev_low = math.nan, (math.nan, math.nan, math.inf)
+        t_end, end = math.nan, "timeout"
+        for k in range(int(max_flight_s / h) + 1):
+            p, ax = self._pose()
+            low = shape.lowest_point(p, ax)
+            y = sy * p[0] + cy * p[1] + placement.robot_y_m
+            times.append(k * h)
+            pos.append(p)
+            axes.append(ax)
+            if crossing is None and prev_y < 0.0 <= y:
+                f = -prev_y / (y - prev_y)
+                x_c = placement.to_court(_lerp(pos[-2], p, f))[0]
+                crossing = (x_c, prev_low[2] + f * (low[2] - prev_low[2]) - floor - court.net_height_m(x_c))
+                top = shape.highest_z(_lerp(pos[-2], p, f), ax) - floor
+                under = top < court.net_centre_height_m - court.net_depth_m  # below the mesh: flies on
+                if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m and not under:
+                    t_end, end = (k - 1 + f) * h, "net"
+                    break
+            if low[2] <= floor:
+                f = 1.0
+                if prev_low[2] < math.inf:  # between the last two samples
+                    f = (prev_low[2] - floor) / (prev_low[2] - low[2])
+                    low = _lerp(prev_low, low, f)
+                t_end, end = (k - 1 + f) * h, "floor"
+                break
+            prev_y, prev_low = y, low
+            xfrc[:] = wrench(d.qpos, d.qvel)
+            mujoco.mj_step(m, d)
+        return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)
+
+    @staticmethod
+    def _path(
+        times: list[float],
+        pos: list[tuple[float, float, float]],
+        axes: list[tuple[float, float, float]],
+        floor: float,
+        crossing: tuple[float, float] | None,
+        placement: CourtPlacement,
+        low: tuple[float, ...],
+        t_end: float,
+        end: str,
+        under: bool,
+    ) -> FlightPath:
+        arr = np.array(pos)
+        landing: tuple[float, ...] | None = None
+        if end == "floor":
+            landing = placement.to_court(low)[:2]  # type: ignore[arg-type]
+        elif end == "net" and crossing is not None:
+            landing = (crossing[0], 0.0)  # it drops at the net's foot, on the server's side
+        return FlightPath(
+            time_s=np.array(times),
+            position_m=arr,
+            axis=np.array(axes),
+            flight_time_s=None if end == "timeout" else float(t_end),
+            apex_height_m=float(arr[:, 2].max() - floor),
+            net_clearance_m=None if crossing is None else float(crossing[1]),
+            net_crossing_x_m=None if crossing is None else float(crossing[0]),
+            under_net=under and crossing is not None,
+            landing_point_m=None if landing is None else (float(landing[0]), float(landing[1])),
+            landed=end == "floor",
+            hit_net=end == "net",
+        )
+
+
+def fly_in_mujoco(
+    twin: Twin, placement: CourtPlacement, max_flight_s: float = MAX_FLIGHT_S
+) -> tuple[float, float] | None:
+    """The reference: continue the twin's MuJoCo simulation from its current state with the
+    robot frozen (its joints held where they are, at rest) until the shuttle first touches the
+    floor; returns the court (x, y) of that contact point, or None (timed out, or the net
+    touched first). The court must be where the MJCF draws it (``placement`` is only used to
+    express the point in court coordinates)."""
+    m, d = twin.model, twin.data
+    a = twin.addresses
+    floor = int(m.geom("floor").id)
+    net = {int(m.geom(n).id) for n in ("net_left", "net_right")}
+    robot_q = [a.hit_qpos, a.flex_qpos, a.rail_qpos, a.roll_qpos]
+    robot_v = [a.hit_qvel, a.flex_qvel, int(m.joint("rail").dofadr[0]), int(m.joint("roll").dofadr[0])]
+    held = d.qpos[robot_q].copy()
+    d.ctrl[:] = 0.0
+    for _ in range(round(max_flight_s / m.opt.timestep)):
+        d.qpos[robot_q] = held
+        d.qvel[robot_v] = 0.0
+        twin.step()
+        for i in range(d.ncon):
+            g = {int(d.contact.geom1[i]), int(d.contact.geom2[i])}
+            if g & net:
+                return None
+            if floor in g:
+                return placement.to_court(d.contact.pos[i])[:2]
+    return None
