@@ -48,6 +48,7 @@ class CompareConfig:
     episodes: int = 200  #: mNAC training episodes [paper: about 200]
     policy_file: Path | None = None  #: reuse this policy instead of training
     plan_ts_s: float = 0.001  #: planner sampling time
+    video: bool = False  #: also film every serve side by side (serves.mp4; needs GL and the [video] extra)
 
 
 def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, Any]:
@@ -117,6 +118,7 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
 
     # 6. one Rerun recording with every serve
     record_serves(out / "serves.rrd", twin, list(serves.items()), task=task)
+    video_note = _video(out, twin, serves) if config.video else None
 
     # 7. the table and the report
     scores = {key: r.score.to_dict() for key, r in serves.items()}
@@ -128,6 +130,8 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     else:
         rows["mnac"].update(learning_episodes=None, converged_episode=None)
     summary = _summary(config, out, policy_path, rows, plans, ident, train_summary, scores, ctrls["mpc"])
+    if video_note is not None:
+        summary["video"] = video_note
     rigid = bang_bang_double_integrator(
         twin.nominal_acceleration_rad_s2(),
         task.start_angle_rad,
@@ -271,7 +275,21 @@ def _summary(
             "report": "README.md",
             "rerun": "serves.rrd",
             "figures": sorted(p.name for p in out.glob("fig*.png")),
+            **({"video": "serves.mp4"} if (out / "serves.mp4").is_file() and config.video else {}),
         },
     }
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
     return summary
+
+
+def _video(out: Path, twin: Any, serves: dict[str, Any]) -> str:
+    """``serves.mp4``: every serve side by side, aligned at t_h; or why it was left out."""
+    from badminton_twin.twin import TwinError
+
+    try:
+        from badminton_twin.video import render_side_by_side_video
+
+        res = render_side_by_side_video(out / "serves.mp4", twin, {k: r.trace for k, r in serves.items()})
+    except TwinError as exc:  # no GL backend, no video writer: the report says so in one line
+        return f"no side-by-side video: {exc}"
+    return f"{res.path.name}: every serve side by side, aligned at t_h ({res.frames} frames)"

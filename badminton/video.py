@@ -170,3 +170,83 @@ def render_serve_video(
         camera=cfg.camera,
         wall_s=time.perf_counter() - start,
     )
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    """``text`` in the top-right corner of ``img`` (the panel's controller)."""
+    from PIL import Image, ImageDraw
+
+    pil = Image.fromarray(img)
+    draw = ImageDraw.Draw(pil, "RGBA")
+    size = max(10, img.shape[0] // 20)
+    font = _font(size)
+    w = int(draw.textlength(text, font=font))
+    x = img.shape[1] - w - size
+    draw.rectangle((x - size // 2, size // 2, img.shape[1] - size // 2, 2 * size), fill=(0, 0, 0, 150))
+    draw.text((x, size // 2 + 2), text, font=font, fill=(255, 255, 255, 255))
+    return np.asarray(pil)
+
+
+def render_side_by_side_video(
+    path: str | os.PathLike[str],
+    twin: Twin,
+    traces: dict[str, ServeTrace],
+    config: VideoConfig | None = None,
+) -> VideoResult:
+    """One MP4 of several serves side by side, aligned at their hit times t_h (written atomically).
+
+    Each panel is one serve of ``traces`` (label -> trace, all on ``twin``'s model), filmed from
+    the same camera, labelled, with its own overlay; the common clock is t - t_h, real time but
+    slowed within the hit window as in :func:`render_serve_video`.
+    """
+    cfg = config if config is not None else VideoConfig(width=DEFAULT_WIDTH // 2, height=DEFAULT_HEIGHT // 2)
+    out = Path(path)
+    if out.suffix.lower() != ".mp4":
+        raise TwinError(f"the video file must end in .mp4, got {out}")
+    if not traces:
+        raise TwinError("a side-by-side video needs at least one serve")
+    check_camera(twin.model, cfg.camera)
+    start = time.perf_counter()
+    rel_lo = min(float(tr.time_s[0]) - tr.t_hit_s for tr in traces.values())
+    rel_hi = max(float(tr.time_s[-1]) - tr.t_hit_s for tr in traces.values())
+    times, t, base = [], rel_lo, 1.0 / cfg.fps
+    while t <= rel_hi + 1e-12:  # the common clock, t - t_h
+        times.append(t)
+        t += base / cfg.slow_factor if abs(t) < cfg.slow_window_s else base
+    model = twin.model
+    data = mujoco.MjData(model)
+    frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
+    writer = _writer(tmp, cfg.fps)
+    try:
+        for t_rel in times:
+            panels = []
+            for label, tr in traces.items():
+                dt = float(tr.time_s[1] - tr.time_s[0]) if tr.time_s.size > 1 else twin.timestep_s
+                i = int(np.clip(round((t_rel + tr.t_hit_s - tr.time_s[0]) / dt), 0, tr.time_s.size - 1))
+                data.qpos[:] = tr.qpos[i]
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_camlight(model, data)
+                img = frames.render(data)
+                if cfg.overlay:
+                    img = _draw_overlay(
+                        img, _overlay_lines(tr, i, abs(t_rel) < cfg.slow_window_s, cfg.slow_factor)
+                    )
+                panels.append(_label(img, label))
+            writer.append_data(np.hstack(panels))
+        writer.close()
+        Path(tmp).replace(out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        frames.close()
+    return VideoResult(
+        path=out,
+        frames=len(times),
+        duration_s=len(times) / cfg.fps,
+        camera=cfg.camera,
+        wall_s=time.perf_counter() - start,
+    )

@@ -95,3 +95,25 @@ def test_bad_video_options_are_refused(tmp_path, capsys, args, message):
 def test_video_file_must_be_mp4(runner, serve, tmp_path):
     with pytest.raises(TwinError, match=r"\.mp4"):
         render_serve_video(tmp_path / "serve.gif", runner.twin, serve.trace)
+
+
+def test_side_by_side_video_aligns_serves_at_their_hit(gl, runner, serve, tmp_path):
+    from badminton_twin.twin import ServeConfig, ServeRunner
+    from badminton_twin.video import render_side_by_side_video
+
+    late = ServeRunner(runner.twin, ServeConfig(start_delay_s=0.01)).run(
+        nominal_bang_bang(runner.twin, runner.config.task)
+    )
+    cfg = VideoConfig(fps=5, width=W, height=H, slow_factor=1.0)
+    res = render_side_by_side_video(
+        tmp_path / "both.mp4", runner.twin, {"a": serve.trace, "late": late.trace}, cfg
+    )
+    frames = iio.imread(res.path)
+    assert frames.shape[1:] == (H, 2 * W, 3)  # two panels side by side
+    span = max(tr.time_s[-1] - tr.t_hit_s for tr in (serve.trace, late.trace)) - min(
+        tr.time_s[0] - tr.t_hit_s for tr in (serve.trace, late.trace)
+    )
+    assert frames.shape[0] == res.frames == int(np.floor(span * 5 + 1e-9)) + 1
+    assert not np.array_equal(frames[:, :, :W], frames[:, :, W:])  # the late serve differs
+    with pytest.raises(TwinError, match=r"\.mp4"):
+        render_side_by_side_video(tmp_path / "x.avi", runner.twin, {"a": serve.trace}, cfg)

@@ -35,6 +35,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help=f"smoke run: {QUICK_EPISODES} training episodes (well under a minute)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also film every serve side by side into serves.mp4 (about 20 s; needs MUJOCO_GL=egl and the [video] extra)",
+    )
     return p
 
 
@@ -48,11 +53,15 @@ def run(args: argparse.Namespace) -> int:
     episodes = QUICK_EPISODES if args.quick else (200 if args.episodes is None else args.episodes)
     if args.policy is not None and not args.policy.is_file():
         raise TwinError(f"policy file not found: {args.policy}")
-    cfg = CompareConfig(out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=args.policy)
+    cfg = CompareConfig(
+        out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=args.policy, video=args.video
+    )
     summary = run_compare(cfg, progress=not args.json and sys.stderr.isatty())
     if args.json:
         print(json.dumps(summary, default=float))
     else:
         print(markdown_table(summary["table"]))
         print(f"\nreport: {args.out / 'README.md'}   Rerun: {args.out / 'serves.rrd'}")
+        if "video" in summary:
+            print(summary["video"])
     return 0
