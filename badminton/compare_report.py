@@ -6,10 +6,11 @@ are labelled.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from badminton_twin.score_table import format_cell
 
 #: The paper's own figures (Section V), shown beside the twin's.
 PAPER = {
@@ -52,18 +53,6 @@ ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("learning_episodes", "learning episodes", "", "d"),
     ("converged_episode", "converged at episode", "", "d"),
 )
-
-
-def format_cell(value: Any, fmt: str) -> str:
-    if value is None:
-        return "-"
-    if fmt == "yn":
-        return "yes" if value else "no"
-    if fmt == "d":
-        return str(int(value))
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return format(value, fmt)
 
 
 def markdown_table(rows: dict[str, dict[str, Any]], columns: tuple[Column, ...] = COLUMNS) -> str:

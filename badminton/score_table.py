@@ -33,12 +33,16 @@ TABLE_ROWS: tuple[tuple[str, str, str, str], ...] = (
 )
 
 
-def _fmt(value: Any, fmt: str) -> str:
+def format_cell(value: Any, fmt: str) -> str:
+    """One table cell: ``-`` for a missing value, ``yes``/``no`` for ``yn``, an integer for ``d``,
+    the value's own text for ``s`` and non-finite floats, else ``format(value, fmt)``."""
     if value is None:
         return "-"
     if fmt == "yn":
         return "yes" if value else "no"
-    if isinstance(value, float) and not math.isfinite(value):
+    if fmt == "d":
+        return str(int(value))
+    if fmt == "s" or (isinstance(value, float) and not math.isfinite(value)):
         return str(value)
     return format(value, fmt)
 
@@ -52,6 +56,6 @@ def format_score_table(scores: dict[str, dict[str, Any]]) -> str:
     lines.append("-" * len(lines[0]))
     for key, lab, unit, fmt in TABLE_ROWS:
         label = f"{lab} [{unit}]" if unit else lab
-        cells = [_fmt(scores[n].get(key), fmt) for n in names]
+        cells = [format_cell(scores[n].get(key), fmt) for n in names]
         lines.append(f"{label:<{label_w}}  " + "  ".join(f"{c:>{col_w}}" for c in cells))
     return "\n".join(lines)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,6 +123,32 @@ def _writer(path: Path, fps: int):
         raise TwinError(f"cannot start the ffmpeg writer: {' '.join(str(exc).split())[:200]}") from None
 
 
+def _render_state(
+    model: mujoco.MjModel, data: mujoco.MjData, frames: FrameRenderer, qpos: np.ndarray
+) -> np.ndarray:
+    """One frame of the recorded state ``qpos`` (kinematics only: nothing is simulated)."""
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    return frames.render(data)
+
+
+def _write_mp4(out: Path, fps: int, images: Iterable[np.ndarray]) -> None:
+    """Encode ``images`` to ``out`` through a temporary file renamed at the end (no half video)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
+    writer = _writer(tmp, fps)
+    try:
+        for img in images:
+            writer.append_data(img)
+        writer.close()
+        tmp.replace(out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def render_serve_video(
     path: str | os.PathLike[str], twin: Twin, trace: ServeTrace, config: VideoConfig | None = None
 ) -> VideoResult:
@@ -142,25 +169,17 @@ def render_serve_video(
     model = twin.model
     data = mujoco.MjData(model)
     frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
-    writer = _writer(tmp, cfg.fps)
-    try:
+
+    def images() -> Iterator[np.ndarray]:
         for t, i in zip(times, idx, strict=True):
-            data.qpos[:] = trace.qpos[i]
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_camlight(model, data)
-            img = frames.render(data)
+            img = _render_state(model, data, frames, trace.qpos[i])
             if cfg.overlay:
                 slow = abs(t - trace.t_hit_s) < cfg.slow_window_s
                 img = _draw_overlay(img, _overlay_lines(trace, int(i), slow, cfg.slow_factor))
-            writer.append_data(img)
-        writer.close()
-        Path(tmp).replace(out)
-    except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
-        raise
+            yield img
+
+    try:
+        _write_mp4(out, cfg.fps, images())
     finally:
         frames.close()
     return VideoResult(
@@ -216,31 +235,22 @@ def render_side_by_side_video(
     model = twin.model
     data = mujoco.MjData(model)
     frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
-    writer = _writer(tmp, cfg.fps)
-    try:
+
+    def images() -> Iterator[np.ndarray]:
         for t_rel in times:
             panels = []
             for label, tr in traces.items():
                 dt = float(tr.time_s[1] - tr.time_s[0]) if tr.time_s.size > 1 else twin.timestep_s
                 i = int(np.clip(round((t_rel + tr.t_hit_s - tr.time_s[0]) / dt), 0, tr.time_s.size - 1))
-                data.qpos[:] = tr.qpos[i]
-                mujoco.mj_kinematics(model, data)
-                mujoco.mj_camlight(model, data)
-                img = frames.render(data)
+                img = _render_state(model, data, frames, tr.qpos[i])
                 if cfg.overlay:
-                    img = _draw_overlay(
-                        img, _overlay_lines(tr, i, abs(t_rel) < cfg.slow_window_s, cfg.slow_factor)
-                    )
+                    slow = abs(t_rel) < cfg.slow_window_s
+                    img = _draw_overlay(img, _overlay_lines(tr, i, slow, cfg.slow_factor))
                 panels.append(_label(img, label))
-            writer.append_data(np.hstack(panels))
-        writer.close()
-        Path(tmp).replace(out)
-    except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
-        raise
+            yield np.hstack(panels)
+
+    try:
+        _write_mp4(out, cfg.fps, images())
     finally:
         frames.close()
     return VideoResult(

@@ -87,7 +87,7 @@ from badminton_twin.twin.model import Twin
 from badminton_twin.twin.render import CAMERAS, DEFAULT_HEIGHT, DEFAULT_WIDTH, FrameRenderer, WindowViewer
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from badminton_twin.twin.variation import ModelVariation
+from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
@@ -96,17 +96,6 @@ OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
 TASK_OPTIONS = ("start_angle_rad", "start_velocity_rad_s", "hit_angle_rad", "hit_velocity_rad_s")
 RESET_OPTIONS = (*TASK_OPTIONS, "variation")
 RENDER_MODES = ("human", "rgb_array")
-
-#: The model fields :class:`ModelVariation` scales, restored to nominal on every reset.
-_VARIED_FIELDS = (
-    "body_mass",
-    "body_inertia",
-    "dof_armature",
-    "actuator_gear",
-    "dof_damping",
-    "dof_frictionloss",
-    "jnt_stiffness",
-)
 
 
 class InvalidActionError(TwinError):
@@ -166,7 +155,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         self._k = 0
         self._q = self._v = 0.0
         self._ended: str | None = "reset() has not been called yet"
-        self._nominal: dict[str, np.ndarray] | None = None  # model fields before any variation
+        self._variations = VariationApplier(self._m)  # the reset option's scales, undone on every reset
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.config.control_dt_s)}
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise TwinError(
@@ -202,23 +191,17 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         self._set_variation(opts.get("variation"))
 
     def _set_variation(self, scales: Any) -> None:
-        if scales is None and self._nominal is None:
+        if scales is None:
+            if self._variations.current != ModelVariation():  # nominal again
+                self._variations.restore()
             return
-        if scales is not None and not isinstance(scales, dict):
+        if not isinstance(scales, dict):
             raise TwinError(f"reset option variation must be a dict of ModelVariation scales, got {scales!r}")
         names = [f.name for f in dataclasses.fields(ModelVariation)]
-        bad = sorted(str(k) for k in (scales or {}) if k not in names)
+        bad = sorted(str(k) for k in scales if k not in names)
         if bad:
             raise TwinError(f"unknown variation scale(s) {', '.join(bad)}; known: {', '.join(names)}")
-        variation = ModelVariation(**(scales or {}))  # checks the scales are positive
-        m = self._m
-        if self._nominal is None:
-            self._nominal = {f: getattr(m, f).copy() for f in _VARIED_FIELDS}
-        for f, v in self._nominal.items():
-            getattr(m, f)[...] = v
-        variation.apply(m)
-        if scales is None:
-            self._nominal = None  # nominal again: nothing to restore until the next variation
+        self._variations.apply(ModelVariation(**scales))  # checks the scales are positive
 
     # ------------------------------------------------------------------ gymnasium API
     def _observe(self, q: float, v: float) -> np.ndarray:
