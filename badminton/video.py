@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,6 +123,32 @@ def _writer(path: Path, fps: int):
         raise TwinError(f"cannot start the ffmpeg writer: {' '.join(str(exc).split())[:200]}") from None
 
 
+def _render_state(
+    model: mujoco.MjModel, data: mujoco.MjData, frames: FrameRenderer, qpos: np.ndarray
+) -> np.ndarray:
+    """One frame of the recorded state ``qpos`` (kinematics only: nothing is simulated)."""
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    return frames.render(data)
+
+
+def _write_mp4(out: Path, fps: int, images: Iterable[np.ndarray]) -> None:
+    """Encode ``images`` to ``out`` through a temporary file renamed at the end (no half video)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
+    writer = _writer(tmp, fps)
+    try:
+        for img in images:
+            writer.append_data(img)
+        writer.close()
+        tmp.replace(out)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def render_serve_video(
     path: str | os.PathLike[str], twin: Twin, trace: ServeTrace, config: VideoConfig | None = None
 ) -> VideoResult:
@@ -142,31 +169,94 @@ def render_serve_video(
     model = twin.model
     data = mujoco.MjData(model)
     frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.partial{os.getpid()}.mp4")
-    writer = _writer(tmp, cfg.fps)
-    try:
+
+    def images() -> Iterator[np.ndarray]:
         for t, i in zip(times, idx, strict=True):
-            data.qpos[:] = trace.qpos[i]
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_camlight(model, data)
-            img = frames.render(data)
+            img = _render_state(model, data, frames, trace.qpos[i])
             if cfg.overlay:
                 slow = abs(t - trace.t_hit_s) < cfg.slow_window_s
                 img = _draw_overlay(img, _overlay_lines(trace, int(i), slow, cfg.slow_factor))
-            writer.append_data(img)
-        writer.close()
-        Path(tmp).replace(out)
-    except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
-        raise
+            yield img
+
+    try:
+        _write_mp4(out, cfg.fps, images())
     finally:
         frames.close()
     return VideoResult(
         path=out,
         frames=int(times.size),
         duration_s=times.size / cfg.fps,
+        camera=cfg.camera,
+        wall_s=time.perf_counter() - start,
+    )
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    """``text`` in the top-right corner of ``img`` (the panel's controller)."""
+    from PIL import Image, ImageDraw
+
+    pil = Image.fromarray(img)
+    draw = ImageDraw.Draw(pil, "RGBA")
+    size = max(10, img.shape[0] // 20)
+    font = _font(size)
+    w = int(draw.textlength(text, font=font))
+    x = img.shape[1] - w - size
+    draw.rectangle((x - size // 2, size // 2, img.shape[1] - size // 2, 2 * size), fill=(0, 0, 0, 150))
+    draw.text((x, size // 2 + 2), text, font=font, fill=(255, 255, 255, 255))
+    return np.asarray(pil)
+
+
+def render_side_by_side_video(
+    path: str | os.PathLike[str],
+    twin: Twin,
+    traces: dict[str, ServeTrace],
+    config: VideoConfig | None = None,
+) -> VideoResult:
+    """One MP4 of several serves side by side, aligned at their hit times t_h (written atomically).
+
+    Each panel is one serve of ``traces`` (label -> trace, all on ``twin``'s model), filmed from
+    the same camera, labelled, with its own overlay; the common clock is t - t_h, real time but
+    slowed within the hit window as in :func:`render_serve_video`.
+    """
+    cfg = config if config is not None else VideoConfig(width=DEFAULT_WIDTH // 2, height=DEFAULT_HEIGHT // 2)
+    out = Path(path)
+    if out.suffix.lower() != ".mp4":
+        raise TwinError(f"the video file must end in .mp4, got {out}")
+    if not traces:
+        raise TwinError("a side-by-side video needs at least one serve")
+    check_camera(twin.model, cfg.camera)
+    start = time.perf_counter()
+    rel_lo = min(float(tr.time_s[0]) - tr.t_hit_s for tr in traces.values())
+    rel_hi = max(float(tr.time_s[-1]) - tr.t_hit_s for tr in traces.values())
+    times, t, base = [], rel_lo, 1.0 / cfg.fps
+    while t <= rel_hi + 1e-12:  # the common clock, t - t_h
+        times.append(t)
+        t += base / cfg.slow_factor if abs(t) < cfg.slow_window_s else base
+    model = twin.model
+    data = mujoco.MjData(model)
+    frames = FrameRenderer(model, camera=cfg.camera, width=cfg.width, height=cfg.height)
+
+    def images() -> Iterator[np.ndarray]:
+        for t_rel in times:
+            panels = []
+            for label, tr in traces.items():
+                dt = float(tr.time_s[1] - tr.time_s[0]) if tr.time_s.size > 1 else twin.timestep_s
+                i = int(np.clip(round((t_rel + tr.t_hit_s - tr.time_s[0]) / dt), 0, tr.time_s.size - 1))
+                img = _render_state(model, data, frames, tr.qpos[i])
+                if cfg.overlay:
+                    slow = abs(t_rel) < cfg.slow_window_s
+                    img = _draw_overlay(img, _overlay_lines(tr, i, slow, cfg.slow_factor))
+                panels.append(_label(img, label))
+            yield np.hstack(panels)
+
+    try:
+        _write_mp4(out, cfg.fps, images())
+    finally:
+        frames.close()
+    return VideoResult(
+        path=out,
+        frames=len(times),
+        duration_s=len(times) / cfg.fps,
         camera=cfg.camera,
         wall_s=time.perf_counter() - start,
     )
