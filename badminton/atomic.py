@@ -1,4 +1,4 @@
-"""Atomic output files: the one writer every command's result files go through.
+"""Atomic output files and folders: the one writer every command's result files go through.
 
 A file is written to a temporary file in the same folder, flushed and fsynced, then
 renamed over the target, so a reader sees the old file or the complete new one, never half
@@ -74,3 +74,90 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     with atomic_open(path, "w") as fh:
         fh.write(text)
     return Path(path)
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """``with atomic_folder(dir) as tmp: ...`` builds a folder under a temporary name beside
+    ``dir`` and renames it to ``dir`` only when the block ends without an exception.
+
+    A reader sees the old folder or the complete new one; on any failure (a full disk, an
+    exception, Ctrl-C) the half-built folder is removed and the old one is left as it was.
+    An existing ``dir`` is replaced (the caller checks first that it may be: see
+    :mod:`badminton_twin.outputs`).
+    """
+    import shutil
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".build", dir=target.parent))
+    try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)
+        yield tmp
+        old = None
+        if target.is_dir() and not target.is_symlink():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+            os.replace(target, old / "d")
+        try:
+            os.replace(tmp, target)
+        except BaseException:
+            if old is not None:  # put the old folder back
+                os.replace(old / "d", target)
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def save_figure(fig: object, path: str | os.PathLike[str], **savefig_kw: object) -> Path:
+    """``fig.savefig`` (matplotlib) through :func:`atomic_open`, the format from the suffix."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fmt = p.suffix.lstrip(".").lower() or "png"
+    with atomic_open(p, "wb") as fh:
+        fig.savefig(fh, format=fmt, **savefig_kw)  # type: ignore[attr-defined]
+    return p
+
+
+class JsonFileError(ValueError):
+    """A JSON input file that cannot be read: the message names the file and why."""
+
+
+def read_json(path: str | os.PathLike[str], what: str, *, max_bytes: int = 64 * 1024 * 1024) -> object:
+    """The parsed content of a JSON input file, bounded: at most ``max_bytes``, UTF-8, finite
+    numbers only (no NaN or Infinity), not nested absurdly deep. JsonFileError otherwise
+    (``what`` names the file's role in the message, e.g. "model file")."""
+    import json
+
+    p = Path(path)
+    if p.is_dir():
+        raise JsonFileError(f"{what} {p} is a folder, not a file")
+    if not p.is_file():
+        raise JsonFileError(f"{what} not found: {p}")
+    try:
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise JsonFileError(f"{what} {p} is larger than {max_bytes} bytes ({size})")
+        data = p.read_bytes()
+    except OSError as exc:
+        raise JsonFileError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise JsonFileError(f"{what} {p} is not a text (UTF-8) file") from None
+
+    def no_constant(name: str) -> float:
+        raise ValueError(f"non-finite number {name}")
+
+    try:
+        return json.loads(text, parse_constant=no_constant)
+    except json.JSONDecodeError as exc:
+        raise JsonFileError(f"{what} {p} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:
+        raise JsonFileError(f"{what} {p} is nested too deeply") from None
+    except ValueError as exc:
+        raise JsonFileError(f"{what} {p}: {exc}") from None

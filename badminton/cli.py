@@ -3,20 +3,33 @@
 Each subcommand lives in ``badminton/commands/<name>.py`` with two functions,
 ``add_parser(subparsers)`` and ``run(args) -> int``; heavy imports happen inside ``run``
 so ``badminton --help`` stays fast. Bad input of any layer is printed as one line
-``badminton: error: ...`` with exit status 2, never a traceback.
+``badminton: error: ...`` with exit status 2, never a traceback. Anything else unexpected
+is one line naming the exception, exit status 3; ``BADMINTON_DEBUG=1`` or ``--debug``
+shows its traceback. Ctrl-C exits 130, SIGTERM 143, both after the command's cleanup
+(temporary files removed, a training run checkpointed).
+
+Every subcommand gets ``--force`` (replace an existing output of another kind or a finished
+run; see :mod:`badminton_twin.outputs`) and ``--debug``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 from collections.abc import Sequence
 
-from badminton_twin.errors import user_error_types
-
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ("serve", "identify", "plan", "train", "compare", "validate", "study")
+DEBUG_ENV = "BADMINTON_DEBUG"
+#: Exit status of an unexpected internal error (2 is bad input, 1 a failed validation).
+INTERNAL_ERROR = 3
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so cleanups run as for Ctrl-C."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,10 +37,27 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"badminton: error: {message}\n")
 
 
+def _common_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing output of another kind, or a finished run (see README: Files and safety)",
+    )
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help=f"show the traceback of an unexpected error (or set {DEBUG_ENV}=1)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="badminton",
         description="MuJoCo digital twin of a badminton robot's serve (time-optimal control and mNAC).",
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help=f"tracebacks of unexpected errors ({DEBUG_ENV}=1)"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -39,21 +69,74 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         p = module.add_parser(sub)
+        if not any("--force" in a.option_strings for a in p._actions):
+            _common_options(p)
         p.set_defaults(handler=module.run)
     return parser
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _debug(args: argparse.Namespace | None) -> bool:
+    return bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    in_main = _is_main_thread()
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    if in_main and hasattr(signal, "SIGXFSZ"):  # a file-size limit: an error (EFBIG), not a core dump
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    args = None
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help, or a usage error already printed on one line
-        return int(exc.code or 0)
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help, or a usage error already printed on one line
+            return int(exc.code or 0)
+        return _run(args)
+    except Terminated:
+        print("badminton: terminated", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("badminton: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the last resort: one line, never a traceback (unless asked)
+        if _debug(args):
+            import traceback
+
+            traceback.print_exc()
+        print(
+            f"badminton: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            f"(run with {DEBUG_ENV}=1 or --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _is_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text[:300] + ("..." if len(text) > 300 else "")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from badminton_twin.errors import user_error_types
+
     errors = user_error_types()
     try:
         return int(args.handler(args) or 0)
     except errors as exc:
-        print(f"badminton: error: {exc}", file=sys.stderr)
+        print(f"badminton: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
         print(f"badminton: error: file not found: {exc.filename or exc}", file=sys.stderr)
@@ -61,13 +144,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `badminton serve | head -1`
         sys.stderr.close()
         return 141
-    except OSError as exc:  # a directory where a file goes, a file where a folder goes, no permission
+    except OSError as exc:  # a full disk, a directory where a file goes, no permission
         where = f": {exc.filename}" if exc.filename else ""
-        print(f"badminton: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        print(f"badminton: error: {exc.strerror or _one_line(exc)}{where}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("badminton: interrupted", file=sys.stderr)
-        return 130
+    except (RecursionError, MemoryError) as exc:
+        what = "input nested too deeply" if isinstance(exc, RecursionError) else "out of memory"
+        print(f"badminton: error: {what} ({type(exc).__name__})", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,4 +23,8 @@ def user_error_types() -> tuple[type[BaseException], ...]:
     from badminton_twin.study.errors import StudyError
 
     types.append(StudyError)
+    from badminton_twin.atomic import JsonFileError
+    from badminton_twin.outputs import OutputError
+
+    types += [OutputError, JsonFileError]
     return tuple(types)

@@ -40,10 +40,18 @@ def export_controller(
       profile at t_h - T, t_h = drop detection - assumed latency + T_drop), drive limit,
       and the settings and results of the validation it passed.
     """
+    from badminton_twin.atomic import atomic_folder
+
+    final = Path(out_dir)
+    with atomic_folder(final) as tmp:  # built under a temporary name, renamed when complete
+        names = _write_export(tmp, controller, report, spec)
+    return [final / n for n in names]
+
+
+def _write_export(out: Path, controller: Any, report: ValidationReport, spec: Any) -> list[str]:
+    from badminton_twin.atomic import read_json, write_text_atomic
     from badminton_twin.twin import OpenLoopProfile, StateFeedback
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {
         "format": EXPORT_FORMAT,
         "name": controller.name,
@@ -72,9 +80,8 @@ def export_controller(
     elif isinstance(controller, StateFeedback):
         if spec.file is None or Path(spec.file).suffix.lower() != ".json":
             raise StudyError("export: a policy is exported from its JSON policy file; this policy has none")
-        data = json.loads(Path(spec.file).read_text(encoding="utf-8"))
-        p = out / "policy.json"
-        p.write_text(json.dumps(data, indent=1), encoding="utf-8")
+        data = read_json(spec.file, "policy file")
+        p = write_text_atomic(out / "policy.json", json.dumps(data, indent=1))
         meta.update(
             kind="state_feedback_policy",
             policy_json=p.name,
@@ -90,25 +97,26 @@ def export_controller(
         "success_interval": list(report.success_interval),
         "settings": report.settings.to_dict(),
     }
-    p = out / "controller.json"
-    p.write_text(json.dumps(jsonable(meta), indent=1), encoding="utf-8")
+    p = write_text_atomic(out / "controller.json", json.dumps(jsonable(meta), indent=1))
     written.append(p)
-    return written
+    return [q.name for q in written]
 
 
 def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
     """The controller of an export directory (or its ``controller.json``)."""
     from badminton_twin.twin import TwinError
 
+    from badminton_twin.atomic import JsonFileError, read_json
+
     path = Path(path)
     meta_path = path / "controller.json" if path.is_dir() else path
     if not meta_path.is_file():
         raise TwinError(f"exported controller not found: {meta_path}")
     try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise TwinError(f"{meta_path}: not valid JSON: {exc}") from None
-    if meta.get("format") != EXPORT_FORMAT:
+        meta = read_json(meta_path, "exported controller file", max_bytes=16 * 1024 * 1024)
+    except JsonFileError as exc:
+        raise TwinError(str(exc)) from None
+    if not isinstance(meta, dict) or meta.get("format") != EXPORT_FORMAT:
         raise TwinError(f"{meta_path}: not a {EXPORT_FORMAT} file")
     if twin is not None:
         from badminton_twin.control.plan_file import warn_if_other_physics
@@ -121,7 +129,10 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
 
         if twin is None or task is None:
             raise TwinError("loading an exported policy needs the twin and task it runs on")
-        return policy_controller(twin, task, policy_file=meta_path.parent / meta["policy_json"])
+        name = meta.get("policy_json")
+        if not isinstance(name, str) or Path(name).name != name:
+            raise TwinError(f"{meta_path}: policy_json must name a file of the export folder")
+        return policy_controller(twin, task, policy_file=meta_path.parent / name)
     raise TwinError(f"{meta_path}: unknown controller kind {meta.get('kind')!r}")
 
 
@@ -133,10 +144,18 @@ def _exported_profile(meta_path: Path, meta: dict[str, Any]) -> Any:
     from badminton_twin.twin import OpenLoopProfile, TwinError
 
     try:
-        prof = load_profile(meta_path.parent / meta["profile_csv"])
-        ts = float(meta["sample_time_s"])
+        name = meta["profile_csv"]
+        if not isinstance(name, str) or Path(name).name != name:
+            raise ValueError("profile_csv must name a file of the export folder")
+        prof = load_profile(meta_path.parent / name)
+        ts = meta["sample_time_s"]
+        motion = meta["motion_time_s"]
+        for key, v in (("sample_time_s", ts), ("motion_time_s", motion)):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 < v < 1e3):
+                raise ValueError(f"{key} must be a number of seconds in (0, 1000), got {v!r}")
     except (ControlError, KeyError, TypeError, ValueError) as exc:
         raise TwinError(f"{meta_path}: malformed exported profile: {exc}") from None
+    ts = float(ts)
     if not np.isclose(prof.ts_s, ts, rtol=1e-6, atol=0.0):
         raise TwinError(f"{meta_path}: profile.csv has t_s steps of {prof.ts_s} s, not sample_time_s {ts} s")
-    return OpenLoopProfile(prof.voltages_v, ts, motion_time_s=meta["motion_time_s"], name=meta["name"])
+    return OpenLoopProfile(prof.voltages_v, ts, motion_time_s=float(motion), name=str(meta.get("name", "exported")))

@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from badminton_twin.atomic import save_figure
 from badminton_twin.twin import ServeTask, ServeTrace
 
 
@@ -71,7 +72,7 @@ def hit_motion(
     axes[0].set_title(title, fontsize=10)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -89,7 +90,7 @@ def immediate_rewards(traces: Mapping[str, ServeTrace], path: str | Path) -> Pat
     ax.legend()
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -151,7 +152,7 @@ def policy_map(
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 

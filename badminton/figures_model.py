@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from badminton_twin.atomic import save_figure
 from badminton_twin.control.lti import LtiModel
 from badminton_twin.control.planner import PlanResult
 
@@ -57,7 +58,7 @@ def frf_figure(
     fig.tight_layout()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
+    save_figure(fig, p, dpi=120)
     plt.close(fig)
     return p
 
@@ -104,6 +105,6 @@ def plan_figure(
     fig.tight_layout()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
+    save_figure(fig, p, dpi=120)
     plt.close(fig)
     return p

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from badminton_twin.atomic import save_figure
 from badminton_twin.study.criteria import wilson_interval
 from badminton_twin.study.parameters import PARAMETERS
 
@@ -60,7 +61,7 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     if px is None or py is None:
         fig.tight_layout()
     p = out / "success_rate.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
+    save_figure(fig, p, dpi=110, bbox_inches="tight")
     plt.close(fig)
     paths.append(p)
 
@@ -69,7 +70,7 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     fig.suptitle(f"{spec.name}: {len(rows)} serves")
     fig.tight_layout()
     p = out / "distributions.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
+    save_figure(fig, p, dpi=110, bbox_inches="tight")
     plt.close(fig)
     paths.append(p)
     return paths

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from badminton_twin.atomic import save_figure
+
 #: (history key, Rerun entity, label) of the curves.
 CURVES = (
     ("total_reward", "learning/total_reward", "total reward per episode, eq. (9)"),
@@ -40,7 +42,7 @@ def write_learning_rrd(path: Path, history: Mapping[str, Sequence[float]], *, ti
         raise IsADirectoryError(errno.EISDIR, "the Rerun recording must be a file, not a folder", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("badminton_twin_train")
-    rec.save(str(path))
+    stream = rec.binary_stream()  # in memory, then written atomically (no hang on a full disk)
     n = len(history["total_reward"])
     episodes = np.arange(1, n + 1)
     for key, entity, _label in CURVES:
@@ -76,9 +78,9 @@ def write_learning_rrd(path: Path, history: Mapping[str, Sequence[float]], *, ti
         collapse_panels=True,
     )
     rec.send_blueprint(blueprint)
-    rec.flush()
-    rec.disconnect()
-    return path
+    from badminton_twin.recording import write_stream
+
+    return write_stream(rec, stream, path)
 
 
 def plot_learning_curve(
@@ -116,11 +118,10 @@ def plot_learning_curve(
     ax2.set_xlabel("episode")
     ax2.grid(True, alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def plot_hit_motion(
@@ -157,8 +158,7 @@ def plot_hit_motion(
         ax.grid(True, alpha=0.3)
     axes[0].set_title(f"{title}: hit motion (Figure 7)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

@@ -14,6 +14,11 @@ One ``.rrd`` file holds any number of serves, each under ``/serves/<label>``:
 All on the ``sim_time`` timeline (simulation seconds). The file is written headless (no
 viewer, no network) with a default blueprint: the 3-D scene beside one plot per signal.
 Open it with ``rerun FILE``.
+
+The recording is built in memory (Rerun's binary stream) and written in one piece through
+:func:`badminton_twin.atomic.write_bytes_atomic`: a full disk or a read-only folder is an
+``OSError`` within seconds (one line from the CLI), never a hang in Rerun's file sink nor a
+truncated ``.rrd``.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from badminton_twin.atomic import write_bytes_atomic
 
 TIMELINE = "sim_time"
 SIGNALS = (
@@ -152,7 +159,8 @@ def record_serves(
         raise ValueError(f"serve labels must be unique, got {labels}")
     rid = uuid.uuid5(uuid.NAMESPACE_URL, "badminton-twin/" + "/".join(labels))
     rec = rr.RecordingStream(application_id, recording_id=rid, send_properties=False)
-    rec.save(path, default_blueprint=blueprint(labels))
+    stream = rec.binary_stream()
+    rec.send_blueprint(blueprint(labels), make_active=False, make_default=True)
     m = twin.model
     body_names = [m.body(b).name for b in range(1, m.nbody)]
     for label, result in serves:
@@ -207,6 +215,19 @@ def record_serves(
         score = result.score.to_dict()
         text = "\n".join(f"{k}: {json.dumps(v)}" for k, v in score.items())
         rec.log(f"{root}/score", rr.TextDocument(text, media_type="text/plain"), static=True)
-    rec.flush()
-    rec.disconnect()
-    return path
+    return write_stream(rec, stream, path)
+
+
+#: At most this long for Rerun to encode a recording in memory.
+FLUSH_TIMEOUT_S = 60.0
+
+
+def write_stream(rec: Any, stream: Any, path: Path) -> Path:
+    """The bytes of an in-memory Rerun ``stream`` of ``rec``, written atomically to ``path``."""
+    try:
+        data = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S)
+    except RuntimeError as exc:  # Rerun's encoder failed or timed out
+        raise OSError(errno.EIO, f"the Rerun recording could not be encoded ({exc})", str(path)) from None
+    finally:
+        rec.disconnect()
+    return write_bytes_atomic(path, data or b"")

@@ -32,6 +32,8 @@ DEFAULT_ENV = "badminton_twin.twin:BadmintonHit-v0"
 #: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
 ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
 ALGORITHMS = ("mnac", "enac")
+#: At most this many episodes in one run (the history is kept in memory).
+MAX_EPISODES = 1_000_000
 CONVERGENCE_CRITERION = (
     "first episode from which the 10-episode running mean of the total reward "
     "stays within 20% of the mean of the last 20 episodes"
@@ -71,13 +73,14 @@ class TrainingRun:
     checkpoint_every: int = 10  #: episodes between checkpoints
     rrd: Path | None = None  #: also write the learning curve to this Rerun file
     hyperparameters: Mapping[str, Any] = field(default_factory=dict)
+    force: bool = False  #: replace a finished run in ``out_dir`` (otherwise refused without ``resume``)
 
     def __post_init__(self) -> None:
         from badminton_twin.learn import LearnError
 
         config_class(self.algo)
-        if self.episodes < 1:
-            raise LearnError(f"--episodes must be >= 1, got {self.episodes}")
+        if not 1 <= self.episodes <= MAX_EPISODES:
+            raise LearnError(f"--episodes must be in [1, {MAX_EPISODES}], got {self.episodes}")
         if self.checkpoint_every < 1:
             raise LearnError(f"--checkpoint-every must be >= 1, got {self.checkpoint_every}")
 
@@ -101,18 +104,20 @@ class TrainingResult:
 
 
 def _check_paths(run: TrainingRun) -> None:
-    from badminton_twin.learn import LearnError
+    """Every output checked before any work (:func:`badminton_twin.outputs.check_outputs`): a
+    finished run in ``out_dir`` is refused unless ``resume`` or ``force``."""
+    from badminton_twin.outputs import Output, check_outputs
 
-    if run.rrd is not None and Path(run.rrd).is_dir():
-        raise LearnError(f"--rrd {run.rrd} is a folder; give the file to write")
-    out = Path(run.out_dir)
-    if out.exists() and not out.is_dir():
-        raise LearnError(f"--out {out} is a file; give a folder")
+    outs = [Output("--out", Path(run.out_dir), "train-run")]
+    if run.rrd is not None:
+        outs.append(Output("--rrd", Path(run.rrd), "rrd"))
+    check_outputs(outs, force=run.force, resume=run.resume)
 
 
 def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | None, int]:
     """The algorithm's configuration, the state to continue from (None: a fresh run) and the seed."""
     from badminton_twin.learn import LearnError, load_checkpoint
+    from badminton_twin.learn.policy_io import check_config_dict
 
     cfg_cls = config_class(run.algo)
     names = hyperparameter_names(run.algo)
@@ -120,6 +125,7 @@ def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | No
         if key not in names:
             raise LearnError(f"{key} does not apply to --algo {run.algo}")
     given = dict(run.hyperparameters)
+    check_config_dict(cfg_cls, given, "hyperparameters")
     if not run.resume:
         return cfg_cls(**given), None, run.seed
     ckpt = run.checkpoint_path
@@ -130,11 +136,11 @@ def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | No
         raise LearnError(f"{ckpt} was trained on {meta.get('env_id')!r}, not --env {env_id!r}")
     if not isinstance(meta.get("config"), dict):
         raise LearnError(f"{ckpt} has no training configuration")
-    config = cfg_cls.from_dict(meta["config"])
+    config = cfg_cls.from_dict(check_config_dict(cfg_cls, meta["config"], f"checkpoint {ckpt}"))
     for k, v in given.items():
         if getattr(config, k) != v:
             raise LearnError(f"{ckpt} was trained with {k}={getattr(config, k)!r}, got {v!r}")
-    seed = int(meta.get("seed", run.seed))
+    seed = meta.get("seed", run.seed)
     if state.episode > run.episodes:
         raise LearnError(f"{ckpt} already has {state.episode} episodes > --episodes {run.episodes}")
     return config, state, seed

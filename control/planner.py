@@ -66,6 +66,7 @@ from badminton_twin.control.planner_fast import (
     oscillatory_rows,
     terminal_conditions,
     uniform_motion_state,
+    warn_implausible_gain,
 )
 from badminton_twin.control.planner_reference import (
     DppFeasibility,
@@ -180,6 +181,7 @@ class _Problem:
 
 
 def _discretized(model: LtiModel, spec: PlanSpec, method: str) -> _Problem:
+    warn_implausible_gain(model, spec.drive_limit_v)
     ad, bd = discretize_zoh(model, spec.ts_s)
     x0, at_rest = initial_state(model, spec.y_start)
     offset = 0.0
@@ -366,6 +368,12 @@ def _checked_result(model, spec, method, pb, n, u_val, final_solver, log, timing
         switches == 1 and sat[0] and sat[-1] and np.sign(u_val[0]) != np.sign(u_val[-1]) and one_run
     )
     lo, hi = spec.angle_range_rad
+    q_min, q_max = float(np.min(y[:, 0])), float(np.max(y[:, 0]))
+    if q_min < lo - 1e-9 or q_max > hi + 1e-9:
+        raise ControlError(
+            f"the time-optimal plan leaves the hit joint range [{lo:.4g}, {hi:.4g}] rad (planned q from "
+            f"{q_min:.4g} to {q_max:.4g} rad): no serve within the range reaches this target from this start"
+        )
     timings["total"] = time.perf_counter() - t_all
     return PlanResult(
         spec=spec,
@@ -388,7 +396,7 @@ def _checked_result(model, spec, method, pb, n, u_val, final_solver, log, timing
         peak_velocity_rad_s=float(np.max(y[:, 1])),
         terminal_error=err,
         max_abs_u_v=float(np.max(np.abs(u_val))),
-        within_angle_range=bool(np.all((y[:, 0] >= lo - 1e-9) & (y[:, 0] <= hi + 1e-9))),
+        within_angle_range=True,  # refused above otherwise
         monotone_guaranteed=pb.at_rest,
         coulomb_v=pb.offset_v,
         terminal_rows=int(pb.y_t.size),

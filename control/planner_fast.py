@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Literal
 
 import numpy as np
@@ -68,18 +69,28 @@ def initial_state(model: LtiModel, y0: np.ndarray) -> tuple[np.ndarray, bool]:
     the model cannot hold (no integrating pole) is rejected.
     """
     a, c = model.a, model.c
-    n = model.n_states
-    kkt = np.block([[a.T @ a, c.T], [c, np.zeros((2, 2))]])
-    rhs = np.concatenate([np.zeros(n), y0])
-    sol, *_ = np.linalg.lstsq(kkt, rhs, rcond=None)
-    x0 = sol[:n]
+    # C x = y0 on the affine set x_p + N z (SVD of C: sound whatever A's scale), then the z
+    # closest to rest. A stiff model (fast poles, entries of 1e6) keeps C's rows exact.
+    _, sv, vt = np.linalg.svd(c)
+    if sv.size < 2 or not sv[0] > 0.0 or sv[1] <= 1e-12 * sv[0]:
+        raise ControlError(
+            "the model's outputs cannot take the start state: its C matrix does not observe q and qdot "
+            "independently (its two rows are dependent)"
+        )
+    x_p = vt[:2].T @ ((vt[:2] @ np.zeros(c.shape[1])) + np.linalg.solve(c @ vt[:2].T, y0))
+    null = vt[2:].T
+    x0 = x_p
+    if null.size:
+        z, *_ = np.linalg.lstsq(a @ null, -(a @ x_p), rcond=None)
+        x0 = x_p + null @ z
     scale = max(1.0, float(np.max(np.abs(y0))))
-    if np.max(np.abs(c @ x0 - y0)) > 1e-8 * scale:
+    size = max(scale, float(np.linalg.norm(x0)))
+    if np.max(np.abs(c @ x0 - y0)) > 1e-8 * max(scale, float(np.linalg.norm(c)) * size):
         raise ControlError(
             "the model's outputs cannot take the start state: its C matrix does not observe q and qdot"
         )
     resid = float(np.linalg.norm(a @ x0))
-    at_rest = resid <= 1e-9 * scale * max(1.0, float(np.linalg.norm(a)))
+    at_rest = resid <= 1e-9 * max(1.0, float(np.linalg.norm(a))) * size
     if y0[1] == 0.0 and not at_rest:
         raise ControlError(
             f"the model cannot rest at q = {y0[0]:.4f} rad with u = 0 (it has no integrating pole): "
@@ -103,7 +114,10 @@ def uniform_motion_state(model: LtiModel, y: np.ndarray) -> tuple[np.ndarray, fl
     rows[n : 2 * n, n + 1 :] = a
     rows[2 * n :, :n], rows[2 * n :, n] = c, d[:, 0]
     rhs = np.concatenate([np.zeros(2 * n), y])
-    sol, _, rank, _ = np.linalg.lstsq(rows, rhs, rcond=None)
+    col = np.linalg.norm(rows, axis=0)
+    col[col == 0.0] = 1.0  # columns equilibrated: a stiff model's rank is not lost to scale
+    sol, _, rank, _ = np.linalg.lstsq(rows / col, rhs, rcond=None)
+    sol = sol / col
     scale = max(1.0, float(np.max(np.abs(y))))
     if rank < 2 * n + 1 or np.max(np.abs(rows @ sol - rhs)) > 1e-8 * scale:
         raise ControlError(
@@ -316,3 +330,42 @@ def energy_smoothing_dual(
     """The energy-smoothed profile of :func:`energy_box_solve`, or None if not found."""
     status, u, _ = energy_box_solve(g_n, r_n, limit_v, max_iter)
     return u if status == "feasible" else None
+
+
+#: The window over which a model's acceleration per volt is averaged (resonances average out).
+ACCEL_WINDOW_S = 0.2
+
+
+def mean_acceleration_per_volt(model: LtiModel) -> float | None:
+    """qdot after ACCEL_WINDOW_S of a unit step from rest, divided by the window: the mean
+    acceleration per volt, rad/s^2/V (the double integrator's k exactly). None when the
+    response overflows (an unstable model)."""
+    try:
+        _, bd = discretize_zoh(model, ACCEL_WINDOW_S)
+    except ControlError:
+        return None
+    qdot = float(model.c[1] @ bd[:, 0] + model.d[1, 0])
+    return qdot / ACCEL_WINDOW_S if math.isfinite(qdot) else None
+
+
+#: The plausible range of a model's acceleration at full drive voltage, rad/s^2 (the twin: 47).
+PLAUSIBLE_ACCEL_RAD_S2 = (1.0, 1e4)
+
+
+def warn_implausible_gain(model: LtiModel, drive_limit_v: float) -> float | None:
+    """One stderr warning when the model's acceleration at full voltage (the mean over the
+    first :data:`ACCEL_WINDOW_S` from rest) is outside
+    :data:`PLAUSIBLE_ACCEL_RAD_S2`: a unit mistake (mrad, ms, mV) in a model file. Returns
+    the acceleration (None when the model has no finite steady acceleration)."""
+    accel = mean_acceleration_per_volt(model)
+    if accel is None:
+        return None
+    a = abs(accel) * drive_limit_v
+    lo, hi = PLAUSIBLE_ACCEL_RAD_S2
+    if not lo <= a <= hi:
+        print(
+            f"badminton: warning: the model accelerates the hit axis by {a:.3g} rad/s^2 at the full "
+            f"{drive_limit_v:g} V, outside the plausible {lo:g} to {hi:g} rad/s^2 (check the model's units)",
+            file=sys.stderr,
+        )
+    return accel

@@ -44,6 +44,11 @@ POLICY_FORMAT = "badminton-twin/gaussian-rbf-policy"
 CHECKPOINT_FORMAT = "badminton-twin/checkpoint"
 VERSION = 1
 MAX_FILE_BYTES = 200 * 1024 * 1024
+#: Bounds of a feature grid read from a file (the default grid has 9 x 17 = 153 centres).
+MAX_FEATURES = 100_000
+MAX_DIMS = 8
+#: The numpy bit generators a checkpoint's random state may name.
+BIT_GENERATORS = ("PCG64", "PCG64DXSM", "Philox", "SFC64", "MT19937")
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -66,6 +71,79 @@ def _finite_float(d: dict[str, Any], key: str, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise LearnError(f"{where}: {key!r} must be a finite number, got {v!r}")
     return float(v)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_feature_dict(d: Any, where: str) -> dict[str, Any]:
+    """``d`` if it is a valid RBF feature description (types, lengths, and a grid of at most
+    :data:`MAX_FEATURES` centres), else LearnError naming the key."""
+    if not isinstance(d, dict):
+        raise LearnError(f"{where}: 'features' must be an object")
+    for key in ("low", "high", "n_centres"):
+        v = d.get(key)
+        if not isinstance(v, list) or not 1 <= len(v) <= MAX_DIMS:
+            raise LearnError(f"{where}: features {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}")
+    if not all(_is_number(x) for x in d["low"] + d["high"]):
+        raise LearnError(f"{where}: features 'low' and 'high' must hold finite numbers")
+    n = d["n_centres"]
+    if not all(isinstance(x, int) and not isinstance(x, bool) and x >= 2 for x in n):
+        raise LearnError(f"{where}: features 'n_centres' must be integers >= 2, got {n!r:.80}")
+    if math.prod(n) > MAX_FEATURES:
+        raise LearnError(f"{where}: a feature grid of {math.prod(n)} centres (at most {MAX_FEATURES})")
+    wf = d.get("width_factor", 1.0)
+    if not (_is_number(wf) and wf > 0):
+        raise LearnError(f"{where}: features 'width_factor' must be a number > 0, got {wf!r:.80}")
+    return d
+
+
+_FIELD_CHECKS = {
+    "float": lambda v: _is_number(v),
+    "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "str": lambda v: isinstance(v, str),
+    "bool": lambda v: isinstance(v, bool),
+    "tuple[int, ...]": lambda v: isinstance(v, list | tuple)
+    and all(isinstance(x, int) and not isinstance(x, bool) for x in v),
+    "tuple[float, ...] | None": lambda v: v is None or (isinstance(v, list | tuple) and all(map(_is_number, v))),
+}
+
+
+def check_config_dict(cls: type, d: Any, where: str) -> dict[str, Any]:
+    """``d`` if every entry has the type of the field of the configuration dataclass ``cls``
+    (a string where a count belongs, a list where an object belongs: LearnError), and the
+    RBF grids and theta_init are within bounds."""
+    import dataclasses
+
+    if not isinstance(d, dict):
+        raise LearnError(f"{where}: the training configuration must be an object, got {type(d).__name__}")
+    fields = {f.name: str(f.type) for f in dataclasses.fields(cls)}
+    for key, value in d.items():
+        if key not in fields:
+            raise LearnError(f"{where}: unknown configuration key {key!r}")
+        check = _FIELD_CHECKS.get(fields[key])
+        if check is not None and not check(value):
+            raise LearnError(f"{where}: configuration {key} must be {fields[key]}, got {value!r:.80}")
+    for key in ("policy_centres", "value_centres"):
+        grid = d.get(key)
+        if grid is not None and math.prod(grid) > MAX_FEATURES:
+            raise LearnError(f"{where}: {key} is a grid of {math.prod(grid)} centres (at most {MAX_FEATURES})")
+    ti, mx = d.get("theta_init"), d.get("max_abs_theta", 10.0)
+    if ti is not None and _is_number(mx) and abs(ti) > mx:
+        raise LearnError(f"{where}: |theta_init| = {abs(ti):g} exceeds max_abs_theta = {mx:g}")
+    return d
+
+
+def check_rng_state(state: Any, where: str) -> dict[str, Any]:
+    """``state`` if numpy accepts it as the state of one of :data:`BIT_GENERATORS`."""
+    if not isinstance(state, dict) or state.get("bit_generator") not in BIT_GENERATORS:
+        raise LearnError(f"{where}: missing or unknown random generator state")
+    try:
+        getattr(np.random, state["bit_generator"])().state = state
+    except (TypeError, ValueError, KeyError, OverflowError):
+        raise LearnError(f"{where}: the random generator state is malformed") from None
+    return state
 
 
 # ---------------------------------------------------------------------- policies
@@ -119,9 +197,7 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
     for key in ("features", "theta", "eta", "sigma_min", "sigma_max"):
         if key not in d:
             raise LearnError(f"{where}: missing key {key!r}")
-    if not isinstance(d["features"], dict):
-        raise LearnError(f"{where}: 'features' must be an object")
-    feats = NormalizedRBF.from_dict(d["features"])
+    feats = NormalizedRBF.from_dict(check_feature_dict(d["features"], where))
     theta = d["theta"]
     if not isinstance(theta, list) or not all(
         isinstance(t, int | float) and not isinstance(t, bool) for t in theta
@@ -135,20 +211,21 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
         )
     if not np.all(np.isfinite(theta)):
         raise LearnError(f"{where}: 'theta' holds non-finite values")
-    policy = GaussianPolicy(
-        feats,
-        theta,
-        _finite_float(d, "eta", where),
-        _finite_float(d, "sigma_min", where),
-        _finite_float(d, "sigma_max", where),
-        bool(d.get("learn_sigma", True)),
-    )
+    learn_sigma = d.get("learn_sigma", True)
+    if not isinstance(learn_sigma, bool):
+        raise LearnError(f"{where}: 'learn_sigma' must be true or false, got {learn_sigma!r:.80}")
+    lo, hi = _finite_float(d, "sigma_min", where), _finite_float(d, "sigma_max", where)
+    if not 0.0 < lo <= hi:
+        raise LearnError(f"{where}: need 0 < sigma_min <= sigma_max, got {lo}, {hi}")
+    if "config" in d and not isinstance(d["config"], dict):
+        raise LearnError(f"{where}: 'config' must be an object")
+    policy = GaussianPolicy(feats, theta, _finite_float(d, "eta", where), lo, hi, learn_sigma)
     mt = d.get("motion_time_s")
-    if mt is not None and not (isinstance(mt, int | float) and math.isfinite(mt) and mt > 0):
-        raise LearnError(f"{where}: 'motion_time_s' must be a positive number or null, got {mt!r}")
+    if mt is not None and not (_is_number(mt) and 0 < mt <= 60):
+        raise LearnError(f"{where}: 'motion_time_s' must be a number in (0, 60] s or null, got {mt!r:.80}")
     dt = d.get("control_dt_s")
-    if dt is not None and not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise LearnError(f"{where}: 'control_dt_s' must be a positive number or null, got {dt!r}")
+    if dt is not None and not (_is_number(dt) and 0 < dt <= 1):
+        raise LearnError(f"{where}: 'control_dt_s' must be a number in (0, 1] s or null, got {dt!r:.80}")
     skip = {"features", "theta", "eta", "sigma_min", "sigma_max", "learn_sigma", "format", "version"}
     return PolicyFile(policy, {k: v for k, v in d.items() if k not in skip})
 
@@ -160,6 +237,8 @@ def load_policy(path: Path) -> PolicyFile:
         state, meta = _load_checkpoint_bytes(data, str(path))
         feats = NormalizedRBF.from_dict(meta["features"])
         cfg = meta.get("config", {})
+        if not isinstance(cfg, dict):
+            raise LearnError(f"checkpoint {path}: the training configuration must be an object")
         pol = GaussianPolicy(
             feats,
             state.theta,
@@ -172,10 +251,16 @@ def load_policy(path: Path) -> PolicyFile:
     if data[:1] == b"\x80":
         raise LearnError(f"policy file {path} looks like a Python pickle; refused (use JSON or npz files)")
     try:
-        d = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        d = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except (UnicodeDecodeError, ValueError) as exc:
         raise LearnError(f"policy file {path} is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise LearnError(f"policy file {path} is nested too deeply") from None
     return policy_from_dict(d, where=f"policy file {path}")
+
+
+def _no_constant(name: str) -> float:
+    raise ValueError(f"non-finite number {name}")
 
 
 # ---------------------------------------------------------------------- checkpoints
@@ -223,9 +308,11 @@ def _read_npz(data: bytes, where: str) -> tuple[dict[str, np.ndarray], dict[str,
     if missing:
         raise LearnError(f"checkpoint {where} lacks {', '.join(missing)}")
     try:
-        meta = json.loads(str(arrays["meta"]))
-    except json.JSONDecodeError as exc:
+        meta = json.loads(str(arrays["meta"]), parse_constant=_no_constant)
+    except ValueError as exc:
         raise LearnError(f"checkpoint {where}: bad meta JSON: {exc}") from None
+    except RecursionError:
+        raise LearnError(f"checkpoint {where}: meta JSON nested too deeply") from None
     if (
         not isinstance(meta, dict)
         or meta.get("format") != CHECKPOINT_FORMAT
@@ -260,11 +347,11 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
     feats = meta.get("features")
     if not isinstance(feats, dict):
         raise LearnError(f"checkpoint {where}: missing feature description")
-    n = NormalizedRBF.from_dict(feats).n_features
+    n = NormalizedRBF.from_dict(check_feature_dict(feats, f"checkpoint {where}")).n_features
     if theta.shape != (n,):
         raise LearnError(f"checkpoint {where}: theta has {theta.size} entries, the features need {n}")
     episode = meta.get("episode")
-    if not isinstance(episode, int) or episode < 0:
+    if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
         raise LearnError(f"checkpoint {where}: bad episode count {episode!r}")
     history = {k: arrays[f"history_{k}"].tolist() for k in TrainState.HISTORY_KEYS}
     if any(len(v) != episode for v in history.values()):
@@ -272,9 +359,13 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
     w_prev = arrays["w_prev"]
     if w_prev.size not in (0, theta.size, theta.size + 1):
         raise LearnError(f"checkpoint {where}: w_prev has a bad size {w_prev.size}")
-    rng_state = meta.get("rng_state")
-    if not isinstance(rng_state, dict) or "bit_generator" not in rng_state:
-        raise LearnError(f"checkpoint {where}: missing random generator state")
+    rng_state = check_rng_state(meta.get("rng_state"), f"checkpoint {where}")
+    events = meta.get("events", [])
+    if not isinstance(events, list) or not all(isinstance(e, dict) for e in events):
+        raise LearnError(f"checkpoint {where}: 'events' must be a list of objects")
+    for key, ok in (("algo", isinstance(meta.get("algo"), str)), ("seed", _seed_ok(meta.get("seed", 0)))):
+        if not ok:
+            raise LearnError(f"checkpoint {where}: bad {key} {meta.get(key)!r:.80}")
     state = TrainState(
         algo=str(meta.get("algo")),
         episode=episode,
@@ -286,9 +377,13 @@ def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[st
         w_prev=None if w_prev.size == 0 else w_prev,
         rng_state=rng_state,
         history=history,
-        events=list(meta.get("events", [])),
+        events=list(events),
     )
     return state, meta
+
+
+def _seed_ok(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
 
 
 def load_checkpoint(path: Path) -> tuple[TrainState, dict[str, Any]]:

@@ -132,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         rrd=args.rrd,
         hyperparameters=given_hyperparameters(args, hyperparameter_names(args.algo)),
+        force=getattr(args, "force", False),
     )
     summary = run_training(run_config, progress=args.progress).summary
     if args.json:
