@@ -43,8 +43,24 @@ def atomic_open(
     return _atomic(Path(path), mode, newline)
 
 
+#: A temporary file of the same target older than this was left by a killed writer (SIGKILL).
+STALE_TMP_S = 30.0
+
+
+def _remove_stale(path: Path) -> None:
+    import glob
+    import time
+
+    now = time.time()
+    for p in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        with contextlib.suppress(OSError):
+            if now - p.stat().st_mtime > STALE_TMP_S:
+                p.unlink()
+
+
 @contextlib.contextmanager
 def _atomic(path: Path, mode: str, newline: str | None) -> Iterator[IO]:  # type: ignore[type-arg]
+    _remove_stale(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     tmp = Path(tmp_name)
     try:

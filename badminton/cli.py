@@ -118,6 +118,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, old_term)
 
 
+def _summarize_warnings(caught: list) -> None:
+    """numpy's RuntimeWarnings (overflow, invalid values) as one line, not a page of them;
+    other warnings are shown as Python would."""
+    import warnings
+
+    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    for w in caught:
+        if w not in numeric:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    if numeric:
+        kinds = sorted({" ".join(str(w.message).split()[:4]) for w in numeric})
+        print(
+            f"badminton: warning: {len(numeric)} numerical warning(s) during the run ({'; '.join(kinds)[:150]}); "
+            f"the results may not be meaningful ({DEBUG_ENV}=1 shows them)",
+            file=sys.stderr,
+        )
+
+
 def _is_main_thread() -> bool:
     import threading
 
@@ -130,11 +148,18 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
+    import warnings
+
     from badminton_twin.errors import user_error_types
 
     errors = user_error_types()
     try:
-        return int(args.handler(args) or 0)
+        with warnings.catch_warnings(record=not _debug(args)) as caught:
+            if caught is not None:
+                warnings.simplefilter("always", RuntimeWarning)
+            code = int(args.handler(args) or 0)
+        _summarize_warnings(caught or [])
+        return code
     except errors as exc:
         print(f"badminton: error: {_one_line(exc)}", file=sys.stderr)
         return 2

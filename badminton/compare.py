@@ -132,7 +132,13 @@ def _train(config: CompareConfig, out: Path, progress: bool) -> dict[str, Any]:
     train_dir = out / "train"
     if train_dir.exists():
         shutil.rmtree(train_dir)
-    run = TrainingRun(algo="mnac", episodes=config.episodes, seed=config.seed, out_dir=train_dir)
+    run = TrainingRun(
+        algo="mnac",
+        episodes=config.episodes,
+        seed=config.seed,
+        out_dir=train_dir,
+        interrupt_hint="badminton compare trains afresh when run again",
+    )
     result = run_training(run, progress=progress)
     shutil.copyfile(result.learning_curve_png, out / "fig6_learning_curve.png")
     return result.summary
@@ -227,5 +233,7 @@ def _summary(
             "figures": sorted(p.name for p in out.glob("fig*.png")),
         },
     }
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
+    write_text_atomic(
+        out / "summary.json", json.dumps(summary, indent=1, default=float, sort_keys=True) + "\n"
+    )
     return summary

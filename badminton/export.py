@@ -104,9 +104,8 @@ def _write_export(out: Path, controller: Any, report: ValidationReport, spec: An
 
 def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
     """The controller of an export directory (or its ``controller.json``)."""
-    from badminton_twin.twin import TwinError
-
     from badminton_twin.atomic import JsonFileError, read_json
+    from badminton_twin.twin import TwinError
 
     path = Path(path)
     meta_path = path / "controller.json" if path.is_dir() else path
@@ -158,4 +157,6 @@ def _exported_profile(meta_path: Path, meta: dict[str, Any]) -> Any:
     ts = float(ts)
     if not np.isclose(prof.ts_s, ts, rtol=1e-6, atol=0.0):
         raise TwinError(f"{meta_path}: profile.csv has t_s steps of {prof.ts_s} s, not sample_time_s {ts} s")
-    return OpenLoopProfile(prof.voltages_v, ts, motion_time_s=float(motion), name=str(meta.get("name", "exported")))
+    return OpenLoopProfile(
+        prof.voltages_v, ts, motion_time_s=float(motion), name=str(meta.get("name", "exported"))
+    )

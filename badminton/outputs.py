@@ -33,6 +33,7 @@ from pathlib import Path
 KIND_NAMES = {
     "rrd": "a Rerun recording",
     "png": "a PNG image",
+    "video": "a video (MP4 or GIF)",
     "lti-model": "an LTI model file",
     "plan-json": "a JSON plan file",
     "plan-csv": "a CSV plan file",
@@ -88,6 +89,8 @@ def sniff(path: Path) -> str | None:
         return "rrd"
     if head[:8] == b"\x89PNG\r\n\x1a\n":
         return "png"
+    if head[4:8] == b"ftyp" or head[:4] == b"GIF8":
+        return "video"
     if head[:4] == b"PK\x03\x04":
         return "checkpoint"
     text = head.lstrip()
@@ -267,3 +270,24 @@ def relocate_text_paths(folder: Path, built_as: Path, final: Path, suffixes: Seq
                 from badminton_twin.atomic import write_text_atomic
 
                 write_text_atomic(p, text.replace(old, new))
+
+
+def gate(
+    args: object,
+    outputs: Iterable[Output | None],
+    inputs: Sequence[tuple[str, Path | None]] = (),
+    *,
+    resume: bool = False,
+) -> None:
+    """:func:`check_outputs` for a command's parsed ``args`` (its ``--force``); None outputs skipped."""
+    check_outputs(
+        [o for o in outputs if o is not None],
+        inputs,
+        force=bool(getattr(args, "force", False)),
+        resume=resume,
+    )
+
+
+def output(flag: str, path: Path | None, kind: str) -> Output | None:
+    """An :class:`Output`, or None when the option was not given."""
+    return None if path is None else Output(flag, Path(path), kind)

@@ -74,6 +74,7 @@ class TrainingRun:
     rrd: Path | None = None  #: also write the learning curve to this Rerun file
     hyperparameters: Mapping[str, Any] = field(default_factory=dict)
     force: bool = False  #: replace a finished run in ``out_dir`` (otherwise refused without ``resume``)
+    interrupt_hint: str = "continue with --resume"  #: what the Ctrl-C message suggests
 
     def __post_init__(self) -> None:
         from badminton_twin.learn import LearnError
@@ -265,7 +266,7 @@ def _train_with_checkpoints(
             save_checkpoint(ckpt_path, last_complete["state"], **meta)
             print(
                 f"badminton train: interrupted; episode {last_complete['state'].episode} saved to "
-                f"{ckpt_path} (continue with --resume)",
+                f"{ckpt_path} ({run.interrupt_hint})",
                 file=sys.stderr,
             )
         raise

@@ -12,6 +12,7 @@ from typing import Any
 
 from badminton_twin.study.criteria import Tolerances, parse_tolerances
 from badminton_twin.study.errors import StudyError
+from badminton_twin.study.limits import MAX_SERVES, read_toml_text
 from badminton_twin.study.parameters import (
     PARAMETERS,
     Distribution,
@@ -87,6 +88,20 @@ class ValidationSettings:
             raise StudyError(f"random.min_success_rate: must be in [0, 1], got {self.min_success_rate}")
         if not 0.0 < self.confidence < 1.0:
             raise StudyError(f"random.confidence: must be in (0, 1), got {self.confidence}")
+        total = self.n_serves
+        if total > MAX_SERVES:
+            raise StudyError(
+                f"the validation has {total} serves (nominal, sweeps and random.serves / --serves); "
+                f"more than {MAX_SERVES} is refused, as for a study"
+            )
+
+    @property
+    def n_serves(self) -> int:
+        """Serves of the validation: the nominal one, every sweep point, the combined draw."""
+        sweep = 0
+        for _, dist in self.sweeps:
+            sweep += int(getattr(dist, "num", None) or len(getattr(dist, "values", ()) or (0,)))
+        return 1 + sweep + int(self.random_serves)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -105,10 +120,10 @@ class ValidationSettings:
 
 
 def _read_table(path: Path) -> dict[str, Any]:
-    if not path.is_file():
+    if not path.exists():
         raise StudyError(f"validation settings file not found: {path}")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(read_toml_text(path, "validation settings file"))
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"{path}: not valid TOML: {exc}") from None
     allowed = {"tolerances", "sweeps", "random", "task"}

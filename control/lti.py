@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from badminton_twin.atomic import write_text_atomic
+from badminton_twin.atomic import JsonFileError, read_json, write_text_atomic
 from badminton_twin.control.errors import ControlError, require_finite_array
 
 FORMAT_NAME = "badminton-twin/lti-model"
@@ -27,6 +27,7 @@ FORMAT_VERSION = 1
 OUTPUT_NAMES = ("q", "qdot")
 OUTPUT_UNITS = ("rad", "rad/s")
 MAX_STATES = 64
+MAX_MODEL_FILE_BYTES = 64 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -167,6 +168,7 @@ def model_from_json_dict(doc: Any, source: str = "model") -> LtiModel:
         raise ControlError(f"{source}: missing top-level key(s) {', '.join(missing)}")
     mats = {}
     for k in ("A", "B", "C", "D"):
+        _require_rows_of_numbers(f"{source}: matrix {k}", doc[k])
         try:
             mats[k] = require_finite_array(f"{source}: matrix {k}", doc[k], ndim=2)
         except ControlError:
@@ -204,6 +206,19 @@ def model_from_json_dict(doc: Any, source: str = "model") -> LtiModel:
         raise ControlError(f"{source}: {exc}") from None
 
 
+def _require_rows_of_numbers(name: str, value: Any) -> None:
+    """ControlError unless ``value`` is a list of at most MAX_STATES lists of JSON numbers
+    (a string or a boolean is not a number, whatever numpy would make of it)."""
+    if not isinstance(value, list) or not value or len(value) > MAX_STATES:
+        raise ControlError(f"{name} must be a list of 1 to {MAX_STATES} rows")
+    for row in value:
+        if not isinstance(row, list) or len(row) > MAX_STATES:
+            raise ControlError(f"{name} must be a list of rows (lists of at most {MAX_STATES} numbers)")
+        for x in row:
+            if isinstance(x, bool) or not isinstance(x, int | float):
+                raise ControlError(f"{name} holds {x!r:.40} where a number belongs")
+
+
 _CORE_KEYS = ("format", "version", "time_unit", "input", "outputs", "A", "B", "C", "D", "friction")
 _FRICTION_NUMBERS = ("coulomb_v", "viscous_v_s_rad", "coulomb_std_v", "viscous_std_v_s_rad")
 
@@ -225,6 +240,8 @@ def friction_from_json(block: Any) -> FrictionTerms:
     if frf is not None:
         if not isinstance(frf, dict) or any(k not in frf for k in "ABCD"):
             raise ControlError("friction frf_model must be an object with A, B, C, D")
+        for k in "ABCD":
+            _require_rows_of_numbers(f"friction frf_model {k}", frf[k])
         try:
             mats = tuple(require_finite_array(f"friction frf_model {k}", frf[k], ndim=2) for k in "ABCD")
         except ControlError:
@@ -245,23 +262,11 @@ def friction_from_json(block: Any) -> FrictionTerms:
 def load_model_file(path: str | Path) -> LtiModel:
     """Read and validate a JSON model file (ControlError for a missing or malformed file)."""
     p = Path(path)
-    if not p.is_file():
-        raise ControlError(f"model file not found: {p}")
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ControlError(f"cannot read model file {p}: {exc}") from None
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise ControlError(f"malformed model file {p}: not JSON ({exc.msg} at line {exc.lineno})") from None
-    except ValueError as exc:
-        raise ControlError(f"malformed model file {p}: {exc}") from None
+        doc = read_json(p, "model file", max_bytes=MAX_MODEL_FILE_BYTES)
+    except JsonFileError as exc:
+        raise ControlError(str(exc)) from None
     return model_from_json_dict(doc, source=f"model file {p}")
-
-
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"non-finite number {name} in the file")
 
 
 def save_model_file(model: LtiModel, path: str | Path) -> Path:

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from badminton_twin.atomic import atomic_open, write_text_atomic
+from badminton_twin.atomic import JsonFileError, atomic_open, read_json, write_text_atomic
 from badminton_twin.control.errors import ControlError
 
 if TYPE_CHECKING:
@@ -89,38 +89,65 @@ def write_profile_csv(path: str | Path, voltages_v: np.ndarray, ts_s: float) -> 
 def load_profile(path: str | Path) -> Profile:
     """Read a plan file written by :func:`save_profile` (ControlError if malformed)."""
     p = Path(path)
+    if p.is_dir():
+        raise ControlError(f"plan file {p} is a folder, not a file")
     if not p.is_file():
         raise ControlError(f"plan file not found: {p}")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ControlError(f"cannot read plan file {p}: {exc}") from None
     if p.suffix.lower() == ".csv":
+        try:
+            if p.stat().st_size > MAX_PLAN_FILE_BYTES:
+                raise ControlError(f"plan file {p} is larger than {MAX_PLAN_FILE_BYTES} bytes")
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ControlError(f"cannot read plan file {p}: {exc}") from None
         return _profile_from_csv(text, p)
     try:
-        doc = json.loads(text, parse_constant=lambda c: float("nan"))
-    except json.JSONDecodeError as exc:
-        raise ControlError(f"malformed plan file {p}: not JSON ({exc.msg} at line {exc.lineno})") from None
+        doc = read_json(p, "plan file", max_bytes=MAX_PLAN_FILE_BYTES)
+    except JsonFileError as exc:
+        raise ControlError(str(exc)) from None
     if not isinstance(doc, dict) or doc.get("format") != PROFILE_FORMAT:
         raise ControlError(f"malformed plan file {p}: not a {PROFILE_FORMAT!r} JSON object")
-    try:
-        u = np.asarray(doc["voltages_v"], dtype=float)
-        ts = float(doc["ts_s"])
-        motion = float(doc.get("motion_time_s", u.size * ts))
-        start = tuple(float(x) for x in doc["start"]) if "start" in doc else None
-        target = tuple(float(x) for x in doc["target"]) if "target" in doc else None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ControlError(f"malformed plan file {p}: {exc}") from None
+    where = f"malformed plan file {p}"
+    u = np.asarray(_numbers(doc.get("voltages_v"), f"{where}: voltages_v", MAX_SAMPLES), dtype=float)
+    ts = _number(doc.get("ts_s"), f"{where}: ts_s")
+    motion = _number(doc.get("motion_time_s", u.size * ts), f"{where}: motion_time_s")
+    start = tuple(_numbers(doc["start"], f"{where}: start", 2, exact=True)) if "start" in doc else None
+    target = tuple(_numbers(doc["target"], f"{where}: target", 2, exact=True)) if "target" in doc else None
     fingerprint = doc.get("twin_fingerprint")
     if fingerprint is not None and not isinstance(fingerprint, str):
-        raise ControlError(f"malformed plan file {p}: twin_fingerprint must be a string")
+        raise ControlError(f"{where}: twin_fingerprint must be a string")
     return _checked_profile(u, ts, motion, start, target, p, fingerprint)
+
+
+#: Bounds of a plan file: its size, its samples (10 s at 1 ms is 10 000), its sample time.
+MAX_PLAN_FILE_BYTES = 64 * 1024 * 1024
+MAX_SAMPLES = 1_000_000
+MAX_TS_S = 1.0
+MAX_MOTION_TIME_S = 60.0
+
+
+def _number(v: object, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ControlError(f"{where} must be a number, got {v!r:.40}")
+    return float(v)
+
+
+def _numbers(v: object, where: str, limit: int, exact: bool = False) -> list[float]:
+    if not isinstance(v, list) or (exact and len(v) != limit) or len(v) > limit:
+        want = f"{limit} numbers" if exact else f"a list of at most {limit} numbers"
+        got = f"{len(v)} entries" if isinstance(v, list) else repr(v)[:40]
+        raise ControlError(f"{where} must be {want}, got {got}")
+    return [_number(x, where) for x in v]
 
 
 def _profile_from_csv(text: str, p: Path) -> Profile:
     rows = list(csv.reader(text.splitlines()))
     if not rows or [c.strip() for c in rows[0]] != list(CSV_HEADER):
         raise ControlError(f"malformed plan file {p}: the CSV header must be k,t_s,u_v")
+    if len(rows) > MAX_SAMPLES + 1:
+        raise ControlError(f"malformed plan file {p}: more than {MAX_SAMPLES} samples")
+    if any(len(r) != 3 for r in rows[1:] if r):
+        raise ControlError(f"malformed plan file {p}: every row must be k,t_s,u_v")
     try:
         data = np.array([[float(c) for c in r] for r in rows[1:] if r], dtype=float)
     except ValueError as exc:
@@ -142,8 +169,13 @@ def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | N
     vals = [ts, motion, *(start or ()), *(target or ())]
     if not (np.all(np.isfinite(u)) and all(math.isfinite(v) for v in vals)):
         raise ControlError(f"malformed plan file {p}: non-finite values")
-    if ts <= 0 or motion <= 0:
-        raise ControlError(f"malformed plan file {p}: ts_s and motion_time_s must be > 0")
+    if not (0 < ts <= MAX_TS_S and 0 < motion <= MAX_MOTION_TIME_S):
+        raise ControlError(
+            f"malformed plan file {p}: need 0 < ts_s <= {MAX_TS_S:g} s and 0 < motion_time_s <= "
+            f"{MAX_MOTION_TIME_S:g} s, got {ts:g} and {motion:g}"
+        )
+    if u.size > MAX_SAMPLES:
+        raise ControlError(f"malformed plan file {p}: more than {MAX_SAMPLES} samples")
     return Profile(u, ts, motion, start, target, fingerprint)
 
 

@@ -85,7 +85,9 @@ def check_feature_dict(d: Any, where: str) -> dict[str, Any]:
     for key in ("low", "high", "n_centres"):
         v = d.get(key)
         if not isinstance(v, list) or not 1 <= len(v) <= MAX_DIMS:
-            raise LearnError(f"{where}: features {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}")
+            raise LearnError(
+                f"{where}: features {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}"
+            )
     if not all(_is_number(x) for x in d["low"] + d["high"]):
         raise LearnError(f"{where}: features 'low' and 'high' must hold finite numbers")
     n = d["n_centres"]
@@ -104,9 +106,12 @@ _FIELD_CHECKS = {
     "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "str": lambda v: isinstance(v, str),
     "bool": lambda v: isinstance(v, bool),
-    "tuple[int, ...]": lambda v: isinstance(v, list | tuple)
-    and all(isinstance(x, int) and not isinstance(x, bool) for x in v),
-    "tuple[float, ...] | None": lambda v: v is None or (isinstance(v, list | tuple) and all(map(_is_number, v))),
+    "tuple[int, ...]": lambda v: (
+        isinstance(v, list | tuple) and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+    ),
+    "tuple[float, ...] | None": lambda v: (
+        v is None or (isinstance(v, list | tuple) and all(map(_is_number, v)))
+    ),
 }
 
 
@@ -128,7 +133,9 @@ def check_config_dict(cls: type, d: Any, where: str) -> dict[str, Any]:
     for key in ("policy_centres", "value_centres"):
         grid = d.get(key)
         if grid is not None and math.prod(grid) > MAX_FEATURES:
-            raise LearnError(f"{where}: {key} is a grid of {math.prod(grid)} centres (at most {MAX_FEATURES})")
+            raise LearnError(
+                f"{where}: {key} is a grid of {math.prod(grid)} centres (at most {MAX_FEATURES})"
+            )
     ti, mx = d.get("theta_init"), d.get("max_abs_theta", 10.0)
     if ti is not None and _is_number(mx) and abs(ti) > mx:
         raise LearnError(f"{where}: |theta_init| = {abs(ti):g} exceeds max_abs_theta = {mx:g}")

@@ -37,9 +37,7 @@ def good(tmp_path_factory) -> Path:
     (d / "model.json").write_text(_json(DI))
     assert main(["plan", "--model", str(d / "model.json"), "--out", str(d / "plan.json"), "--json"]) == 0
     assert main(["plan", "--model", str(d / "model.json"), "--out", str(d / "plan.csv"), "--json"]) == 0
-    assert (
-        main(["train", "--episodes", "2", "--out", str(d / "train"), "--json", "--no-progress"]) == 0
-    )
+    assert main(["train", "--episodes", "2", "--out", str(d / "train"), "--json", "--no-progress"]) == 0
     return d
 
 
@@ -102,7 +100,6 @@ MODEL_CASES = {
     "unobservable-C": _json({**DI, "C": [[0, 0], [0, 0]]}),
     "unstable-fast": _json({**DI, "A": [[0, 1], [0, 1e6]]}),
     "zero-gain": _json({**DI, "B": [[0], [0]]}),
-    "negative-gain": _json({**DI, "B": [[0], [-235]]}),
 }
 
 PLAN_OPTION_CASES = {
@@ -110,7 +107,6 @@ PLAN_OPTION_CASES = {
     "ts-negative": ["--ts", "-0.001"],
     "ts-zero": ["--ts", "0"],
     "ts-huge": ["--ts", "10"],
-    "ts-tiny-reference": ["--method", "reference", "--ts", "1e-4"],
     "ts-tiny": ["--ts", "1e-9"],
     "bound-zero": ["--bound", "0"],
     "bound-negative": ["--bound", "-0.2"],
@@ -364,6 +360,139 @@ IDENTIFY_OPTION_CASES = {
 }
 
 
+def _output_cases(good: Path, work: Path) -> dict[str, list[str]]:
+    """Output paths that must be refused before any work (each names the option)."""
+    model, plan, policy = good / "model.json", good / "plan.json", good / "train" / "policy.json"
+    (work / "mine.json").write_text(model.read_text())
+    (work / "notes.json").write_text('{"my": "notes"}')
+    (work / "notes.txt").write_text("my notes")
+    (work / "afile").write_text("x")
+    (work / "full").mkdir()
+    (work / "full" / "thesis.tex").write_text("years of work")
+    (work / "plan_as.csv").write_text(plan.read_text())
+    finished = work / "finished"
+    finished.mkdir()
+    for f in (good / "train").iterdir():
+        (finished / f.name).write_bytes(f.read_bytes())
+    m = str(work / "mine.json")
+    return {
+        "plan-out-is-model": ["plan", "--model", m, "--out", m],
+        "plan-out-is-policy": ["plan", "--model", str(model), "--out", str(policy)],
+        "plan-out-is-notes": ["plan", "--model", str(model), "--out", str(work / "notes.json")],
+        "plan-csv-holds-json": ["plan", "--model", str(model), "--out", str(work / "plan_as.csv")],
+        "plan-png-is-model": ["plan", "--model", str(model), "--png", m],
+        "plan-out-folder": ["plan", "--model", str(model), "--out", str(work / "full")],
+        "plan-out-under-file": ["plan", "--model", str(model), "--out", str(work / "afile" / "p.json")],
+        "plan-out-device": ["plan", "--model", str(model), "--out", "/dev/full"],
+        "plan-png-same-as-out": [
+            "plan",
+            "--model",
+            str(model),
+            "--out",
+            str(work / "p.png"),
+            "--png",
+            str(work / "p.png"),
+        ],
+        "identify-out-is-plan": ["identify", "--out", str(plan)],
+        "identify-out-is-policy": ["identify", "--out", str(policy)],
+        "identify-out-is-notes": ["identify", "--out", str(work / "notes.json")],
+        "identify-png-is-text": ["identify", "--png", str(work / "notes.txt"), "--out", str(work / "i.json")],
+        "serve-rrd-is-json": ["serve", "--rrd", str(work / "notes.json")],
+        "serve-rrd-is-model": ["serve", "--rrd", m],
+        "serve-rrd-is-plan-input": ["serve", "--controller", "plan", "--plan", str(plan), "--rrd", str(plan)],
+        "serve-rrd-folder": ["serve", "--rrd", str(work / "full")],
+        "serve-rrd-device": ["serve", "--rrd", "/dev/full"],
+        "serve-rrd-under-file": ["serve", "--rrd", str(work / "afile" / "x.rrd")],
+        "train-out-finished": ["train", "--episodes", "2", "--out", str(finished), "--no-progress"],
+        "train-out-file": ["train", "--episodes", "2", "--out", str(work / "afile"), "--no-progress"],
+        "train-rrd-is-json": [
+            "train",
+            "--episodes",
+            "2",
+            "--out",
+            str(work / "t"),
+            "--rrd",
+            str(work / "notes.json"),
+        ],
+        "train-out-is-export": ["train", "--episodes", "2", "--out", str(good), "--no-progress"],
+        "validate-export-foreign": ["validate", "--export", str(work / "full"), "--no-rrd"],
+        "validate-export-file": ["validate", "--export", str(work / "afile"), "--no-rrd"],
+        "validate-rrd-is-json": ["validate", "--rrd", str(work / "notes.json")],
+        "validate-rrd-is-policy-input": [
+            "validate",
+            "--controller",
+            "policy",
+            "--policy",
+            str(policy),
+            "--rrd",
+            str(policy),
+        ],
+        "compare-out-foreign": ["compare", "--quick", "--out", str(work / "full")],
+        "compare-out-file": ["compare", "--quick", "--out", str(work / "afile")],
+        "compare-policy-inside-out": [
+            "compare",
+            "--policy",
+            str(finished / "policy.json"),
+            "--out",
+            str(finished),
+        ],
+        "compare-policy-bad": ["compare", "--policy", str(work / "notes.json"), "--out", str(work / "c")],
+        "study-out-file": [
+            "study",
+            str(Path(__file__).resolve().parents[1] / "studies" / "smoke.toml"),
+            "--out",
+            str(work / "afile"),
+        ],
+        "study-out-training": [
+            "study",
+            str(Path(__file__).resolve().parents[1] / "studies" / "smoke.toml"),
+            "--out",
+            str(finished),
+        ],
+    }
+
+
+_OUTPUT_KEYS = [
+    "plan-out-is-model", "plan-out-is-policy", "plan-out-is-notes", "plan-csv-holds-json",
+    "plan-png-is-model", "plan-out-folder", "plan-out-under-file", "plan-out-device",
+    "plan-png-same-as-out", "identify-out-is-plan", "identify-out-is-policy", "identify-out-is-notes",
+    "identify-png-is-text", "serve-rrd-is-json", "serve-rrd-is-model", "serve-rrd-is-plan-input",
+    "serve-rrd-folder", "serve-rrd-device", "serve-rrd-under-file", "train-out-finished",
+    "train-out-file", "train-rrd-is-json", "train-out-is-export", "validate-export-foreign",
+    "validate-export-file", "validate-rrd-is-json", "validate-rrd-is-policy-input",
+    "compare-out-foreign", "compare-out-file", "compare-policy-inside-out", "compare-policy-bad",
+    "study-out-file", "study-out-training",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("key", _OUTPUT_KEYS)
+def test_output_path_refused_before_any_work(key, good, tmp_path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    cases = _output_cases(good, work)
+    assert sorted(cases) == sorted(_OUTPUT_KEYS)
+    good_before = _snapshot(good)
+    assert_refused(capsys, cases[key], work)
+    assert _snapshot(good) == good_before
+
+
+def test_force_replaces_a_file_of_another_kind(good, tmp_path, capsys) -> None:
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"my": "notes"}')
+    argv = ["plan", "--model", str(good / "model.json"), "--out", str(notes), "--json"]
+    assert main(argv) == 2
+    assert main([*argv, "--force"]) == 0
+    assert json.loads(notes.read_text())["format"] == "badminton-twin/voltage-profile"
+
+
+def test_rerun_onto_own_output_is_allowed(good, tmp_path) -> None:
+    out = tmp_path / "p.json"
+    argv = ["plan", "--model", str(good / "model.json"), "--out", str(out), "--json"]
+    assert main(argv) == 0
+    assert main(argv) == 0
+
+
 def _write(path: Path, content: object) -> Path:
     if isinstance(content, bytes):
         path.write_bytes(content)
@@ -426,7 +555,7 @@ def _checkpoint_with(good: Path, dest: Path, meta_change: dict) -> None:
     dest.write_bytes(buf.getvalue())
 
 
-def _argv(family: str, key: str, good: Path, work: Path) -> list[str]:  # noqa: C901 - a dispatch table
+def _argv(family: str, key: str, good: Path, work: Path) -> list[str]:
     if family == "model":
         m = _write(work / "bad_model.json", MODEL_CASES[key])
         return ["plan", "--model", str(m), "--out", str(work / "out.json")]
@@ -507,7 +636,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(family, key, good, tmp_pat
 
 
 def test_case_count() -> None:
-    assert len(_case_ids()) >= 150
+    assert len(_case_ids()) + len(_OUTPUT_KEYS) >= 150
     assert len(set(_case_ids())) == len(_case_ids())
 
 

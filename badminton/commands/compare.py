@@ -48,10 +48,26 @@ def run(args: argparse.Namespace) -> int:
     episodes = QUICK_EPISODES if args.quick else (200 if args.episodes is None else args.episodes)
     if args.policy is not None and not args.policy.is_file():
         raise TwinError(f"policy file not found: {args.policy}")
-    cfg = CompareConfig(out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=args.policy)
-    summary = run_compare(cfg, progress=not args.json and sys.stderr.isatty())
+    from dataclasses import replace
+
+    from badminton_twin.atomic import atomic_folder
+    from badminton_twin.outputs import gate, output, relocate_text_paths
+
+    gate(args, [output("--out", args.out, "compare")], [("--policy", args.policy)])
+    policy = None if args.policy is None else args.policy.resolve()
+    if policy is not None:  # refused before anything is identified, planned or written
+        from badminton_twin.learn import load_policy
+
+        load_policy(policy)
+    cfg = CompareConfig(out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=policy)
+    with atomic_folder(args.out) as tmp:  # the report appears complete, or not at all
+        summary = run_compare(replace(cfg, out_dir=tmp), progress=not args.json and sys.stderr.isatty())
+        relocate_text_paths(tmp, tmp, args.out, (".json", ".md"))
+    summary = json.loads(
+        json.dumps(summary, default=float).replace(json.dumps(str(tmp))[1:-1], str(args.out))
+    )
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(json.dumps(summary, default=float, sort_keys=True))
     else:
         print(markdown_table(summary["table"]))
         print(f"\nreport: {args.out / 'README.md'}   Rerun: {args.out / 'serves.rrd'}")

@@ -80,6 +80,13 @@ def run(args: argparse.Namespace) -> int:
     for flag, path, suffixes in (("--out", args.out, (".json",)), ("--png", args.png, (".png",))):
         if path is not None and path.suffix.lower() not in suffixes:
             raise ControlError(f"{flag} {path}: expected a {' or '.join(suffixes)} file")
+    from badminton_twin.outputs import gate, output
+
+    gate(
+        args,
+        [output("--out", args.out, "lti-model"), output("--png", args.png, "png")],
+        [("--scene", args.scene)],
+    )
     result, out = identify_to_file(config, args.seed, scene=args.scene, out=args.out)
     if result.fit.relative_rms_error > POOR_FIT:
         print(

@@ -89,6 +89,13 @@ def run(args: argparse.Namespace) -> int:
     for flag, path, suffixes in (("--out", args.out, (".json", ".csv")), ("--png", args.png, (".png",))):
         if path is not None and path.suffix.lower() not in suffixes:
             raise ControlError(f"{flag} {path}: expected a {' or '.join(suffixes)} file")
+    from badminton_twin.outputs import gate, output, plan_kind
+
+    gate(
+        args,
+        [output("--out", args.out, plan_kind(args.out or Path("x"))), output("--png", args.png, "png")],
+        [("--model", args.model), ("--scene", args.scene)],
+    )
     outcome = plan_request(
         PlanRequest(
             start_angle_rad=args.start_angle,

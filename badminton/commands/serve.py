@@ -81,6 +81,7 @@ def task_from_args(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from badminton_twin.controllers import serve_once
+    from badminton_twin.study.parameters import PARAMETERS
     from badminton_twin.twin import EncoderConfig, ServeConfig, TwinError
     from badminton_twin.twin.errors import require_non_negative
 
@@ -93,7 +94,21 @@ def run(args: argparse.Namespace) -> int:
         angle_noise_std_rad=args.angle_noise,
         velocity_noise_std_rad_s=args.velocity_noise,
     )
+    for flag, key, value in (  # the ranges of the study/validate parameter registry
+        ("--counts-per-rev", "encoder_counts_per_rev", args.counts_per_rev),
+        ("--angle-noise", "angle_noise_std_rad", args.angle_noise),
+        ("--velocity-noise", "velocity_noise_std_rad_s", args.velocity_noise),
+    ):
+        if value is not None:
+            PARAMETERS[key].check(flag, value)
     config = ServeConfig(task=task, encoder=encoder, **kwargs)
+    from badminton_twin.outputs import gate, output
+
+    gate(
+        args,
+        [output("--rrd", args.rrd, "rrd"), output("--video", getattr(args, "video", None), "video")],
+        [("--plan", args.plan), ("--policy", args.policy), ("--scene", args.scene)],
+    )
     file = {"plan": args.plan, "policy": args.policy}.get(args.controller)
     if args.controller == "policy" and file is None:
         raise TwinError("--controller policy needs --policy FILE (from `badminton train`)")

@@ -44,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.backend != "dask":
         raise StudyError("--scheduler needs --backend dask")
     out = args.out if args.out is not None else Path("runs") / "study" / spec.name
+    from badminton_twin.outputs import gate, output
+
+    gate(args, [output("--out", out, "study")], [("FILE", args.file)], resume=args.resume)
     res = run_study(
         spec,
         out,
@@ -51,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         backend=args.backend,
         scheduler=args.scheduler,
         resume=args.resume,
+        force=getattr(args, "force", False),
         progress=args.progress,
     )
     summary = summarize(spec, res)

@@ -104,9 +104,24 @@ def run(args: argparse.Namespace) -> int:
     from badminton_twin.validation import format_report, validate_controller
 
     file = _controller_file(args)
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers must be >= 1, got {args.workers}")
+    from badminton_twin.study.limits import max_workers
+
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise StudyError(f"--workers must be in [1, {max_workers()}], got {args.workers}")
     settings = _settings(args)
+    from badminton_twin.outputs import gate, output
+
+    rrd = None if args.no_rrd else (args.rrd or Path("runs") / f"validation-{args.controller}.rrd")
+    gate(
+        args,
+        [output("--rrd", rrd, "rrd"), output("--export", args.export, "export")],
+        [
+            ("--plan", args.plan),
+            ("--policy", args.policy),
+            ("--scene", args.scene),
+            ("--config", args.config),
+        ],
+    )
     spec = ControllerSpec(
         args.controller, args.controller, None if file is None else str(Path(file).resolve())
     )
@@ -121,7 +136,6 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_rrd:
         from badminton_twin.recording import record_serves
 
-        rrd = args.rrd if args.rrd is not None else Path("runs") / f"validation-{args.controller}.rrd"
         serves = [("nominal", report.nominal_result)]
         if report.worst_result is not None:
             serves.append(("worst_case", report.worst_result))

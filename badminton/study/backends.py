@@ -23,6 +23,50 @@ RAY_UNAVAILABLE = "--backend ray is not available in this build; use --backend d
 DASK_MISSING = "--backend dask needs dask.distributed (pip install 'badminton-twin[dask]')"
 
 
+def worker_init(parent_pid: int) -> None:
+    """Run in every worker process first: it dies with its parent, whatever kills the parent.
+
+    On Linux the kernel sends it SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``
+    through ctypes); everywhere a daemon thread also watches the parent's pid and exits when
+    it changes (the parent died and the worker was re-parented)."""
+    import os
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover - no libc: the watcher remains
+            pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler (a fork inherits it)
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _pool(workers: int) -> Any:
+    """A process pool whose workers die with this process (:func:`worker_init`)."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=_mp_context(), initializer=worker_init, initargs=(os.getpid(),)
+    )
+
+
 def _mp_context() -> Any:
     import multiprocessing as mp
 
@@ -40,12 +84,12 @@ def _execute_serial(
 def _execute_pool(
     ctx: RunContext, todo: dict[int, list[ServeJob]], workers: int, on_chunk: OnChunk, tick: OnProgress
 ) -> None:
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
     left = dict(todo)
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
+        with _pool(workers) as pool:
             pending = {pool.submit(run_chunk, ctx, jobs): cid for cid, jobs in todo.items()}
             try:
                 while pending:
@@ -71,11 +115,10 @@ def _execute_pool(
 
 def run_guarded(ctx: RunContext, jobs: Sequence[ServeJob]) -> list[dict[str, Any]]:
     """``jobs`` in a fresh process; if it dies, each serve in its own, recording the killers."""
-    from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
     def one_process(js: Sequence[ServeJob]) -> list[dict[str, Any]]:
-        with ProcessPoolExecutor(max_workers=1, mp_context=_mp_context()) as pool:
+        with _pool(1) as pool:
             return pool.submit(run_chunk, ctx, list(js)).result()
 
     try:

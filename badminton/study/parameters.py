@@ -72,8 +72,14 @@ class Parameter:
             raise StudyError(f"{key}: must be a whole multiple of {self.step:g}, got {value:g}")
 
 
+#: The range of every scale factor (x nominal). Below 0.01 (an inertia, a gain, a stiffness
+#: near zero) the twin's 1 ms integration of the flex mode, the drive and the contacts is no
+#: longer trustworthy (MuJoCo can blow up during the drop); above 100 the same on the fast side.
+SCALE_RANGE = (0.01, 100.0)
+
+
 def _scale(name: str, doc: str) -> Parameter:
-    return Parameter(name, float, 1.0, doc, minimum=0.0, exclusive_min=True, maximum=100.0)
+    return Parameter(name, float, 1.0, doc, minimum=SCALE_RANGE[0], maximum=SCALE_RANGE[1])
 
 
 PARAMETERS: dict[str, Parameter] = {

@@ -11,6 +11,7 @@ from typing import Any
 from badminton_twin.controllers import build_from_spec
 from badminton_twin.study.backends import DASK_MISSING, RAY_UNAVAILABLE, execute
 from badminton_twin.study.errors import StudyError
+from badminton_twin.study.limits import max_workers
 from badminton_twin.study.scenarios import chunks, make_jobs
 from badminton_twin.study.schema import StudySpec
 from badminton_twin.study.store import finished_parts, manifest, start_folder, write_part, write_rows
@@ -35,8 +36,8 @@ class StudyRun:
 def check_backend(workers: int | None, backend: str) -> int:
     """The worker count (default: every core), or StudyError for a bad --workers or --backend."""
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
-    if workers < 1:
-        raise StudyError(f"--workers: must be >= 1, got {workers}")
+    if not 1 <= workers <= max_workers():
+        raise StudyError(f"--workers: must be in [1, {max_workers()}], got {workers}")
     if backend not in ("local", "dask", "ray"):
         raise StudyError(f"--backend: {backend!r} is not one of local, ray, dask")
     if backend == "ray":
@@ -78,6 +79,7 @@ def run_study(
     backend: str = "local",
     scheduler: str | None = None,
     resume: bool = False,
+    force: bool = False,
     progress: bool = True,
     figures: bool = True,
     factories: dict[str, ControllerFactory] | None = None,
@@ -101,7 +103,7 @@ def run_study(
     jobs = make_jobs(spec)
     all_chunks = dict(enumerate(chunks(jobs, spec.chunk_size)))
     new_manifest = manifest(spec.name, spec.digest(), len(jobs), spec.chunk_size, len(all_chunks))
-    done = finished_parts(out, new_manifest, resume)
+    done = finished_parts(out, new_manifest, resume, force=force)
     ctx = RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene, tuple(factories.items()))
     preflight(ctx)
     start_folder(out, new_manifest, spec.source_text)

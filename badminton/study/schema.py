@@ -17,6 +17,7 @@ from typing import Any
 from badminton_twin.controllers import KINDS, ControllerSpec
 from badminton_twin.study.criteria import Tolerances, parse_tolerances
 from badminton_twin.study.errors import StudyError, type_name
+from badminton_twin.study.limits import MAX_SERVES, read_toml_text
 from badminton_twin.study.parameters import PARAMETERS, Distribution, Fixed, grid_values, parse_distribution
 from badminton_twin.study.task import TaskSpec, parse_task
 
@@ -262,8 +263,8 @@ def parse_study(data: dict[str, Any], base_dir: Path, source_text: str = "") -> 
         fingerprint=_fingerprint(data, ctrls),
     )
     px, py = _plot_axes(raw_out, spec.varied(), sampling)
-    if spec.n_serves > 10_000_000:
-        raise StudyError(f"serves: the study has {spec.n_serves} serves; more than 10 million is refused")
+    if spec.n_serves > MAX_SERVES:
+        raise StudyError(f"serves: the study has {spec.n_serves} serves; more than {MAX_SERVES} is refused")
     return replace(spec, plot_x=px, plot_y=py)
 
 
@@ -288,7 +289,7 @@ def load_study(path: str | Path) -> StudySpec:
     path = Path(path)
     if not path.is_file():
         raise StudyError(f"study file not found: {path}")
-    text = path.read_text(encoding="utf-8")
+    text = read_toml_text(path, "study file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -37,9 +37,13 @@ def read_parts(out_dir: Path) -> dict[int, list[dict[str, Any]]]:
     if pdir.is_dir():
         for p in sorted(pdir.glob("part-*.json")):
             try:
-                parts[int(p.stem.split("-")[1])] = json.loads(p.read_text(encoding="utf-8"))["rows"]
-            except (ValueError, KeyError, json.JSONDecodeError):
-                continue  # unreadable part: its serves are run again
+                doc = json.loads(p.read_text(encoding="utf-8"))
+                rows = doc["rows"]
+                if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+                    continue
+                parts[int(p.stem.split("-")[1])] = rows
+            except (ValueError, KeyError, TypeError, RecursionError, OSError):
+                continue  # unreadable part (UnicodeDecodeError is a ValueError): its serves are run again
     return parts
 
 
@@ -56,21 +60,33 @@ def manifest(name: str, digest: str, n_serves: int, chunk_size: int, n_chunks: i
     }
 
 
-def finished_parts(out: Path, new_manifest: dict[str, Any], resume: bool) -> dict[int, list[dict[str, Any]]]:
+def finished_parts(
+    out: Path, new_manifest: dict[str, Any], resume: bool, *, force: bool = False
+) -> dict[int, list[dict[str, Any]]]:
     """The finished chunks ``out`` already holds for this study (empty for a fresh folder).
 
     StudyError when ``out`` holds results and ``resume`` is not set, or holds another
-    study's results (a different digest or chunk size)."""
+    study's results (a different digest or chunk size). ``force``: the old results are
+    discarded (their parts removed) and the study starts afresh."""
     mpath = out / "manifest.json"
+    if force and not resume:
+        for p in (Path(out) / "parts").glob("part-*.json"):
+            p.unlink()
+        return {}
     parts = read_parts(out)
     if not (mpath.exists() and parts):  # a manifest without finished serves is overwritten
         return {}
     try:
         old = json.loads(mpath.read_text(encoding="utf-8"))
-    except json.JSONDecodeError:
+        if not isinstance(old, dict):
+            raise ValueError
+    except (ValueError, RecursionError, OSError):
         raise StudyError(f"{mpath}: unreadable manifest; use another --out") from None
     if not resume:
-        raise StudyError(f"{out} already holds study results: pass --resume to continue, or another --out")
+        raise StudyError(
+            f"{out} already holds study results: pass --resume to continue, --force to start afresh, "
+            "or another --out"
+        )
     if old.get("digest") != new_manifest["digest"] or old.get("chunk_size") != new_manifest["chunk_size"]:
         raise StudyError(f"{out} holds the results of a different study file; use another --out")
     return {cid: rows for cid, rows in parts.items() if 0 <= cid < new_manifest["n_chunks"]}
