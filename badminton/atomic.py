@@ -70,8 +70,8 @@ def _atomic(path: Path, mode: str, newline: str | None) -> Iterator[IO]:  # type
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, _umask_mode())
-        os.replace(tmp, path)
+        tmp.chmod(_umask_mode())
+        tmp.replace(path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -110,17 +110,17 @@ def atomic_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         mask = os.umask(0)
         os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)
+        tmp.chmod(0o777 & ~mask)
         yield tmp
         old = None
         if target.is_dir() and not target.is_symlink():
             old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-            os.replace(target, old / "d")
+            target.replace(old / "d")
         try:
-            os.replace(tmp, target)
+            tmp.replace(target)
         except BaseException:
             if old is not None:  # put the old folder back
-                os.replace(old / "d", target)
+                (old / "d").replace(target)
             raise
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)

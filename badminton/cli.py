@@ -15,11 +15,14 @@ run; see :mod:`badminton_twin.outputs`) and ``--debug``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import os
 import signal
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ("serve", "identify", "plan", "train", "compare", "validate", "study")
@@ -75,6 +78,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _OneLineHandler(logging.Handler):
+    """The library's log records as ``badminton: note: ...`` / ``badminton: warning: ...``."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        kind = "note" if record.levelno < logging.WARNING else "warning"
+        print(f"badminton: {kind}: {record.getMessage()}", file=sys.stderr)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """:class:`TwinWarning` (and any other warning) as one line, not file:line: Category: ..."""
+    print(f"badminton: warning: {message}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _one_line_messages() -> Iterator[None]:
+    """Library notes (``logging``) and warnings (``warnings``) printed as one line each."""
+    from badminton_twin.twin.errors import TwinWarning
+
+    log = logging.getLogger("badminton_twin")
+    handler = _OneLineHandler()
+    old_level, old_propagate = log.level, log.propagate
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", TwinWarning)  # the twin already warns once per file
+            warnings.showwarning = _show_warning
+            yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+        log.propagate = old_propagate
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
@@ -95,7 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help, or a usage error already printed on one line
             return int(exc.code or 0)
-        return _run(args)
+        with _one_line_messages():
+            return _run(args)
     except Terminated:
         print("badminton: terminated", file=sys.stderr)
         return 143
@@ -118,22 +157,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, old_term)
 
 
-def _summarize_warnings(caught: list) -> None:
-    """numpy's RuntimeWarnings (overflow, invalid values) as one line, not a page of them;
-    other warnings are shown as Python would."""
-    import warnings
+@contextlib.contextmanager
+def _numerical_warnings_counted(args: argparse.Namespace) -> Iterator[None]:
+    """numpy's RuntimeWarnings (overflow, invalid values) counted and summarized in one line
+    at the end, not a page of them; other warnings shown as they come (unless debugging)."""
+    if _debug(args):
+        yield
+        return
+    shown = warnings.showwarning
+    numeric: list[str] = []
 
-    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
-    for w in caught:
-        if w not in numeric:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    if numeric:
-        kinds = sorted({" ".join(str(w.message).split()[:4]) for w in numeric})
-        print(
-            f"badminton: warning: {len(numeric)} numerical warning(s) during the run ({'; '.join(kinds)[:150]}); "
-            f"the results may not be meaningful ({DEBUG_ENV}=1 shows them)",
-            file=sys.stderr,
-        )
+    def show(message, category, filename, lineno, file=None, line=None) -> None:  # type: ignore[no-untyped-def]
+        if issubclass(category, RuntimeWarning) and not issubclass(category, UserWarning):
+            numeric.append(" ".join(str(message).split()[:4]))
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", RuntimeWarning)
+        warnings.showwarning = show
+        try:
+            yield
+        finally:
+            if numeric:
+                kinds = "; ".join(sorted(set(numeric)))[:150]
+                print(
+                    f"badminton: warning: {len(numeric)} numerical warning(s) during the run ({kinds}); "
+                    f"the results may not be meaningful ({DEBUG_ENV}=1 shows them)",
+                    file=sys.stderr,
+                )
 
 
 def _is_main_thread() -> bool:
@@ -148,18 +200,12 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import warnings
-
     from badminton_twin.errors import user_error_types
 
     errors = user_error_types()
     try:
-        with warnings.catch_warnings(record=not _debug(args)) as caught:
-            if caught is not None:
-                warnings.simplefilter("always", RuntimeWarning)
-            code = int(args.handler(args) or 0)
-        _summarize_warnings(caught or [])
-        return code
+        with _numerical_warnings_counted(args):
+            return int(args.handler(args) or 0)
     except errors as exc:
         print(f"badminton: error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -79,7 +79,7 @@ FOLDER_KINDS = ("train-run", "compare", "export", "study")
 def sniff(path: Path) -> str | None:
     """The kind of an existing file, by its first bytes (None: empty, so nothing is lost)."""
     try:
-        with open(path, "rb") as fh:
+        with path.open("rb") as fh:
             head = fh.read(8192)
     except OSError:
         return "binary"
@@ -129,13 +129,13 @@ def _probe_writable(folder: Path, flag: str, shown: Path) -> None:
         raise OutputError(f"{flag} {shown}: cannot write in {probe}: {exc.strerror or exc}") from None
     os.close(fd)
     with contextlib.suppress(OSError):
-        os.unlink(name)
+        Path(name).unlink()
 
 
 def _same(a: Path, b: Path) -> bool:
     try:
         if a.exists() and b.exists():
-            return os.path.samefile(a, b)
+            return a.samefile(b)
     except OSError:
         pass
     return a.resolve() == b.resolve()

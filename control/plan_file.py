@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,7 +27,6 @@ from badminton_twin.control.errors import ControlError
 
 if TYPE_CHECKING:
     from badminton_twin.control.planner import PlanResult
-    from badminton_twin.twin.model import Twin
 
 PROFILE_FORMAT = "badminton-twin/voltage-profile"
 CSV_HEADER = ("k", "t_s", "u_v")
@@ -41,8 +39,8 @@ class Profile:
     voltages_v: np.ndarray
     ts_s: float
     motion_time_s: float
-    start: tuple[float, float] | None  #: (q, qdot) the plan starts from (JSON files only)
-    target: tuple[float, float] | None
+    start: tuple[float, ...] | None  #: (q, qdot) the plan starts from (JSON files only)
+    target: tuple[float, ...] | None
     twin_fingerprint: str | None = None  #: the physics it was planned on (JSON files that record it)
 
 
@@ -163,7 +161,15 @@ def _profile_from_csv(text: str, p: Path) -> Profile:
     return _checked_profile(data[:, 2], ts, data.shape[0] * ts, None, None, p, None)
 
 
-def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | None) -> Profile:
+def _checked_profile(
+    u: np.ndarray,
+    ts: float,
+    motion: float,
+    start: tuple[float, ...] | None,
+    target: tuple[float, ...] | None,
+    p: Path,
+    fingerprint: str | None,
+) -> Profile:
     if u.ndim != 1 or u.size == 0:
         raise ControlError(f"malformed plan file {p}: voltages_v must be a non-empty list of numbers")
     vals = [ts, motion, *(start or ()), *(target or ())]
@@ -177,27 +183,3 @@ def _checked_profile(u, ts, motion, start, target, p: Path, fingerprint: str | N
     if u.size > MAX_SAMPLES:
         raise ControlError(f"malformed plan file {p}: more than {MAX_SAMPLES} samples")
     return Profile(u, ts, motion, start, target, fingerprint)
-
-
-# ---------------------------------------------------------------------------- fingerprints
-_warned: set[tuple[str, str, str]] = set()
-
-
-def warn_if_other_physics(path: str | Path, recorded: str | None, twin: Twin) -> bool:
-    """One stderr warning line when a file made on a twin of other physics is loaded (once per
-    file and twin per process). Files without a fingerprint (``recorded`` None) pass silently.
-    Returns whether the fingerprints differ."""
-    if recorded is None:
-        return False
-    mine = twin.physics_fingerprint()
-    if recorded == mine:
-        return False
-    key = (str(path), recorded, mine)
-    if key not in _warned:
-        _warned.add(key)
-        print(
-            f"badminton: warning: {path} was made on a twin with other physics "
-            f"(fingerprint {recorded}, this twin {mine})",
-            file=sys.stderr,
-        )
-    return True

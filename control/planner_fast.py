@@ -10,8 +10,8 @@
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 from typing import Literal
 
 import numpy as np
@@ -21,6 +21,10 @@ from badminton_twin.control.errors import ControlError
 from badminton_twin.control.lti import LtiModel
 
 BoxStatus = Literal["feasible", "infeasible", "unknown"]
+
+
+#: Warnings of the planner (the CLI prints them as one line each).
+_log = logging.getLogger(__name__)
 
 
 def expm_small(m: np.ndarray) -> np.ndarray:
@@ -363,9 +367,8 @@ def warn_implausible_gain(model: LtiModel, drive_limit_v: float) -> float | None
     a = abs(accel) * drive_limit_v
     lo, hi = PLAUSIBLE_ACCEL_RAD_S2
     if not lo <= a <= hi:
-        print(
-            f"badminton: warning: the model accelerates the hit axis by {a:.3g} rad/s^2 at the full "
-            f"{drive_limit_v:g} V, outside the plausible {lo:g} to {hi:g} rad/s^2 (check the model's units)",
-            file=sys.stderr,
+        _log.warning(
+            f"the model accelerates the hit axis by {a:.3g} rad/s^2 at the full "
+            f"{drive_limit_v:g} V, outside the plausible {lo:g} to {hi:g} rad/s^2 (check the model's units)"
         )
     return accel

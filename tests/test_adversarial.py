@@ -594,6 +594,10 @@ def _argv(family: str, key: str, good: Path, work: Path) -> list[str]:
         run.mkdir()
         _checkpoint_with(good, run / "checkpoint.npz", _checkpoint_meta_cases()[key])
         return ["train", "--resume", "--out", str(run), "--episodes", "3", "--no-progress"]
+    return _option_argv(family, key, work)
+
+
+def _option_argv(family: str, key: str, work: Path) -> list[str]:
     if family == "serve-option":
         return ["serve", *SERVE_OPTION_CASES[key], "--rrd", str(work / "s.rrd")]
     if family == "train-option":
@@ -621,7 +625,8 @@ def assert_refused(capsys, argv: list[str], work: Path, code: int = 2) -> str:
     lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("badminton: warning")]
     assert "Traceback" not in err, err
     assert rc == code, f"exit {rc}, stderr: {err}"
-    assert len(lines) == 1 and lines[0].startswith("badminton: error: "), err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("badminton: error: "), err
     assert _snapshot(work) == before, f"outputs changed: {err}"
     return lines[0]
 

@@ -137,7 +137,7 @@ def _without_root_override() -> list[str]:
 def test_read_only_folder_is_refused_before_work(argv, model_file, tmp_path) -> None:
     ro = tmp_path / "ro"
     ro.mkdir()
-    os.chmod(ro, 0o555)
+    ro.chmod(0o555)
     argv = [str(model_file) if a == "MODEL" else a for a in argv]
     t0 = time.monotonic()
     proc = subprocess.run(
@@ -148,7 +148,7 @@ def test_read_only_folder_is_refused_before_work(argv, model_file, tmp_path) -> 
         text=True,
         timeout=60,
     )
-    os.chmod(ro, 0o755)
+    ro.chmod(0o755)
     assert proc.returncode == 2, proc.stderr
     _one_error_line(proc.stderr)
     assert "cannot write" in proc.stderr, proc.stderr
