@@ -72,6 +72,12 @@ def _atomic(path: Path, mode: str, newline: str | None) -> Iterator[IO]:  # type
             os.fsync(fh.fileno())
         tmp.chmod(_umask_mode())
         tmp.replace(path)
+    except OSError as exc:  # a full disk: say which file could not be written
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -172,7 +178,7 @@ def read_json(path: str | os.PathLike[str], what: str, *, max_bytes: int = 64 * 
     try:
         return json.loads(text, parse_constant=no_constant)
     except json.JSONDecodeError as exc:
-        raise JsonFileError(f"{what} {p} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        raise JsonFileError(f"{what} {p}: not JSON ({exc.msg} at line {exc.lineno})") from None
     except RecursionError:
         raise JsonFileError(f"{what} {p} is nested too deeply") from None
     except ValueError as exc:

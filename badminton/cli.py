@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         p = module.add_parser(sub)
-        if not any("--force" in a.option_strings for a in p._actions):
+        with contextlib.suppress(argparse.ArgumentError):  # a command that defines them itself
             _common_options(p)
         p.set_defaults(handler=module.run)
     return parser

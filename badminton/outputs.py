@@ -25,7 +25,7 @@ import contextlib
 import os
 import re
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,6 +74,14 @@ class Output:
 
 
 FOLDER_KINDS = ("train-run", "compare", "export", "study")
+#: The files a training run writes into its folder, and their kinds.
+TRAIN_FILES = (
+    ("policy.json", "policy"),
+    ("checkpoint.npz", "checkpoint"),
+    ("summary.json", "json"),
+    ("learning_curve.png", "png"),
+    ("hit_motion.png", "png"),
+)
 
 
 def sniff(path: Path) -> str | None:
@@ -185,6 +193,8 @@ def _check_folder(out: Output, force: bool, resume: bool) -> None:
                 f"{out.flag} {path} already holds a training run: pass --resume to continue it, "
                 "--force to replace it, or another --out"
             )
+        for name, kind in TRAIN_FILES:  # the files it writes beside whatever else is there
+            _check_file(Output(out.flag, path / name, kind), force)
         return
     if out.kind == "study":
         if found not in (None, "study"):
@@ -291,3 +301,39 @@ def gate(
 def output(flag: str, path: Path | None, kind: str) -> Output | None:
     """An :class:`Output`, or None when the option was not given."""
     return None if path is None else Output(flag, Path(path), kind)
+
+
+@contextlib.contextmanager
+def exclusive(folder: Path, flag: str) -> Iterator[None]:
+    """Hold an exclusive lock on ``folder`` (a training run or a study writing into it): a
+    second command writing into the same folder at the same time is refused (OutputError)
+    instead of both interleaving their files. Where ``fcntl`` is missing this is a no-op."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    created = not folder.exists()
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = folder / ".badminton.lock"
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            other = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            raise OutputError(
+                f"{flag} {folder}: another badminton command (pid {other}) is writing into it; "
+                "wait for it or use another folder"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                lock.unlink()
+                if created:  # refused before anything was written: leave no empty folder
+                    folder.rmdir()
+    finally:
+        os.close(fd)

@@ -170,9 +170,11 @@ def run_training(run: TrainingRun, *, progress: bool | None = None) -> TrainingR
     env_id = canonical_env_id(run.env_id)
     _check_paths(run)
     config, state, seed = _starting_point(run, env_id)
+    from badminton_twin.outputs import exclusive
+
     env = make_env(env_id)
     try:
-        with single_threaded_blas():  # small systems: threads only contend
+        with exclusive(Path(run.out_dir), "--out"), single_threaded_blas():  # small systems: threads contend
             return _train_and_write(run, env, env_id, config, state, seed, progress)
     finally:
         env.close()

@@ -181,7 +181,7 @@ class _Problem:
 
 
 def _discretized(model: LtiModel, spec: PlanSpec, method: str) -> _Problem:
-    warn_implausible_gain(model, spec.drive_limit_v)
+    warn_implausible_gain(model)
     ad, bd = discretize_zoh(model, spec.ts_s)
     x0, at_rest = initial_state(model, spec.y_start)
     offset = 0.0

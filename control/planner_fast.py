@@ -356,7 +356,11 @@ def mean_acceleration_per_volt(model: LtiModel) -> float | None:
 PLAUSIBLE_ACCEL_RAD_S2 = (1.0, 1e4)
 
 
-def warn_implausible_gain(model: LtiModel, drive_limit_v: float) -> float | None:
+#: The drive voltage at which a model's acceleration is judged plausible (the twin's limit).
+NOMINAL_DRIVE_LIMIT_V = 0.2
+
+
+def warn_implausible_gain(model: LtiModel, drive_limit_v: float = NOMINAL_DRIVE_LIMIT_V) -> float | None:
     """One stderr warning when the model's acceleration at full voltage (the mean over the
     first :data:`ACCEL_WINDOW_S` from rest) is outside
     :data:`PLAUSIBLE_ACCEL_RAD_S2`: a unit mistake (mrad, ms, mV) in a model file. Returns

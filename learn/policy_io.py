@@ -81,7 +81,7 @@ def check_feature_dict(d: Any, where: str) -> dict[str, Any]:
     """``d`` if it is a valid RBF feature description (types, lengths, and a grid of at most
     :data:`MAX_FEATURES` centres), else LearnError naming the key."""
     if not isinstance(d, dict):
-        raise LearnError(f"{where}: 'features' must be an object")
+        raise LearnError(f"{where}: bad RBF feature description: 'features' must be an object")
     for key in ("low", "high", "n_centres"):
         v = d.get(key)
         if not isinstance(v, list) or not 1 <= len(v) <= MAX_DIMS:
@@ -89,15 +89,21 @@ def check_feature_dict(d: Any, where: str) -> dict[str, Any]:
                 f"{where}: features {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}"
             )
     if not all(_is_number(x) for x in d["low"] + d["high"]):
-        raise LearnError(f"{where}: features 'low' and 'high' must hold finite numbers")
+        raise LearnError(f"{where}: bad RBF feature description: 'low' and 'high' must hold finite numbers")
     n = d["n_centres"]
     if not all(isinstance(x, int) and not isinstance(x, bool) and x >= 2 for x in n):
-        raise LearnError(f"{where}: features 'n_centres' must be integers >= 2, got {n!r:.80}")
+        raise LearnError(
+            f"{where}: bad RBF feature description: 'n_centres' must be integers >= 2, got {n!r:.80}"
+        )
     if math.prod(n) > MAX_FEATURES:
-        raise LearnError(f"{where}: a feature grid of {math.prod(n)} centres (at most {MAX_FEATURES})")
+        raise LearnError(
+            f"{where}: bad RBF feature description: a grid of {math.prod(n)} centres (at most {MAX_FEATURES})"
+        )
     wf = d.get("width_factor", 1.0)
     if not (_is_number(wf) and wf > 0):
-        raise LearnError(f"{where}: features 'width_factor' must be a number > 0, got {wf!r:.80}")
+        raise LearnError(
+            f"{where}: bad RBF feature description: 'width_factor' must be a number > 0, got {wf!r:.80}"
+        )
     return d
 
 

@@ -375,6 +375,8 @@ def _output_cases(good: Path, work: Path) -> dict[str, list[str]]:
     for f in (good / "train").iterdir():
         (finished / f.name).write_bytes(f.read_bytes())
     m = str(work / "mine.json")
+    (work / "tm").mkdir()
+    (work / "tm" / "summary.json").write_text(model.read_text())  # a model where train writes its summary
     return {
         "plan-out-is-model": ["plan", "--model", m, "--out", m],
         "plan-out-is-policy": ["plan", "--model", str(model), "--out", str(policy)],
@@ -414,7 +416,14 @@ def _output_cases(good: Path, work: Path) -> dict[str, list[str]]:
             "--rrd",
             str(work / "notes.json"),
         ],
-        "train-out-is-export": ["train", "--episodes", "2", "--out", str(good), "--no-progress"],
+        "train-out-summary-is-model": [
+            "train",
+            "--episodes",
+            "2",
+            "--out",
+            str(work / "tm"),
+            "--no-progress",
+        ],
         "validate-export-foreign": ["validate", "--export", str(work / "full"), "--no-rrd"],
         "validate-export-file": ["validate", "--export", str(work / "afile"), "--no-rrd"],
         "validate-rrd-is-json": ["validate", "--rrd", str(work / "notes.json")],
@@ -458,7 +467,7 @@ _OUTPUT_KEYS = [
     "plan-png-same-as-out", "identify-out-is-plan", "identify-out-is-policy", "identify-out-is-notes",
     "identify-png-is-text", "serve-rrd-is-json", "serve-rrd-is-model", "serve-rrd-is-plan-input",
     "serve-rrd-folder", "serve-rrd-device", "serve-rrd-under-file", "train-out-finished",
-    "train-out-file", "train-rrd-is-json", "train-out-is-export", "validate-export-foreign",
+    "train-out-file", "train-rrd-is-json", "train-out-summary-is-model", "validate-export-foreign",
     "validate-export-file", "validate-rrd-is-json", "validate-rrd-is-policy-input",
     "compare-out-foreign", "compare-out-file", "compare-policy-inside-out", "compare-policy-bad",
     "study-out-file", "study-out-training",

@@ -287,3 +287,40 @@ def test_killed_training_keeps_its_checkpoint_and_resumes(sig, tmp_path) -> None
     assert json.loads(proc.stdout)["episodes"] == more
     if sig == signal.SIGTERM:  # (SIGKILL mid-write may leave one; the next write removes it once stale)
         assert not list(out.glob(".*.tmp")), "a temporary file of the interrupted run was left"
+
+
+def test_two_runs_into_one_folder_are_detected(tmp_path, capsys) -> None:
+    from badminton_twin.cli import main
+    from badminton_twin.outputs import exclusive
+
+    out = tmp_path / "train"
+    with exclusive(out, "--out"):  # another command is writing into it
+        assert main(["train", "--episodes", "2", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "another badminton command" in err
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_compare_refuses_a_bad_policy_before_writing_anything(tmp_path, capsys) -> None:
+    from badminton_twin.cli import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "badminton-twin/gaussian-rbf-policy", "version": 1}')
+    assert main(["compare", "--policy", str(bad), "--out", str(tmp_path / "cmp")]) == 2
+    _one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
+
+
+def test_outputs_get_the_umask_mode(tmp_path) -> None:
+    from badminton_twin.cli import main
+
+    old = os.umask(0o022)
+    try:
+        assert (
+            main(["train", "--episodes", "2", "--out", str(tmp_path / "t"), "--no-progress", "--json"]) == 0
+        )
+    finally:
+        os.umask(old)
+    for p in (tmp_path / "t").iterdir():
+        assert p.stat().st_mode & 0o777 == 0o644, p

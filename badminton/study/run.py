@@ -103,43 +103,46 @@ def run_study(
     jobs = make_jobs(spec)
     all_chunks = dict(enumerate(chunks(jobs, spec.chunk_size)))
     new_manifest = manifest(spec.name, spec.digest(), len(jobs), spec.chunk_size, len(all_chunks))
-    done = finished_parts(out, new_manifest, resume, force=force)
-    ctx = RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene, tuple(factories.items()))
-    preflight(ctx)
-    start_folder(out, new_manifest, spec.source_text)
+    from badminton_twin.outputs import exclusive
 
-    todo = {cid: j for cid, j in all_chunks.items() if cid not in done}
-    if max_chunks is not None:
-        todo = dict(list(todo.items())[:max_chunks])
-    n_skipped = sum(len(all_chunks[c]) for c in done)
+    with exclusive(out, "--out"):  # a second study writing into the same folder is refused
+        done = finished_parts(out, new_manifest, resume, force=force)
+        ctx = RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene, tuple(factories.items()))
+        preflight(ctx)
+        start_folder(out, new_manifest, spec.source_text)
 
-    def on_chunk(cid: int, rows: list[dict[str, Any]]) -> None:
-        write_part(out, cid, rows)
-        done[cid] = rows
+        todo = {cid: j for cid, j in all_chunks.items() if cid not in done}
+        if max_chunks is not None:
+            todo = dict(list(todo.items())[:max_chunks])
+        n_skipped = sum(len(all_chunks[c]) for c in done)
 
-    t0 = time.perf_counter()
-    n_before = len(done)
-    execute(
-        ctx,
-        todo,
-        workers=workers,
-        backend=backend,
-        scheduler=scheduler,
-        on_chunk=on_chunk,
-        progress=progress,
-        desc=spec.name,
-        in_process=in_process,
-    )
-    elapsed = time.perf_counter() - t0
-    n_run = sum(len(all_chunks[c]) for c in done) - n_skipped
-    assert len(done) - n_before == len(todo)
-    rows_path = out / f"serves.{spec.output_format}"
-    figs: list[Path] = []
-    if len(done) == len(all_chunks):
-        rows = [r for cid in sorted(done) for r in done[cid]]
-        write_rows(rows_path, rows)
-        if figures:
-            from badminton_twin.figures_study import plot_study
+        def on_chunk(cid: int, rows: list[dict[str, Any]]) -> None:
+            write_part(out, cid, rows)
+            done[cid] = rows
 
-            figs = plot_study(rows, out, spec)
-    return StudyRun(out, rows_path, len(jobs), n_run, n_skipped, elapsed, figs)
+        t0 = time.perf_counter()
+        n_before = len(done)
+        execute(
+            ctx,
+            todo,
+            workers=workers,
+            backend=backend,
+            scheduler=scheduler,
+            on_chunk=on_chunk,
+            progress=progress,
+            desc=spec.name,
+            in_process=in_process,
+        )
+        elapsed = time.perf_counter() - t0
+        n_run = sum(len(all_chunks[c]) for c in done) - n_skipped
+        assert len(done) - n_before == len(todo)
+        rows_path = out / f"serves.{spec.output_format}"
+        figs: list[Path] = []
+        if len(done) == len(all_chunks):
+            rows = [r for cid in sorted(done) for r in done[cid]]
+            write_rows(rows_path, rows)
+            if figures:
+                from badminton_twin.figures_study import plot_study
+
+                figs = plot_study(rows, out, spec)
+        return StudyRun(out, rows_path, len(jobs), n_run, n_skipped, elapsed, figs)
