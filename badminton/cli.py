@@ -117,6 +117,16 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
 
+#: Set once Ctrl-C arrived: an exception it caused (a C extension's import turns it into an
+#: ImportError) is then reported as the interruption it is.
+_interrupted = [False]
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    _interrupted[0] = True
+    raise KeyboardInterrupt
+
+
 def _debug(args: argparse.Namespace | None) -> bool:
     return bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
@@ -124,6 +134,10 @@ def _debug(args: argparse.Namespace | None) -> bool:
 def main(argv: Sequence[str] | None = None) -> int:
     in_main = _is_main_thread()
     old_term = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    old_int = None
+    if in_main and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        old_int = signal.signal(signal.SIGINT, _on_sigint)
+    _interrupted[0] = False
     if in_main and hasattr(signal, "SIGXFSZ"):  # a file-size limit: an error (EFBIG), not a core dump
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     args = None
@@ -142,6 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("badminton: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # the last resort: one line, never a traceback (unless asked)
+        if _interrupted[0]:
+            print("badminton: interrupted", file=sys.stderr)
+            return 130
         if _debug(args):
             import traceback
 
@@ -155,6 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
 
 
 @contextlib.contextmanager

@@ -86,7 +86,7 @@ def check_feature_dict(d: Any, where: str) -> dict[str, Any]:
         v = d.get(key)
         if not isinstance(v, list) or not 1 <= len(v) <= MAX_DIMS:
             raise LearnError(
-                f"{where}: features {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}"
+                f"{where}: bad RBF feature description: {key!r} must be a list of 1 to {MAX_DIMS} entries, got {v!r:.80}"
             )
     if not all(_is_number(x) for x in d["low"] + d["high"]):
         raise LearnError(f"{where}: bad RBF feature description: 'low' and 'high' must hold finite numbers")
