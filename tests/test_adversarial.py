@@ -662,3 +662,37 @@ def test_debug_env_is_read(monkeypatch) -> None:
     monkeypatch.setenv(cli.DEBUG_ENV, "0")
     assert not cli._debug(None)
     assert os.environ[cli.DEBUG_ENV] == "0"
+
+
+@pytest.mark.parametrize(
+    ("exc", "code", "text"),
+    [
+        (RuntimeError("rerun: sink failed"), 3, "internal error: RuntimeError"),
+        (np.linalg.LinAlgError("Singular matrix"), 3, "internal error: LinAlgError"),
+        (RecursionError("maximum recursion depth"), 2, "nested too deeply"),
+        (KeyboardInterrupt(), 130, "interrupted"),
+        (OSError(28, "No space left on device", "x.json"), 2, "No space left on device: x.json"),
+    ],
+    ids=["runtime", "linalg", "recursion", "ctrl-c", "enospc"],
+)
+def test_last_resort_handler_one_line(exc, code, text, monkeypatch, capsys) -> None:
+    import badminton_twin.commands.plan as plan_cmd
+
+    def boom(args):
+        raise exc
+
+    monkeypatch.setattr(plan_cmd, "run", boom)
+    monkeypatch.delenv("BADMINTON_DEBUG", raising=False)
+    assert main(["plan"]) == code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert text in err
+    if code == 3:
+        assert "BADMINTON_DEBUG=1" in err
+        monkeypatch.setenv("BADMINTON_DEBUG", "1")
+        assert main(["plan"]) == 3
+        assert "Traceback" in capsys.readouterr().err
+        monkeypatch.delenv("BADMINTON_DEBUG")
+        assert main(["plan", "--debug"]) == 3
+        assert "Traceback" in capsys.readouterr().err

@@ -75,6 +75,7 @@ def _full_disk_cases(model: Path) -> dict[str, list[str]]:
         "train": ["train", "--episodes", "3", "--out", "out/train", "--no-progress"],
         "train-rrd": ["train", "--episodes", "3", "--out", "out/t2", "--rrd", "out/t2.rrd", "--no-progress"],
         "study": ["study", smoke, "--out", "out/study", "--workers", "1", "--no-progress"],
+        "compare": ["compare", "--quick", "--out", "out/cmp"],
     }
 
 
@@ -210,7 +211,7 @@ racket_inertia_scale = { min = 0.95, max = 1.05 }
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
-def test_killed_study_leaves_no_process_and_resumes(sig, tmp_path) -> None:
+def test_killed_study_leaves_no_process_and_keeps_its_parts(sig, tmp_path) -> None:
     (tmp_path / "s.toml").write_text(STUDY)
     out = tmp_path / "out"
     cmd = [*CLI, "study", "s.toml", "--out", str(out), "--workers", "2", "--no-progress"]
@@ -234,9 +235,7 @@ def test_killed_study_leaves_no_process_and_resumes(sig, tmp_path) -> None:
     for p in parts:
         assert json.loads(p.read_text())["rows"]
     assert not list(out.rglob("*.tmp")) or sig == signal.SIGKILL
-    # resume only the unfinished chunks, with a small study to keep the test short
-    done = len(parts)
-    assert 0 < done < 150
+    assert 0 < len(parts) < 150  # killed part-way: the finished chunks are kept for --resume
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
