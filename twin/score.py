@@ -44,6 +44,7 @@ class ServeScore:
     contact_offset_m: float | None  #: |contact point - sweet spot| at first contact
     contact_offset_vertical_m: float | None  #: its vertical component (+ above the sweet spot)
     racket_speed_at_contact_m_s: float | None  #: sweet-spot speed at first contact
+    first_contact_part: str | None  #: "cork" or "skirt": what met the strings first
     shuttle_velocity_after_hit_m_s: (
         list[float] | None
     )  #: of its centre of mass, 20 ms after the first contact (later if still touching)
@@ -117,6 +118,8 @@ class ContactRecord:
     point_m: np.ndarray | None = None  #: (3,) world, deepest contact point
     sweet_spot_m: np.ndarray | None = None  #: where the sweet spot was then
     racket_speed_m_s: float | None = None
+    time_s: float | None = None  #: of the first contact (between physics steps: substeps)
+    part: str | None = None  #: "cork" or "skirt"
     shuttle_velocity_m_s: np.ndarray | None = None  #: of its centre of mass, once it has left
     shuttle_spin_rad_s: float | None = None
 
@@ -175,7 +178,7 @@ def _reward(
 
 def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, Any]:
     cp, sweet, after = c.point_m, c.sweet_spot_m, c.shuttle_velocity_m_s
-    contact_t = None if c.first_step < 0 else float(t[c.first_step])
+    contact_t = None if c.first_step < 0 else float(t[c.first_step] if c.time_s is None else c.time_s)
     return {
         "intercepted": c.first_step >= 0,
         "contact_time_s": contact_t,
@@ -183,6 +186,7 @@ def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, An
         "contact_offset_m": None if cp is None or sweet is None else float(np.linalg.norm(cp - sweet)),
         "contact_offset_vertical_m": None if cp is None or sweet is None else float(cp[2] - sweet[2]),
         "racket_speed_at_contact_m_s": c.racket_speed_m_s,
+        "first_contact_part": c.part,
         "shuttle_velocity_after_hit_m_s": None if after is None else [float(x) for x in after],
         "shuttle_speed_after_hit_m_s": None if after is None else float(np.linalg.norm(after)),
         "shuttle_spin_after_hit_rad_s": c.shuttle_spin_rad_s,
