@@ -323,3 +323,25 @@ def test_outputs_get_the_umask_mode(tmp_path) -> None:
         os.umask(old)
     for p in (tmp_path / "t").iterdir():
         assert p.stat().st_mode & 0o777 == 0o644, p
+
+
+def test_atomic_folder_keeps_the_old_folder_on_failure(tmp_path) -> None:
+    from badminton_twin.atomic import atomic_folder
+
+    target = tmp_path / "report"
+    target.mkdir()
+    (target / "README.md").write_text("old report")
+
+    def half_written() -> None:
+        with atomic_folder(target) as tmp:
+            (tmp / "README.md").write_text("half of a new")
+            raise OSError(28, "disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        half_written()
+    assert (target / "README.md").read_text() == "old report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    with atomic_folder(target) as tmp:
+        (tmp / "README.md").write_text("new report")
+    assert (target / "README.md").read_text() == "new report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
