@@ -696,3 +696,21 @@ def test_last_resort_handler_one_line(exc, code, text, monkeypatch, capsys) -> N
         monkeypatch.delenv("BADMINTON_DEBUG")
         assert main(["plan", "--debug"]) == 3
         assert "Traceback" in capsys.readouterr().err
+
+
+def test_finished_train_and_study_need_resume_or_force(tmp_path, capsys) -> None:
+    train = ["train", "--episodes", "2", "--out", str(tmp_path / "t"), "--no-progress", "--json"]
+    assert main(train) == 0
+    policy = (tmp_path / "t" / "policy.json").read_bytes()
+    assert main(train) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert (tmp_path / "t" / "policy.json").read_bytes() == policy  # untouched
+    assert main([*train, "--resume"]) == 0
+    assert main([*train, "--force"]) == 0
+    smoke = str(Path(__file__).resolve().parents[1] / "studies" / "smoke.toml")
+    study = ["study", smoke, "--out", str(tmp_path / "s"), "--workers", "1", "--no-progress", "--json"]
+    assert main(study) == 0
+    assert main(study) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main([*study, "--force"]) == 0
+    assert len(list((tmp_path / "s" / "parts").glob("part-*.json"))) >= 1
