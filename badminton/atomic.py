@@ -3,7 +3,14 @@
 A file is written to a temporary file in the same folder, flushed and fsynced, then
 renamed over the target, so a reader sees the old file or the complete new one, never half
 of one; on any failure the temporary file is removed. The file gets the permissions a plain
-``open(path, "w")`` would (``0o666`` less the umask), not ``mkstemp``'s ``0o600``.
+``open(path, "w")`` would (``0o666`` less the umask), not ``mkstemp``'s ``0o600``. A
+temporary file a killed writer left behind (SIGKILL) is removed by the next write of the
+same target once it is stale.
+
+:func:`atomic_folder` builds a whole folder (a report, an export) under a temporary name and
+renames it at the end; :func:`save_figure` saves a matplotlib figure through the writer;
+:func:`read_json` is the bounded reader of JSON input files (size, UTF-8, finite numbers,
+nesting) that the loaders of every layer share.
 
 It imports only the standard library, so every layer (``twin``, ``control``, ``learn`` and
 the edge) may use it; it is the one module of the package root they may import.
