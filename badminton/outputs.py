@@ -199,6 +199,11 @@ def _check_folder(out: Output, force: bool, resume: bool) -> None:
     if out.kind == "study":
         if found not in (None, "study"):
             raise OutputError(f"{out.flag} {path} holds {_describe(found)}, not a study (use another --out)")
+        if found == "study" and not resume and any((path / "parts").glob("part-*.json")):
+            raise OutputError(
+                f"{out.flag} {path} already holds study results: pass --resume to continue, --force to "
+                "start afresh, or another --out"
+            )
         return
     # a folder replaced as a whole: only an empty one or this command's own earlier output
     if found == out.kind:
