@@ -36,6 +36,10 @@ def export_controller(
       is held from ``time_s = k * sample_time_s`` after the start for one sample time,
       0 V after the last sample);
     * a state-feedback policy: ``policy.json`` (the policy file's parameters);
+    * the MPC serve: ``mpc.json`` (format ``badminton-twin/mpc``: the model with its friction
+      block, the problem (sample time, horizon, terminal rows, bound), the Kalman filter
+      (Ad, Bd, C, gain L, effective-input rule), the margin, the replanning period and the
+      solver settings: what a robot needs to re-solve on line);
     * always ``controller.json``: format, kind, sample time, motion time T (start the
       profile at t_h - T, t_h = drop detection - assumed latency + T_drop), drive limit,
       and the settings and results of the validation it passed.
@@ -50,6 +54,7 @@ def export_controller(
 
 def _write_export(out: Path, controller: Any, report: ValidationReport, spec: Any) -> list[str]:
     from badminton_twin.atomic import read_json, write_text_atomic
+    from badminton_twin.control.mpc import MpcController
     from badminton_twin.twin import OpenLoopProfile, StateFeedback
 
     meta: dict[str, Any] = {
@@ -75,6 +80,17 @@ def _write_export(out: Path, controller: Any, report: ValidationReport, spec: An
             profile_csv=p.name,
             n_samples=int(controller.voltages_v.size),
             hold="zero-order hold of each sample for sample_time_s; 0 V after the last sample",
+        )
+        written.append(p)
+    elif isinstance(controller, MpcController):
+        p = write_text_atomic(out / "mpc.json", json.dumps(controller.to_json_dict(), indent=1) + "\n")
+        meta.update(
+            kind="mpc",
+            mpc_json=p.name,
+            margin=controller.config.margin,
+            replan_period_s=controller.config.replan_period_s,
+            evaluation="every sample_time_s: Kalman update with (q, qdot), re-solve the remaining "
+            "fixed-end-time problem every replan_period_s, apply its first input (mpc.json)",
         )
         written.append(p)
     elif isinstance(controller, StateFeedback):
@@ -121,6 +137,8 @@ def load_exported(path: str | Path, twin: Any = None, task: Any = None) -> Any:
         twin.warn_if_other_physics(meta_path, meta.get("twin_fingerprint"))
     if meta.get("kind") == "open_loop_profile":
         return _exported_profile(meta_path, meta)
+    if meta.get("kind") == "mpc":
+        return _exported_mpc(meta_path, meta)
     if meta.get("kind") == "state_feedback_policy":
         from badminton_twin.policy_controller import policy_controller
 
@@ -158,3 +176,21 @@ def _exported_profile(meta_path: Path, meta: dict[str, Any]) -> Any:
     return OpenLoopProfile(
         prof.voltages_v, ts, motion_time_s=float(motion), name=str(meta.get("name", "exported"))
     )
+
+
+def _exported_mpc(meta_path: Path, meta: dict[str, Any]) -> Any:
+    """The MPC of an export: ``mpc.json`` (model, filter, settings) rebuilt as the controller."""
+    from badminton_twin.atomic import JsonFileError, read_json
+    from badminton_twin.control.errors import ControlError
+    from badminton_twin.control.mpc import mpc_from_json_dict
+    from badminton_twin.twin import TwinError
+
+    name = str(meta.get("mpc_json", "mpc.json"))
+    if Path(name).name != name:
+        raise TwinError(f"{meta_path}: mpc_json must name a file of the export folder")
+    path = meta_path.parent / name
+    try:
+        doc = read_json(path, "exported MPC file")
+        return mpc_from_json_dict(doc, source=str(path))
+    except (JsonFileError, ControlError) as exc:
+        raise TwinError(f"{meta_path}: malformed exported MPC: {exc}") from None
