@@ -35,6 +35,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help=f"smoke run: {QUICK_EPISODES} training episodes (well under a minute)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also film every serve side by side into serves.mp4 (about 20 s; needs MUJOCO_GL=egl and the [video] extra)",
+    )
     return p
 
 
@@ -59,7 +64,9 @@ def run(args: argparse.Namespace) -> int:
         from badminton_twin.learn import load_policy
 
         load_policy(policy)
-    cfg = CompareConfig(out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=policy)
+    cfg = CompareConfig(
+        out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=policy, video=args.video
+    )
     with atomic_folder(args.out) as tmp:  # the report appears complete, or not at all
         summary = run_compare(replace(cfg, out_dir=tmp), progress=not args.json and sys.stderr.isatty())
         relocate_text_paths(tmp, tmp, args.out, (".json", ".md"))
@@ -71,4 +78,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(markdown_table(summary["table"]))
         print(f"\nreport: {args.out / 'README.md'}   Rerun: {args.out / 'serves.rrd'}")
+        if "video" in summary:
+            print(summary["video"])
     return 0
