@@ -170,7 +170,13 @@ def _train(config: CompareConfig, out: Path, progress: bool) -> dict[str, Any]:
     train_dir = out / "train"
     if train_dir.exists():
         shutil.rmtree(train_dir)
-    run = TrainingRun(algo="mnac", episodes=config.episodes, seed=config.seed, out_dir=train_dir)
+    run = TrainingRun(
+        algo="mnac",
+        episodes=config.episodes,
+        seed=config.seed,
+        out_dir=train_dir,
+        interrupt_hint="badminton compare trains afresh when run again",
+    )
     result = run_training(run, progress=progress)
     shutil.copyfile(result.learning_curve_png, out / "fig6_learning_curve.png")
     return result.summary
@@ -298,7 +304,9 @@ def _summary(
             **({"video": "serves.mp4"} if (out / "serves.mp4").is_file() and config.video else {}),
         },
     }
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float) + "\n")
+    write_text_atomic(
+        out / "summary.json", json.dumps(summary, indent=1, default=float, sort_keys=True) + "\n"
+    )
     return summary
 
 

@@ -40,6 +40,8 @@ DEFAULT_ENVS = {"mnac": DEFAULT_ENV, "enac": DEFAULT_ENV, "switching": MIN_TIME_
 #: Environment ids of earlier releases (before the one installed name ``badminton_twin``), still accepted.
 ENV_ALIASES = {"twin:BadmintonHit-v0": DEFAULT_ENV}
 ALGORITHMS = ("mnac", "enac", "switching")
+#: At most this many episodes in one run (the history is kept in memory).
+MAX_EPISODES = 1_000_000
 CONVERGENCE_CRITERION = (
     "first episode from which the 10-episode running mean of the total reward "
     "stays within 20% of the mean of the last 20 episodes"
@@ -85,6 +87,8 @@ class TrainingRun:
     hyperparameters: Mapping[str, Any] = field(default_factory=dict)
     #: start mNAC / eNAC from this policy file (same feature grid); ignored on resume
     init_policy: Path | None = None
+    force: bool = False  #: replace a finished run in ``out_dir`` (otherwise refused without ``resume``)
+    interrupt_hint: str = "continue with --resume"  #: what the Ctrl-C message suggests
 
     def __post_init__(self) -> None:
         from badminton_twin.learn import LearnError
@@ -92,8 +96,8 @@ class TrainingRun:
         config_class(self.algo)
         if self.init_policy is not None and self.algo == "switching":
             raise LearnError("--init-policy applies to --algo mnac and enac")
-        if self.episodes < 1:
-            raise LearnError(f"--episodes must be >= 1, got {self.episodes}")
+        if not 1 <= self.episodes <= MAX_EPISODES:
+            raise LearnError(f"--episodes must be in [1, {MAX_EPISODES}], got {self.episodes}")
         if self.checkpoint_every < 1:
             raise LearnError(f"--checkpoint-every must be >= 1, got {self.checkpoint_every}")
 
@@ -122,18 +126,20 @@ class TrainingResult:
 
 
 def _check_paths(run: TrainingRun) -> None:
-    from badminton_twin.learn import LearnError
+    """Every output checked before any work (:func:`badminton_twin.outputs.check_outputs`): a
+    finished run in ``out_dir`` is refused unless ``resume`` or ``force``."""
+    from badminton_twin.outputs import Output, check_outputs
 
-    if run.rrd is not None and Path(run.rrd).is_dir():
-        raise LearnError(f"--rrd {run.rrd} is a folder; give the file to write")
-    out = Path(run.out_dir)
-    if out.exists() and not out.is_dir():
-        raise LearnError(f"--out {out} is a file; give a folder")
+    outs = [Output("--out", Path(run.out_dir), "train-run")]
+    if run.rrd is not None:
+        outs.append(Output("--rrd", Path(run.rrd), "rrd"))
+    check_outputs(outs, force=run.force, resume=run.resume)
 
 
 def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | None, int]:
     """The algorithm's configuration, the state to continue from (None: a fresh run) and the seed."""
     from badminton_twin.learn import LearnError, checkpoint_algo, load_checkpoint, load_switching_checkpoint
+    from badminton_twin.learn.file_checks import check_config_dict
 
     cfg_cls = config_class(run.algo)
     names = hyperparameter_names(run.algo)
@@ -141,6 +147,7 @@ def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | No
         if key not in names:
             raise LearnError(f"{key} does not apply to --algo {run.algo}")
     given = dict(run.hyperparameters)
+    check_config_dict(cfg_cls, given, "hyperparameters")
     if not run.resume:
         return cfg_cls(**given), None, run.seed
     ckpt = run.checkpoint_path
@@ -154,11 +161,11 @@ def _starting_point(run: TrainingRun, env_id: str) -> tuple[Any, TrainState | No
         raise LearnError(f"{ckpt} was trained on {meta.get('env_id')!r}, not --env {env_id!r}")
     if not isinstance(meta.get("config"), dict):
         raise LearnError(f"{ckpt} has no training configuration")
-    config = cfg_cls.from_dict(meta["config"])
+    config = cfg_cls.from_dict(check_config_dict(cfg_cls, meta["config"], f"checkpoint {ckpt}"))
     for k, v in given.items():
         if getattr(config, k) != v:
             raise LearnError(f"{ckpt} was trained with {k}={getattr(config, k)!r}, got {v!r}")
-    seed = int(meta.get("seed", run.seed))
+    seed = meta.get("seed", run.seed)
     if state.episode > run.episodes:
         raise LearnError(f"{ckpt} already has {state.episode} episodes > --episodes {run.episodes}")
     return config, state, seed
@@ -183,9 +190,11 @@ def run_training(run: TrainingRun, *, progress: bool | None = None) -> TrainingR
     env_id = run.environment
     _check_paths(run)
     config, state, seed = _starting_point(run, env_id)
+    from badminton_twin.outputs import exclusive
+
     env = make_env(env_id)
     try:
-        with single_threaded_blas():  # small systems: threads only contend
+        with exclusive(Path(run.out_dir), "--out"), single_threaded_blas():  # small systems: threads contend
             return _train_and_write(run, env, env_id, config, state, seed, progress)
     finally:
         env.close()
@@ -316,9 +325,10 @@ def _train_with_checkpoints(
         if last_complete["state"] is not None:
             save_checkpoint(ckpt_path, last_complete["state"], **meta)
             _log.warning(
-                "training interrupted; episode %d saved to %s (continue with --resume)",
+                "training interrupted; episode %d saved to %s (%s)",
                 last_complete["state"].episode,
                 ckpt_path,
+                run.interrupt_hint,
             )
         raise
     finally:

@@ -5,27 +5,25 @@ Talks to gymnasium environments only (no MuJoCo, no twin internals). Modules, by
 ``features`` (RBF features, the Gaussian policy), ``actor`` (initial policy, update gate and
 refusals), ``critic`` (the safe solve, forgetting), ``state`` (the training state),
 ``convergence`` (when a curve has converged), ``mnac`` and ``enac`` (the algorithms),
-``policy_io`` (policy and checkpoint files), ``blas`` (one OpenBLAS thread); ``switching``
+``policy_io`` (policy files), ``checkpoint_io`` (checkpoints), ``file_checks`` (what they share), ``blas`` (one OpenBLAS thread); ``switching``
 and ``switching_policy``, the structured learner (a switching-curve policy searched by
 CMA-ES on episode returns: prior knowledge of the solution's form, no model).
 """
 
 from badminton_twin.learn.actor import build_policy
+from badminton_twin.learn.checkpoint_io import (
+    checkpoint_algo,
+    load_checkpoint,
+    load_switching_checkpoint,
+    save_checkpoint,
+)
 from badminton_twin.learn.convergence import convergence_episode
 from badminton_twin.learn.enac import ENACConfig, train_enac
 from badminton_twin.learn.envs import make_env
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
 from badminton_twin.learn.mnac import MNACConfig, train_mnac
-from badminton_twin.learn.policy_io import (
-    PolicyFile,
-    checkpoint_algo,
-    load_checkpoint,
-    load_policy,
-    load_switching_checkpoint,
-    save_checkpoint,
-    save_policy,
-)
+from badminton_twin.learn.policy_io import PolicyFile, load_policy, save_policy
 from badminton_twin.learn.rollout import Episode, collect_episode, evaluate_policy
 from badminton_twin.learn.state import TrainResult, TrainState
 from badminton_twin.learn.switching import (

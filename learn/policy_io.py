@@ -1,4 +1,4 @@
-"""Policy and checkpoint files: JSON and npz only, never pickle; written atomically.
+"""Policy files: JSON only, never pickle; written atomically (checkpoints: :mod:`checkpoint_io`).
 
 Policy file (JSON, ``policy.json``)::
 
@@ -22,64 +22,32 @@ Switching policy file (JSON, ``--algo switching``): the same envelope with
 "target_angle", "angle_index", "velocity_index"}`` (:class:`SwitchingPolicy`).
 :func:`load_policy` reads both kinds; ``PolicyFile.policy`` is then a
 :class:`GaussianPolicy` or a :class:`SwitchingPolicy`.
-
-Checkpoint (npz, ``checkpoint.npz``): arrays ``theta``, ``eta``, ``A``, ``b``, ``z``,
-``w_prev`` (empty if none), ``history_<key>`` per :attr:`TrainState.HISTORY_KEYS`, and
-``meta``, a JSON string with the format tag, algorithm, episode count, the numpy
-generator state, events, configuration, environment id, seed and feature description.
-Loaded with ``np.load(allow_pickle=False)``: an object array (pickled content) is refused.
 """
 
 from __future__ import annotations
 
-import io
 import json
-import math
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
-from badminton_twin.atomic import write_bytes_atomic
+from badminton_twin.learn.checkpoint_io import checkpoint_from_bytes
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy, NormalizedRBF
-from badminton_twin.learn.state import TrainState
-from badminton_twin.learn.switching import (
-    SwitchingState,
-    is_switching_checkpoint,
-    switching_state_from_npz,
+from badminton_twin.learn.file_checks import (
+    POLICY_FORMAT,
+    SWITCHING_POLICY_FORMAT,
+    VERSION,
+    check_feature_dict,
+    finite_float,
+    is_number,
+    no_constant,
+    read_bytes,
+    write_atomic,
 )
 from badminton_twin.learn.switching_policy import SwitchingPolicy
-
-POLICY_FORMAT = "badminton-twin/gaussian-rbf-policy"
-SWITCHING_POLICY_FORMAT = "badminton-twin/switching-policy"
-CHECKPOINT_FORMAT = "badminton-twin/checkpoint"
-VERSION = 1
-MAX_FILE_BYTES = 200 * 1024 * 1024
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Through :mod:`badminton_twin.atomic` (the umask's mode), creating the folder if needed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(path, data)
-
-
-def _read_bytes(path: Path, what: str) -> bytes:
-    path = Path(path)
-    if not path.is_file():
-        raise LearnError(f"{what} file not found: {path}")
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise LearnError(f"{what} file {path} is larger than {MAX_FILE_BYTES} bytes")
-    return path.read_bytes()
-
-
-def _finite_float(d: dict[str, Any], key: str, where: str) -> float:
-    v = d.get(key)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise LearnError(f"{where}: {key!r} must be a finite number, got {v!r}")
-    return float(v)
 
 
 # ---------------------------------------------------------------------- policies
@@ -119,17 +87,18 @@ def policy_to_dict(policy: GaussianPolicy | SwitchingPolicy, **meta: Any) -> dic
 def save_policy(path: Path, policy: GaussianPolicy | SwitchingPolicy, **meta: Any) -> Path:
     """Write the policy as JSON (atomically). ``meta``: JSON-able extras (algorithm, motion_time_s, ...)."""
     text = json.dumps(policy_to_dict(policy, **meta), indent=1, allow_nan=False)
-    _write_atomic(Path(path), (text + "\n").encode("utf-8"))
+    write_atomic(Path(path), (text + "\n").encode("utf-8"))
     return Path(path)
 
 
 def _check_meta(d: dict[str, Any], where: str) -> None:
+    """The motion time and control period a policy file records: numbers in range, or null."""
     mt = d.get("motion_time_s")
-    if mt is not None and not (isinstance(mt, int | float) and math.isfinite(mt) and mt > 0):
-        raise LearnError(f"{where}: 'motion_time_s' must be a positive number or null, got {mt!r}")
+    if mt is not None and not (is_number(mt) and 0 < mt <= 60):
+        raise LearnError(f"{where}: 'motion_time_s' must be a number in (0, 60] s or null, got {mt!r:.80}")
     dt = d.get("control_dt_s")
-    if dt is not None and not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise LearnError(f"{where}: 'control_dt_s' must be a positive number or null, got {dt!r}")
+    if dt is not None and not (is_number(dt) and 0 < dt <= 1):
+        raise LearnError(f"{where}: 'control_dt_s' must be a number in (0, 1] s or null, got {dt!r:.80}")
 
 
 def switching_policy_from_dict(d: dict[str, Any], where: str) -> PolicyFile:
@@ -154,9 +123,7 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
     for key in ("features", "theta", "eta", "sigma_min", "sigma_max"):
         if key not in d:
             raise LearnError(f"{where}: missing key {key!r}")
-    if not isinstance(d["features"], dict):
-        raise LearnError(f"{where}: 'features' must be an object")
-    feats = NormalizedRBF.from_dict(d["features"])
+    feats = NormalizedRBF.from_dict(check_feature_dict(d["features"], where))
     theta = d["theta"]
     if not isinstance(theta, list) or not all(
         isinstance(t, int | float) and not isinstance(t, bool) for t in theta
@@ -170,14 +137,15 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
         )
     if not np.all(np.isfinite(theta)):
         raise LearnError(f"{where}: 'theta' holds non-finite values")
-    policy = GaussianPolicy(
-        feats,
-        theta,
-        _finite_float(d, "eta", where),
-        _finite_float(d, "sigma_min", where),
-        _finite_float(d, "sigma_max", where),
-        bool(d.get("learn_sigma", True)),
-    )
+    learn_sigma = d.get("learn_sigma", True)
+    if not isinstance(learn_sigma, bool):
+        raise LearnError(f"{where}: 'learn_sigma' must be true or false, got {learn_sigma!r:.80}")
+    lo, hi = finite_float(d, "sigma_min", where), finite_float(d, "sigma_max", where)
+    if not 0.0 < lo <= hi:
+        raise LearnError(f"{where}: need 0 < sigma_min <= sigma_max, got {lo}, {hi}")
+    if "config" in d and not isinstance(d["config"], dict):
+        raise LearnError(f"{where}: 'config' must be an object")
+    policy = GaussianPolicy(feats, theta, finite_float(d, "eta", where), lo, hi, learn_sigma)
     _check_meta(d, where)
     skip = {"features", "theta", "eta", "sigma_min", "sigma_max", "learn_sigma", "format", "version"}
     return PolicyFile(policy, {k: v for k, v in d.items() if k not in skip})
@@ -185,11 +153,13 @@ def policy_from_dict(d: Any, where: str = "policy") -> PolicyFile:
 
 def load_policy(path: Path) -> PolicyFile:
     """Read a policy file (JSON), or the policy inside a checkpoint (npz). Never unpickles."""
-    data = _read_bytes(Path(path), "policy")
+    data = read_bytes(Path(path), "policy")
     if data[:4] == b"PK\x03\x04":
-        state, meta = _load_checkpoint_bytes(data, str(path))
+        state, meta = checkpoint_from_bytes(data, str(path))
         feats = NormalizedRBF.from_dict(meta["features"])
         cfg = meta.get("config", {})
+        if not isinstance(cfg, dict):
+            raise LearnError(f"checkpoint {path}: the training configuration must be an object")
         pol = GaussianPolicy(
             feats,
             state.theta,
@@ -202,155 +172,9 @@ def load_policy(path: Path) -> PolicyFile:
     if data[:1] == b"\x80":
         raise LearnError(f"policy file {path} looks like a Python pickle; refused (use JSON or npz files)")
     try:
-        d = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        d = json.loads(data.decode("utf-8"), parse_constant=no_constant)
+    except (UnicodeDecodeError, ValueError) as exc:
         raise LearnError(f"policy file {path} is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise LearnError(f"policy file {path} is nested too deeply") from None
     return policy_from_dict(d, where=f"policy file {path}")
-
-
-# ---------------------------------------------------------------------- checkpoints
-def save_checkpoint(path: Path, state: TrainState, **meta: Any) -> Path:
-    """Write the training state as npz (atomically). ``meta``: JSON-able (config, env_id, features, ...)."""
-    m = {
-        "format": CHECKPOINT_FORMAT,
-        "version": VERSION,
-        "algo": state.algo,
-        "episode": state.episode,
-        "rng_state": state.rng_state,
-        "events": state.events,
-    }
-    m.update(meta)
-    arrays: dict[str, np.ndarray] = {
-        "theta": np.asarray(state.theta, dtype=np.float64),
-        "eta": np.asarray(state.eta, dtype=np.float64),
-        "A": np.asarray(state.A, dtype=np.float64),
-        "b": np.asarray(state.b, dtype=np.float64),
-        "z": np.asarray(state.z, dtype=np.float64),
-        "w_prev": np.zeros(0) if state.w_prev is None else np.asarray(state.w_prev, dtype=np.float64),
-        "meta": np.array(json.dumps(m, allow_nan=False)),
-    }
-    for key in TrainState.HISTORY_KEYS:
-        arrays[f"history_{key}"] = np.asarray(state.history[key], dtype=np.float64)
-    buf = io.BytesIO()
-    np.savez(buf, **cast("dict[str, Any]", arrays))
-    _write_atomic(Path(path), buf.getvalue())
-    return Path(path)
-
-
-def _read_npz(data: bytes, where: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """The arrays and the meta object of a checkpoint, its format checked."""
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except ValueError as exc:  # object arrays need pickle
-        raise LearnError(f"checkpoint {where} holds pickled (object) data; refused: {exc}") from None
-    except (OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise LearnError(f"checkpoint {where} is not a readable npz file: {exc}") from None
-    need = {"theta", "eta", "A", "b", "z", "w_prev", "meta"} | {
-        f"history_{k}" for k in TrainState.HISTORY_KEYS
-    }
-    missing = sorted(need - set(arrays))
-    if missing:
-        raise LearnError(f"checkpoint {where} lacks {', '.join(missing)}")
-    try:
-        meta = json.loads(str(arrays["meta"]))
-    except json.JSONDecodeError as exc:
-        raise LearnError(f"checkpoint {where}: bad meta JSON: {exc}") from None
-    if (
-        not isinstance(meta, dict)
-        or meta.get("format") != CHECKPOINT_FORMAT
-        or meta.get("version") != VERSION
-    ):
-        raise LearnError(f"checkpoint {where}: not a {CHECKPOINT_FORMAT} v{VERSION} file")
-    return arrays, meta
-
-
-def _check_arrays(arrays: dict[str, np.ndarray], where: str) -> None:
-    """Every array float64 and (but the history) finite; theta, A, b, z and eta consistent."""
-    for arr_name, arr in arrays.items():
-        if arr_name == "meta":
-            continue
-        if arr.dtype != np.float64:
-            raise LearnError(f"checkpoint {where}: {arr_name!r} must be float64, got {arr.dtype}")
-        if not arr_name.startswith("history_") and not np.all(np.isfinite(arr)):
-            raise LearnError(f"checkpoint {where}: {arr_name!r} holds non-finite values")
-    theta, A, b, z = arrays["theta"], arrays["A"], arrays["b"], arrays["z"]
-    m = b.shape[0] if b.ndim == 1 else -1
-    if theta.ndim != 1 or A.shape != (m, m) or z.shape != (m,) or arrays["eta"].shape != ():
-        raise LearnError(
-            f"checkpoint {where}: inconsistent shapes theta {theta.shape}, A {A.shape}, "
-            f"b {b.shape}, z {z.shape}"
-        )
-
-
-def _load_checkpoint_bytes(data: bytes, where: str) -> tuple[TrainState, dict[str, Any]]:
-    arrays, meta = _read_npz(data, where)
-    _check_arrays(arrays, where)
-    theta = arrays["theta"]
-    feats = meta.get("features")
-    if not isinstance(feats, dict):
-        raise LearnError(f"checkpoint {where}: missing feature description")
-    n = NormalizedRBF.from_dict(feats).n_features
-    if theta.shape != (n,):
-        raise LearnError(f"checkpoint {where}: theta has {theta.size} entries, the features need {n}")
-    episode = meta.get("episode")
-    if not isinstance(episode, int) or episode < 0:
-        raise LearnError(f"checkpoint {where}: bad episode count {episode!r}")
-    history = {k: arrays[f"history_{k}"].tolist() for k in TrainState.HISTORY_KEYS}
-    if any(len(v) != episode for v in history.values()):
-        raise LearnError(f"checkpoint {where}: history length differs from the episode count {episode}")
-    w_prev = arrays["w_prev"]
-    if w_prev.size not in (0, theta.size, theta.size + 1):
-        raise LearnError(f"checkpoint {where}: w_prev has a bad size {w_prev.size}")
-    rng_state = meta.get("rng_state")
-    if not isinstance(rng_state, dict) or "bit_generator" not in rng_state:
-        raise LearnError(f"checkpoint {where}: missing random generator state")
-    state = TrainState(
-        algo=str(meta.get("algo")),
-        episode=episode,
-        theta=theta,
-        eta=float(arrays["eta"]),
-        A=arrays["A"],
-        b=arrays["b"],
-        z=arrays["z"],
-        w_prev=None if w_prev.size == 0 else w_prev,
-        rng_state=rng_state,
-        history=history,
-        events=list(meta.get("events", [])),
-    )
-    return state, meta
-
-
-def load_checkpoint(path: Path) -> tuple[TrainState, dict[str, Any]]:
-    """Read a checkpoint written by :func:`save_checkpoint` (validated; never unpickles)."""
-    data = _read_bytes(Path(path), "checkpoint")
-    return _load_checkpoint_bytes(data, str(path))
-
-
-def load_switching_checkpoint(path: Path) -> tuple[SwitchingState, dict[str, Any]]:
-    """Read a checkpoint of ``--algo switching`` (validated; never unpickles)."""
-    data = _read_bytes(Path(path), "checkpoint")
-    where = str(path)
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-        meta = json.loads(str(arrays["meta"]))
-    except ValueError as exc:  # object arrays need pickle (JSONDecodeError is a ValueError too)
-        raise LearnError(
-            f"checkpoint {where} holds pickled (object) data or bad meta; refused: {exc}"
-        ) from None
-    except (OSError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-        raise LearnError(f"checkpoint {where} is not a readable switching checkpoint: {exc}") from None
-    if not is_switching_checkpoint(meta):
-        raise LearnError(f"checkpoint {where}: not a switching checkpoint")
-    return switching_state_from_npz(arrays, meta, where), meta
-
-
-def checkpoint_algo(path: Path) -> str | None:
-    """The algorithm a checkpoint file belongs to (None if unreadable): for --resume's dispatch."""
-    try:
-        with np.load(Path(path), allow_pickle=False) as npz:
-            meta = json.loads(str(npz["meta"]))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError):
-        return None
-    return str(meta.get("algo")) if isinstance(meta, dict) else None

@@ -158,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         init_policy=args.init_policy,
         hyperparameters=given_hyperparameters(args, hyperparameter_names(args.algo)),
+        force=getattr(args, "force", False),
     )
     summary = run_training(run_config, progress=args.progress).summary
     if args.json:
