@@ -286,3 +286,23 @@ def test_brake_saturates_above_its_speed_and_is_proportional_below(baseline_serv
     assert slow.any()
     assert np.all(tr.u_cmd[fast] == -s.drive_limit_v)
     assert np.all(np.abs(tr.u_cmd[slow]) < s.drive_limit_v)
+
+
+def test_an_unstable_fall_is_reported_as_such_not_as_a_drop_time() -> None:
+    """A shuttle whose joint gains energy (negative damping) cannot be simulated: the serve
+    says the simulation became unstable while it fell, naming MuJoCo's warning."""
+    from badminton_twin.twin import ServeRunner, Twin, TwinError
+
+    tw = Twin()
+    j = tw.model.joint("shuttle_free")
+    tw.model.dof_damping[j.dofadr[0] : j.dofadr[0] + 6] = -50.0
+    with pytest.raises(TwinError, match=r"unstable while the shuttle fell .*mjWARN"):
+        ServeRunner(tw)
+
+
+def test_the_nominal_fall_has_no_warnings(runner) -> None:
+    from badminton_twin.twin import nominal_bang_bang
+
+    res = runner.run(nominal_bang_bang(runner.twin, runner.config.task))
+    assert not any(k.startswith("drop:") for k in res.score.mujoco_warnings)
+    assert res.score.mujoco_warnings == {}

@@ -8,7 +8,10 @@ height (``ServeConfig.drop_height_m``): the shuttle is then raised (or lowered) 
 
 from __future__ import annotations
 
+import math
+
 import mujoco
+import numpy as np
 
 from badminton_twin.twin.errors import TwinError, require_positive
 from badminton_twin.twin.model import Twin, tilt_shuttle
@@ -32,6 +35,18 @@ def drop_raise_m(twin: Twin, drop_height_m: float | None) -> float:
     if drop_height_m is None:
         return 0.0
     return require_positive("drop_height_m", drop_height_m) - scene_drop_height_m(twin)
+
+
+def _check_stable(d: mujoco.MjData, z: float, t_s: float) -> None:
+    """A fall MuJoCo could not simulate (non-finite state, or MuJoCo's own warnings) is an
+    unstable model, reported as such, never as a drop time or a timeout."""
+    warned = {mujoco.mjtWarning(k).name: int(c) for k, c in enumerate(d.warning.number) if c}
+    if warned or not (math.isfinite(z) and np.all(np.isfinite(d.qvel))):
+        what = ", ".join(f"{k} x{c}" for k, c in warned.items()) or "non-finite state"
+        raise TwinError(
+            f"the simulation became unstable while the shuttle fell (at {t_s:.3f} s: {what}); "
+            "check the model's masses, inertias and damping"
+        )
 
 
 def measure_drop_time(twin: Twin, tilt_deg: float = 0.0, drop_height_m: float | None = None) -> float:
@@ -61,6 +76,7 @@ def measure_drop_time(twin: Twin, tilt_deg: float = 0.0, drop_height_m: float | 
         stepper.step()
         mujoco.mj_kinematics(m, d)  # site_xpos of the state after the step (mj_step leaves the one before)
         z = float(d.site_xpos[site, 2])
+        _check_stable(d, z, t_prev)
         if z <= z_hit:
             frac = (z_prev - z_hit) / (z_prev - z)
             return t_prev + frac * (float(d.time) - t_prev)

@@ -160,6 +160,8 @@ class ServeRecording:
     buffer_time_s: float | None = None
     buffer_entered_after_hit: bool = False
     contact: ContactRecord = field(default_factory=ContactRecord)
+    #: MuJoCo's warnings while the shuttle fell before the start ("drop:<warning>": count)
+    drop_warnings: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, capacity: int, nq: int, t0_s: float) -> ServeRecording:
@@ -328,7 +330,7 @@ def score_serve(
         hit_time_s=times.hit_time_s,
         start_time_s=times.start_time_s,
         end_time_s=float(t[-1]),
-        mujoco_warnings=twin.warnings(),
+        mujoco_warnings={**rec.drop_warnings, **twin.warnings()},
         **_hit_fields(rec, times, task),
         **contact,
         **outcome,

@@ -118,6 +118,16 @@ class _Fall:
     states: np.ndarray  #: (n + 1, nstate) MuJoCo integration state
     wrenches: np.ndarray  #: (m, 6) the shuttle's aerodynamic wrench during step i -> i + 1
     key: tuple[Any, ...]  #: (ServeConfig, physics fingerprint) it was simulated for
+    #: (n + 1, mjNWARNING) MuJoCo's warning counters at state i (an unstable model shows here)
+    warning_counts: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=int))
+
+    def warnings_until(self, i: int) -> dict[str, int]:
+        """The warnings of the fall up to state ``i``, named ``drop:<warning>``; a non-finite
+        state adds ``drop:nonfinite_state``."""
+        out = {f"drop:{mujoco.mjtWarning(k).name}": int(c) for k, c in enumerate(self.warning_counts[i]) if c}
+        if not np.all(np.isfinite(self.qpos[: i + 1])):
+            out["drop:nonfinite_state"] = 1
+        return out
 
 
 @dataclass(frozen=True)
@@ -251,6 +261,8 @@ class ServeRunner:
         rec.qpos[: i_start + 1] = fall.qpos[: i_start + 1]
         rec.qdot[: i_start + 1] = fall.qdot[: i_start + 1]
         mujoco.mj_setState(twin.model, twin.data, fall.states[i_start], _STATE)
+        twin.data.warning.number[:] = 0  # the fall's are in rec.drop_warnings; from here the serve's
+        rec.drop_warnings = fall.warnings_until(i_start)
         twin.data.ctrl[twin.addresses.ctrl_hit] = 0.0
         mujoco.mj_forward(twin.model, twin.data)
         twin.contacts.clear()
@@ -280,9 +292,11 @@ class ServeRunner:
         twin.lock_axes(True)
         d.ctrl[twin.addresses.ctrl_hit] = 0.0
         hv = twin.addresses.hit_qvel
+        counts = np.zeros((n + 1, len(d.warning.number)), dtype=int)
         for i in range(n + 1):
             qpos[i] = d.qpos
             qdot[i] = d.qvel[hv]
+            counts[i] = d.warning.number
             mujoco.mj_getState(m, d, states[i], _STATE)
             if i == plan.release_step:
                 raise_m = drop_raise_m(twin, self.config.drop_height_m)
@@ -294,7 +308,7 @@ class ServeRunner:
         for i in range(n, n + n_more):  # the free fall goes on beside the resting racket
             twin.step()
             wrenches[i] = d.xfrc_applied[body]
-        self._fall = _Fall(qpos, qdot, states, wrenches, key)
+        self._fall = _Fall(qpos, qdot, states, wrenches, key, counts)
         return self._fall
 
     def _motion(
