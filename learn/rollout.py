@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -47,21 +48,40 @@ def collect_episode(
     so an episode is a function of the generator state.
     """
     seed = int(rng.integers(0, 2**31 - 1)) if env_seed is None else int(env_seed)
-    x, _ = env.reset(seed=seed)
     feats, theta, sigma = policy.features, policy.theta, policy.sigma
-    xs, us, rs, psis = [np.asarray(x, dtype=np.float64).copy()], [], [], []
+    psis: list[np.ndarray] = []
+
+    def act(x: np.ndarray) -> float:
+        psi = feats(x)
+        psis.append(psi)
+        u = float(psi @ theta)
+        if not deterministic:
+            u += sigma * float(rng.standard_normal())
+        return u
+
+    ep = run_episode(env, act, max_steps, seed)
+    return replace(ep, psi=np.array(psis).reshape(ep.steps, feats.n_features))
+
+
+def evaluate_policy(env: gym.Env, policy: GaussianPolicy, max_steps: int, env_seed: int = 0) -> Episode:
+    """One deterministic episode with the policy's mean action (no exploration)."""
+    return collect_episode(
+        env, policy, np.random.default_rng(0), max_steps, deterministic=True, env_seed=env_seed
+    )
+
+
+def run_episode(env: gym.Env, act: Callable[[np.ndarray], float], max_steps: int, env_seed: int) -> Episode:
+    """One episode of the policy ``act`` (x -> u; the Gaussian one of :func:`collect_episode` or a
+    deterministic one) from ``env.reset(seed=env_seed)``."""
+    x, _ = env.reset(seed=int(env_seed))
+    xs, us, rs = [np.asarray(x, dtype=np.float64).copy()], [], []
     terminated = truncated = False
     info: dict[str, Any] = {}
     u_buf = np.zeros(1)
     for _ in range(max_steps):
-        psi = feats(xs[-1])
-        u = float(psi @ theta)
-        if not deterministic:
-            u += sigma * float(rng.standard_normal())
-        u_buf[0] = u
+        u_buf[0] = act(xs[-1])
         x, r, terminated, truncated, info = env.step(u_buf)
-        psis.append(psi)
-        us.append(u)
+        us.append(float(u_buf[0]))
         rs.append(float(r))
         xs.append(np.asarray(x, dtype=np.float64).copy())
         if terminated or truncated:
@@ -72,15 +92,8 @@ def collect_episode(
         obs=np.array(xs),
         actions=np.array(us),
         rewards=np.array(rs),
-        psi=np.array(psis).reshape(len(us), feats.n_features),
+        psi=np.zeros((len(us), 0)),
         terminated=bool(terminated),
         truncated=bool(truncated),
         info=dict(info),
-    )
-
-
-def evaluate_policy(env: gym.Env, policy: GaussianPolicy, max_steps: int, env_seed: int = 0) -> Episode:
-    """One deterministic episode with the policy's mean action (no exploration)."""
-    return collect_episode(
-        env, policy, np.random.default_rng(0), max_steps, deterministic=True, env_seed=env_seed
     )

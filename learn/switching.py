@@ -52,9 +52,9 @@ import numpy as np
 from badminton_twin.atomic import write_bytes_atomic
 from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
-from badminton_twin.learn.rollout import Episode
+from badminton_twin.learn.rollout import Episode, run_episode
 from badminton_twin.learn.state import EpisodeCallback
-from badminton_twin.learn.switching_policy import SwitchingPolicy, action_bounds, run_episode
+from badminton_twin.learn.switching_policy import SwitchingPolicy, action_bounds
 
 CHECKPOINT_FORMAT = "badminton-twin/switching-checkpoint"
 VERSION = 1

@@ -16,7 +16,6 @@ returns alone.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +24,7 @@ import numpy as np
 
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.features import GaussianPolicy
-from badminton_twin.learn.rollout import Episode, evaluate_policy
+from badminton_twin.learn.rollout import Episode, evaluate_policy, run_episode
 
 #: The parameter names, in the order of the search vector (its coordinates are
 #: (ln a_c, v_c, ln K)).
@@ -121,34 +120,6 @@ def action_bounds(env: gym.Env) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
         raise LearnError(f"the switching learner needs a bounded action space, got [{lo}, {hi}]")
     return lo, hi
-
-
-def run_episode(env: gym.Env, act: Callable[[np.ndarray], float], max_steps: int, env_seed: int) -> Episode:
-    """One episode of the deterministic policy ``act`` from ``env.reset(seed=env_seed)``."""
-    x, _ = env.reset(seed=int(env_seed))
-    xs, us, rs = [np.asarray(x, dtype=np.float64).copy()], [], []
-    terminated = truncated = False
-    info: dict[str, Any] = {}
-    u_buf = np.zeros(1)
-    for _ in range(max_steps):
-        u_buf[0] = act(xs[-1])
-        x, r, terminated, truncated, info = env.step(u_buf)
-        us.append(float(u_buf[0]))
-        rs.append(float(r))
-        xs.append(np.asarray(x, dtype=np.float64).copy())
-        if terminated or truncated:
-            break
-    else:
-        truncated = True
-    return Episode(
-        obs=np.array(xs),
-        actions=np.array(us),
-        rewards=np.array(rs),
-        psi=np.zeros((len(us), 0)),
-        terminated=bool(terminated),
-        truncated=bool(truncated),
-        info=dict(info),
-    )
 
 
 def evaluate_deterministic(
