@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from badminton_twin.study.errors import StudyError
+from badminton_twin.study.errors import StudyError, check_table
 
 
 def _is_non_negative_number(v: Any) -> bool:
@@ -41,13 +41,7 @@ class Tolerances:
 
 def parse_tolerances(raw: Any) -> Tolerances:
     """The ``[tolerances]`` table of a study or validation settings file (unknown keys refused)."""
-    if not isinstance(raw, dict):
-        raise StudyError("tolerances: expected a table")
-    names = sorted(f.name for f in fields(Tolerances))
-    extra = sorted(set(raw) - set(names))
-    if extra:
-        raise StudyError(f"tolerances.{extra[0]}: unknown key (allowed: {', '.join(names)})")
-    for k, v in raw.items():
+    for k, v in check_table(raw, "tolerances", Tolerances).items():
         if not _is_non_negative_number(v):
             raise StudyError(f"tolerances.{k}: expected a number >= 0, got {v!r}")
     return Tolerances(**{k: float(v) for k, v in raw.items()})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Any
 
 
@@ -19,3 +20,15 @@ def type_name(value: Any) -> str:
         list: "an array",
         dict: "a table",
     }.get(type(value), type(value).__name__)
+
+
+def check_table(raw: Any, where: str, schema: type) -> dict[str, Any]:
+    """``raw`` as the TOML table ``[where]`` whose keys are the fields of the dataclass ``schema``:
+    not a table, or an unknown key, is refused naming the key and the allowed ones."""
+    if not isinstance(raw, dict):
+        raise StudyError(f"{where}: expected a table")
+    names = sorted(f.name for f in fields(schema))
+    extra = sorted(set(raw) - set(names))
+    if extra:
+        raise StudyError(f"{where}.{extra[0]}: unknown key (allowed: {', '.join(names)})")
+    return raw

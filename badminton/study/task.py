@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from badminton_twin.study.errors import StudyError
+from badminton_twin.study.errors import StudyError, check_table
 
 
 @dataclass(frozen=True)
@@ -27,13 +27,7 @@ class TaskSpec:
 
 def parse_task(raw: Any) -> TaskSpec:
     """The ``[task]`` table: known keys, finite numbers, and a task the twin accepts."""
-    if not isinstance(raw, dict):
-        raise StudyError("task: expected a table")
-    names = sorted(f.name for f in fields(TaskSpec))
-    extra = sorted(set(raw) - set(names))
-    if extra:
-        raise StudyError(f"task.{extra[0]}: unknown key (allowed: {', '.join(names)})")
-    for k, v in raw.items():
+    for k, v in check_table(raw, "task", TaskSpec).items():
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise StudyError(f"task.{k}: expected a finite number, got {v!r}")
     task = TaskSpec(**{k: float(v) for k, v in raw.items()})
