@@ -119,14 +119,25 @@ def test_central_cork_hit_returns_the_shuttle_at_1_35_to_1_6_times_the_racket_sp
     assert set(tw.contacts.parts) == {"cork"}
 
 
-@pytest.mark.parametrize(("cork_first", "speed"), [(True, 3.0), (True, 6.0), (False, 3.0)])
-def test_energy_never_grows_in_a_contact(cork_first, speed):
+@pytest.mark.parametrize(
+    ("cork_first", "speed", "timestep_s"),
+    [
+        (True, 3.0, 1e-4),  # the energy of (nearly) every substep
+        (True, 6.0, 1e-4),
+        (False, 3.0, 1e-4),
+        (True, 3.0, None),  # the serve's own stepping: 1 ms, 0.125 ms at the cork, 0.5 ms at the feathers
+        (False, 3.0, None),
+        (False, 6.0, None),
+    ],
+)
+def test_energy_never_grows_in_a_contact(cork_first, speed, timestep_s):
     tw = Twin()
     m, d = tw.model, tw.data
     m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
     m.dof_frictionloss[:] = 0.0  # keep mj_energy's bookkeeping smooth
     _launch_at_sweet_spot(tw, speed, cork_first)
-    m.opt.timestep = 1e-4  # every substep's energy
+    if timestep_s is not None:
+        m.opt.timestep = timestep_s
     mujoco.mj_forward(m, d)
     e0 = float(d.energy.sum())
     peak = e0

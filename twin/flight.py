@@ -71,6 +71,13 @@ class ShuttleShape:
         circles = tuple((float(zc), float(r[z == zc].max())) for zc in np.unique(z))
         return cls(float(model.geom_pos[cork][2] - ipos[2]), float(model.geom_size[cork][0]), circles)
 
+    @property
+    def reach_m(self) -> float:
+        """No point of the shuttle is further than this from its centre of mass."""
+        return max(
+            [abs(self.cork_centre_m) + self.cork_radius_m] + [math.hypot(z, r) for z, r in self.circles]
+        )
+
     def lowest_point(self, p: Vec3, axis: Vec3) -> Vec3:
         """The shuttle's lowest point (x, y, z) with its centre of mass at p, axis ``axis``."""
         ax, ay, az = axis
@@ -183,11 +190,12 @@ class FreeFlight:
         axes: list[tuple[float, float, float]] = []
         crossing: tuple[float, float] | None = None
         under = False
-        prev_y, prev_low = math.nan, (math.nan, math.nan, math.inf)
+        prev_y = math.nan
+        low: Vec3 = (math.nan, math.nan, math.inf)
+        reach = shape.reach_m
         t_end, end = math.nan, "timeout"
         for k in range(int(max_flight_s / h) + 1):
             p, ax = self._pose()
-            low = shape.lowest_point(p, ax)
             y = sy * p[0] + cy * p[1] + placement.robot_y_m
             times.append(k * h)
             pos.append(p)
@@ -195,20 +203,25 @@ class FreeFlight:
             if crossing is None and prev_y < 0.0 <= y:
                 f = -prev_y / (y - prev_y)
                 x_c = placement.to_court(_lerp(pos[-2], p, f))[0]
-                crossing = (x_c, prev_low[2] + f * (low[2] - prev_low[2]) - floor - court.net_height_m(x_c))
+                z0, z1 = shape.lowest_point(pos[-2], axes[-2])[2], shape.lowest_point(p, ax)[2]
+                crossing = (x_c, z0 + f * (z1 - z0) - floor - court.net_height_m(x_c))
                 top = shape.highest_z(_lerp(pos[-2], p, f), ax) - floor
                 under = top < court.net_centre_height_m - court.net_depth_m  # below the mesh: flies on
                 if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m and not under:
                     t_end, end = (k - 1 + f) * h, "net"
                     break
-            if low[2] <= floor:
-                f = 1.0
-                if prev_low[2] < math.inf:  # between the last two samples
-                    f = (prev_low[2] - floor) / (prev_low[2] - low[2])
-                    low = _lerp(prev_low, low, f)
-                t_end, end = (k - 1 + f) * h, "floor"
-                break
-            prev_y, prev_low = y, low
+            if p[2] - reach <= floor:  # it may touch: its lowest point (else it is above reach)
+                low = shape.lowest_point(p, ax)
+                if low[2] <= floor:
+                    f = 1.0
+                    if k > 0:  # between the last two samples
+                        prev_low = shape.lowest_point(pos[-2], axes[-2])
+                        if prev_low[2] > floor:
+                            f = (prev_low[2] - floor) / (prev_low[2] - low[2])
+                            low = _lerp(prev_low, low, f)
+                    t_end, end = (k - 1 + f) * h, "floor"
+                    break
+            prev_y = y
             xfrc[:] = wrench(d.qpos, d.qvel)
             mujoco.mj_step(m, d)
         return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)

@@ -151,6 +151,7 @@ class Twin:
         variation: ModelVariation | None = None,
         aero: AeroConfig | None = None,
         contact_substeps: int = 8,
+        feather_substeps: int = 2,
     ) -> None:
         self.model = model if model is not None else load_model(scene_path)
         if variation is not None:
@@ -161,7 +162,9 @@ class Twin:
         self.addresses: TwinAddresses = TwinAddresses.of(m)
         a = self.addresses
         #: steps with the shuttle's aerodynamics and fine substeps around racket contacts
-        self.stepper = ShuttleStepper(m, self.data, aero, substeps=contact_substeps)
+        self.stepper = ShuttleStepper(
+            m, self.data, aero, substeps=contact_substeps, feather_substeps=feather_substeps
+        )
         #: string-bed contacts since the last reset or release
         self.contacts = ContactLog()
         self._bed_geom = int(m.geom("string_bed").id)

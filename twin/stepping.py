@@ -1,12 +1,14 @@
 """Physics stepping of the serve scene: the shuttle's aerodynamics and contact substeps.
 
 Every physics step of a free shuttle first writes its aerodynamic wrench
-(:mod:`badminton_twin.twin.aero`). While the shuttle is within ``guard_m`` plus
+(:mod:`badminton_twin.twin.aero`). While the cork is within ``guard_m`` plus
 ``guard_steps`` steps of its approach speed of the string bed, the step is split into
 ``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time step change between steps):
 the lively cork-on-strings contact lasts about 1 ms, which a 1 ms step cannot resolve
-(assets/README.md, step 8). Everywhere else the step is the model's own, so the serve keeps
-its speed.
+(assets/README.md, step 8). While only the skirt is, the step is split into
+``feather_substeps`` (2: 0.5 ms, eight steps per time constant of the feathers' soft 4 ms
+contact, as 0.125 ms is about thirteen of the cork's 1.67 ms). Everywhere else the step is
+the model's own, so the serve keeps its speed.
 
 Contacts between the string bed and the shuttle are logged at every (sub)step, so none is
 missed between the 1 ms samples the serve records.
@@ -21,6 +23,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.errors import TwinError
 
 #: Beyond this gap the strings are looked at again only after the time the fastest approach
 #: (racket and shuttle closing at _MAX_CLOSING_M_S) would need to come within it.
@@ -67,16 +70,20 @@ class ShuttleStepper:
         aero: AeroConfig | ShuttleAero | None = None,
         *,
         substeps: int = 8,
+        feather_substeps: int = 2,
         guard_m: float = 0.0005,
         guard_steps: float = 1.5,
     ) -> None:
         self.model = model
         self.data = data
         self.aero = aero if isinstance(aero, ShuttleAero) else ShuttleAero(model, aero)
-        self.substeps = int(substeps)
+        if int(substeps) < 1 or int(feather_substeps) < 1:
+            raise TwinError(f"contact substeps must be >= 1, got {substeps} and {feather_substeps}")
+        self.substeps = int(substeps)  #: per step while the cork is near the strings
+        self.feather_substeps = int(feather_substeps)  #: per step while only the skirt is
         self.guard_m = float(guard_m)
         self.guard_steps = float(guard_steps)
-        self._gap_prev = math.inf
+        self._gap_prev = (math.inf, math.inf)
         self._skip = 0
         self._since = 1  #: steps since the gap was last looked at
         self._near = True  #: the last gap looked at was small: log contacts
@@ -112,7 +119,7 @@ class ShuttleStepper:
 
     def reset(self) -> None:
         """Forget the previous gap and any prescribed wrenches (after a reset of the data)."""
-        self._gap_prev = math.inf
+        self._gap_prev = (math.inf, math.inf)
         self._skip = 0
         self._since = 1
         self._near = True
@@ -128,12 +135,25 @@ class ShuttleStepper:
 
     def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
         """The same stepper bound to another MjData of the model."""
-        return ShuttleStepper(self.model, data, self.aero, substeps=self.substeps, guard_m=self.guard_m)
+        return ShuttleStepper(
+            self.model,
+            data,
+            self.aero,
+            substeps=self.substeps,
+            feather_substeps=self.feather_substeps,
+            guard_m=self.guard_m,
+            guard_steps=self.guard_steps,
+        )
 
     # ------------------------------------------------------------------ geometry
     def gap_m(self) -> float:
         """Lower bound of the distance between the shuttle and the string bed (from the last
         kinematics of the bed and the current shuttle pose)."""
+        return min(self.gaps_m())
+
+    def gaps_m(self) -> tuple[float, float]:
+        """Lower bounds of the distances of the cork and of the skirt from the string bed
+        (from the last kinematics of the bed and the current shuttle pose)."""
         a = self._qadr
         px, py, pz, w, x, y, z = self._q[a : a + 7].tolist()
         ax, ay, az = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
@@ -151,13 +171,11 @@ class ShuttleStepper:
         if ex or ez:  # beside the bed: the CoM's distance from its edge, less the shuttle's reach
             edge = math.sqrt(ex * ex + ez * ez + max(h, 0.0) ** 2) - self._reach
             if edge > 0.0:
-                return edge
+                return edge, edge
         na = nx * ax + ny * ay + nz * az
         across = math.sqrt(max(0.0, 1.0 - na * na))
-        gap = h + na * self._cork_c - self._cork_r
-        for zc, rc in self._circles:
-            gap = min(gap, h + na * zc - rc * across)
-        return gap
+        (z0, r0), (z1, r1) = self._circles
+        return h + na * self._cork_c - self._cork_r, h + min(na * z0 - r0 * across, na * z1 - r1 * across)
 
     # ------------------------------------------------------------------ stepping
     def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
@@ -169,10 +187,12 @@ class ShuttleStepper:
             if self._skip > 0:  # far from the strings: no need to look every step
                 self._skip -= 1
                 self._near = False
-            elif self.substeps > 1 and self._look(data):
-                self._given = None
-                self._fine_step(data, log)
-                continue
+            else:
+                n = self._look(data)
+                if n > 1:
+                    self._given = None
+                    self._fine_step(data, n, log)
+                    continue
             given = self._given
             if given is not None and self._given_i < len(given):
                 self._xfrc[:] = given[self._given_i]
@@ -183,35 +203,42 @@ class ShuttleStepper:
             if self._near and log is not None:  # far from the strings nothing can touch them
                 self._note(data, m.opt.timestep, log)
 
-    def _look(self, data: mujoco.MjData) -> bool:
-        """Whether the next step must be split: the shuttle is within the guard of the strings.
-        Far from them, schedules the next look (``_skip``)."""
-        gap = self.gap_m()
+    def _look(self, data: mujoco.MjData) -> int:
+        """Into how many substeps the next step must be split: ``substeps`` while the cork is
+        within the guard of the strings, ``feather_substeps`` while only the skirt is, 1
+        otherwise. Far from them, schedules the next look (``_skip``)."""
+        cork, skirt = self.gaps_m()
+        gap = cork if cork < skirt else skirt
         self._near = gap < _FAR_M
-        if self._gap_prev < math.inf:  # per step since the last look
-            closing = max(0.0, self._gap_prev - gap) / self._since
+        prev_cork, prev_skirt = self._gap_prev
+        if prev_cork < math.inf:  # the approach per step since the last look
+            since = self._since
+            closing_cork = max(0.0, prev_cork - cork) / since
+            closing_skirt = max(0.0, prev_skirt - skirt) / since
             self._since = 1
         else:  # no previous gap: bound the approach by the shuttle's own speed
             vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
-            closing = math.sqrt(vx * vx + vy * vy + vz * vz) * self.model.opt.timestep
-        self._gap_prev = gap
-        if gap < self.guard_m + self.guard_steps * closing:
-            return True
+            closing_cork = closing_skirt = math.sqrt(vx * vx + vy * vy + vz * vz) * self.model.opt.timestep
+        self._gap_prev = (cork, skirt)
+        if cork < self.guard_m + self.guard_steps * closing_cork:
+            return self.substeps
+        if skirt < self.guard_m + self.guard_steps * closing_skirt:
+            return self.feather_substeps
         if gap > 2 * _FAR_M:
             self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * self.model.opt.timestep))
             self._since = self._skip + 1
-        return False
+        return 1
 
-    def _fine_step(self, data: mujoco.MjData, log: ContactLog | None) -> None:
+    def _fine_step(self, data: mujoco.MjData, n: int, log: ContactLog | None) -> None:
         m = self.model
         dt = m.opt.timestep
         wrench = self.aero.wrench
         t_end = data.time + dt
-        h = dt / self.substeps
+        h = dt / n
         m.opt.timestep = h
         self._xfrc[:] = wrench(self._q, data.qvel)  # ~1 % of a contact force: once per step
         try:
-            for _ in range(self.substeps):
+            for _ in range(n):
                 mujoco.mj_step(m, data)
                 if log is not None:
                     log.substeps_taken += 1
