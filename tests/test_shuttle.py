@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.stats import qmc
 
-from badminton_twin.twin import Twin
+from badminton_twin.twin import ServeConfig, ServeRunner, ServeTask, Twin, nominal_bang_bang
 
 G = 9.81
 
@@ -187,3 +187,16 @@ def test_a_tilted_release_rights_itself_before_the_hit(runner, baseline):
     s = tilted.run(baseline).score
     assert s.first_contact_part == "cork"
     assert runner.drop_time_s < s.drop_time_s < 1.01 * runner.drop_time_s
+
+
+@pytest.mark.parametrize("hit_velocity", [3.0, 9.0])
+def test_every_racket_contact_is_integrated_in_substeps(hit_velocity):
+    """The guard splits the step before any contact begins: no state touching the strings is
+    integrated by a whole 1 ms step (the cork's contact is unstable there), in the late
+    bang-bang serve whose racket catches the shuttle again and again."""
+    twin = Twin()
+    task = ServeTask(hit_velocity_rad_s=hit_velocity)
+    result = ServeRunner(twin, ServeConfig(task=task)).run(nominal_bang_bang(twin, task))
+    assert result.score.intercepted
+    assert twin.contacts.substeps_taken > 0
+    assert twin.contacts.coarse_contact_steps == 0

@@ -62,6 +62,7 @@ class ShuttleAero:
     def __init__(self, model: mujoco.MjModel, config: AeroConfig | None = None) -> None:
         self.config = config if config is not None else AeroConfig()
         c = self.config
+        self.model = model
         self.body = int(model.body("shuttle").id)
         jnt = model.joint("shuttle_free")
         if model.jnt_type[jnt.id] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_bodyid[jnt.id] != self.body:
@@ -71,6 +72,8 @@ class ShuttleAero:
         site = model.site("shuttle_pressure")
         if model.site_bodyid[site.id] != self.body:
             raise TwinError("the shuttle_pressure site must belong to the shuttle body")
+        self._site = int(site.id)
+        self._vel = np.zeros(6)
         ipos = np.asarray(model.body_ipos[self.body], dtype=float)
         # body frame -> centre of mass and centre of pressure, in body coordinates
         self._ipos = tuple(float(v) for v in ipos)
@@ -109,6 +112,38 @@ class ShuttleAero:
         if speed == 0.0:
             return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         ax, ay, az = r02, r12, r22  # the shuttle's axis
+        along = ux * ax + uy * ay + uz * az
+        kd, kn = self._kd * speed, self._kn * speed
+        fx = -kd * ux - kn * (ux - along * ax)
+        fy = -kd * uy - kn * (uy - along * ay)
+        fz = -kd * uz - kn * (uz - along * az)
+        spin = ox * ax + oy * ay + oz * az
+        kq = self._kq * speed
+        tx = ry * fz - rz * fy - kq * (ox - spin * ax)
+        ty = rz * fx - rx * fz - kq * (oy - spin * ay)
+        tz = rx * fy - ry * fx - kq * (oz - spin * az)
+        return (fx, fy, fz, tx, ty, tz)
+
+    @property
+    def com_offset_m(self) -> tuple[float, float, float]:
+        """The centre of mass in the body frame."""
+        return self._ipos  # type: ignore[return-value]
+
+    def wrench_now(self, data: mujoco.MjData) -> tuple[float, float, float, float, float, float]:
+        """:meth:`wrench` from MuJoCo's kinematics and velocities of ``data``'s current state
+        (valid after ``mj_step1`` or ``mj_forward``): the centre of pressure's velocity is
+        MuJoCo's, so only the force law is computed here."""
+        b = self.body
+        mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, self._site, self._vel, 0)
+        ox, oy, oz, ux, uy, uz = self._vel.tolist()  # spin and the pressure centre's velocity, world
+        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if speed == 0.0:
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        r = data.xmat[b].tolist()
+        ax, ay, az = r[2], r[5], r[8]  # the shuttle's axis
+        px, py, pz = data.site_xpos[self._site].tolist()
+        cx, cy, cz = data.xipos[b].tolist()
+        rx, ry, rz = px - cx, py - cy, pz - cz  # CoM -> centre of pressure
         along = ux * ax + uy * ay + uz * az
         kd, kn = self._kd * speed, self._kn * speed
         fx = -kd * ux - kn * (ux - along * ax)

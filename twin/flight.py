@@ -153,21 +153,6 @@ class FreeFlight:
         self.aero = ShuttleAero(self.model, aero)
         self.shape = ShuttleShape.of(model)
         self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
-        self._ipos = tuple(float(v) for v in self.model.body_ipos[1])
-
-    def _pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """(centre of mass, axis) of the current state, from qpos (mj_step leaves the
-        kinematics of the state before the step)."""
-        px, py, pz, w, x, y, z = self.data.qpos.tolist()
-        ax = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
-        ix, iy, iz = self._ipos
-        if ix or iy:
-            r0 = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
-            r1 = (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
-            px, py, pz = (px + r0[k] * ix + r1[k] * iy + ax[k] * iz for k in range(3))
-        elif iz:
-            px, py, pz = px + ax[0] * iz, py + ax[1] * iz, pz + ax[2] * iz
-        return (px, py, pz), ax
 
     def fly(
         self,
@@ -184,7 +169,7 @@ class FreeFlight:
         shape, floor = self.shape, placement.floor_z_world_m
         yaw = math.radians(placement.robot_yaw_deg)
         cy, sy = math.cos(yaw), math.sin(yaw)
-        xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench, float(m.opt.timestep)
+        xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench_now, float(m.opt.timestep)
         times: list[float] = []
         pos: list[tuple[float, float, float]] = []
         axes: list[tuple[float, float, float]] = []
@@ -194,8 +179,12 @@ class FreeFlight:
         low: Vec3 = (math.nan, math.nan, math.inf)
         reach = shape.reach_m
         t_end, end = math.nan, "timeout"
+        com, rot = d.xipos[1], d.xmat[1]
         for k in range(int(max_flight_s / h) + 1):
-            p, ax = self._pose()
+            mujoco.mj_step1(m, d)  # this state's kinematics and velocities (Euler: step1 + step2 = step)
+            p = tuple(com.tolist())
+            r = rot.tolist()
+            ax = (r[2], r[5], r[8])
             y = sy * p[0] + cy * p[1] + placement.robot_y_m
             times.append(k * h)
             pos.append(p)
@@ -222,8 +211,8 @@ class FreeFlight:
                     t_end, end = (k - 1 + f) * h, "floor"
                     break
             prev_y = y
-            xfrc[:] = wrench(d.qpos, d.qvel)
-            mujoco.mj_step(m, d)
+            xfrc[:] = wrench(d)
+            mujoco.mj_step2(m, d)
         return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)
 
     @staticmethod

@@ -50,6 +50,8 @@ class ContactLog:
     touching: bool = False  #: in contact at the last (sub)step
     last_time_s: float | None = None  #: the last state in contact
     substeps_taken: int = 0  #: fine substeps (for the benchmark)
+    #: states in string-bed contact that a whole model step integrated (the guard was late)
+    coarse_contact_steps: int = 0
     parts: set[str] = field(default_factory=set)
 
     def clear(self) -> None:
@@ -57,6 +59,7 @@ class ContactLog:
         self.touching = False
         self.last_time_s = None
         self.substeps_taken = 0
+        self.coarse_contact_steps = 0
         self.parts = set()
 
 
@@ -87,6 +90,7 @@ class ShuttleStepper:
         self._skip = 0
         self._since = 1  #: steps since the gap was last looked at
         self._near = True  #: the last gap looked at was small: log contacts
+        self._fine_last = False  #: the last step was split into substeps
         self._given: np.ndarray | None = None  #: prescribed wrenches, one row per step
         self._given_i = 0
         self._hold = int(model.equality("shuttle_hold").id)
@@ -116,9 +120,18 @@ class ShuttleStepper:
         self._bed_pos = data.geom_xpos[self._bed]
         self._bed_mat = data.geom_xmat[self._bed]
         self._xfrc = data.xfrc_applied[self.aero.body]
+        self._xipos = data.xipos[self.aero.body]
+        self._xmat = data.xmat[self.aero.body]
+        #: mj_step1 + mj_step2 is mj_step only for the Euler-type integrators
+        self._split = model.opt.integrator in (
+            mujoco.mjtIntegrator.mjINT_EULER,
+            mujoco.mjtIntegrator.mjINT_IMPLICIT,
+            mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        )
 
     def reset(self) -> None:
         """Forget the previous gap and any prescribed wrenches (after a reset of the data)."""
+        self._fine_last = False
         self._gap_prev = (math.inf, math.inf)
         self._skip = 0
         self._since = 1
@@ -156,26 +169,46 @@ class ShuttleStepper:
         (from the last kinematics of the bed and the current shuttle pose)."""
         a = self._qadr
         px, py, pz, w, x, y, z = self._q[a : a + 7].tolist()
+        ix, iy, iz = self.aero.com_offset_m
         ax, ay, az = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        if ix or iy or iz:  # the body frame's origin is not the centre of mass
+            r0 = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+            r1 = (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
+            px, py, pz = (px + r0[k] * ix + r1[k] * iy + (ax, ay, az)[k] * iz for k in range(3))
+        return self._gaps(px, py, pz, ax, ay, az)
+
+    def _gaps_now(self) -> tuple[float, float]:
+        """:meth:`gaps_m` from the kinematics of the current state (after ``mj_step1``)."""
+        r = self._xmat.tolist()
+        px, py, pz = self._xipos.tolist()
+        return self._gaps(px, py, pz, r[2], r[5], r[8])
+
+    def _gaps(self, px: float, py: float, pz: float, ax: float, ay: float, az: float) -> tuple[float, float]:
+        """The gaps of the cork and the skirt for the centre of mass at p, the axis a (world)."""
         gx, gy, gz = self._bed_pos.tolist()
         r = self._bed_mat.tolist()
         dx, dy, dz = px - gx, py - gy, pz - gz
         sx, sy, sz = self._bed_half
         lx = r[0] * dx + r[3] * dy + r[6] * dz
         lz = r[2] * dx + r[5] * dy + r[8] * dz
-        ex, ez = max(0.0, abs(lx) - sx), max(0.0, abs(lz) - sz)  # beyond the bed's edges
+        ex, ez = abs(lx) - sx, abs(lz) - sz  # beyond the bed's edges (conditionals: cheaper than max)
+        ex = ex if ex > 0.0 else 0.0
+        ez = ez if ez > 0.0 else 0.0
         nx, ny, nz = r[1], r[4], r[7]  # the bed's normal
         side = 1.0 if nx * dx + ny * dy + nz * dz >= 0.0 else -1.0
         nx, ny, nz = side * nx, side * ny, side * nz
         h = nx * dx + ny * dy + nz * dz - sy  # CoM height above the face
         if ex or ez:  # beside the bed: the CoM's distance from its edge, less the shuttle's reach
-            edge = math.sqrt(ex * ex + ez * ez + max(h, 0.0) ** 2) - self._reach
+            hp = h if h > 0.0 else 0.0
+            edge = math.sqrt(ex * ex + ez * ez + hp * hp) - self._reach
             if edge > 0.0:
                 return edge, edge
         na = nx * ax + ny * ay + nz * az
-        across = math.sqrt(max(0.0, 1.0 - na * na))
+        c2 = 1.0 - na * na
+        across = math.sqrt(c2) if c2 > 0.0 else 0.0
         (z0, r0), (z1, r1) = self._circles
-        return h + na * self._cork_c - self._cork_r, h + min(na * z0 - r0 * across, na * z1 - r1 * across)
+        s0, s1 = na * z0 - r0 * across, na * z1 - r1 * across
+        return h + na * self._cork_c - self._cork_r, h + (s0 if s0 < s1 else s1)
 
     # ------------------------------------------------------------------ stepping
     def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
@@ -184,37 +217,95 @@ class ShuttleStepper:
             if self._eq[self._hold]:
                 mujoco.mj_step(m, data)
                 continue
-            if self._skip > 0:  # far from the strings: no need to look every step
-                self._skip -= 1
-                self._near = False
-            else:
-                n = self._look(data)
-                if n > 1:
-                    self._given = None
-                    self._fine_step(data, n, log)
-                    continue
             given = self._given
-            if given is not None and self._given_i < len(given):
-                self._xfrc[:] = given[self._given_i]
-                self._given_i += 1
+            if given is not None and self._given_i < len(given):  # the cached fall's wrench
+                coarse = self._step_given(data, given, log)
+            elif self._split:  # the wrench and the gap from MuJoCo's kinematics of this state
+                coarse = self._step_split(data, log)
             else:
-                self._xfrc[:] = self.aero.wrench(self._q, data.qvel)
-            mujoco.mj_step(m, data)
-            if self._near and log is not None:  # far from the strings nothing can touch them
+                coarse = self._step_plain(data, log)
+            if coarse and self._near and log is not None:  # far from the strings nothing can touch them
                 self._note(data, m.opt.timestep, log)
+                if log.touching:
+                    log.coarse_contact_steps += 1
 
-    def _look(self, data: mujoco.MjData) -> int:
-        """Into how many substeps the next step must be split: ``substeps`` while the cork is
-        within the guard of the strings, ``feather_substeps`` while only the skirt is, 1
-        otherwise. Far from them, schedules the next look (``_skip``)."""
-        cork, skirt = self.gaps_m()
+    def _skipped(self) -> bool:
+        """Far from the strings: no need to look at them this step."""
+        if self._skip > 0:
+            self._skip -= 1
+            self._near = False
+            return True
+        return False
+
+    def _step_given(self, data: mujoco.MjData, given: np.ndarray, log: ContactLog | None) -> bool:
+        """One step with the prescribed wrench; False if it was split into substeps."""
+        m = self.model
+        if self._skipped():
+            self._xfrc[:] = given[self._given_i]
+            mujoco.mj_step(m, data)
+        else:
+            if self._split:
+                mujoco.mj_step1(m, data)
+            n = self._look(data, self._gaps_now() if self._split else self.gaps_m())
+            if n > 1:
+                self._given = None
+                self._fine_step(data, n, log)
+                return False
+            self._xfrc[:] = given[self._given_i]
+            if self._split:
+                mujoco.mj_step2(m, data)
+            else:
+                mujoco.mj_step(m, data)
+        self._given_i += 1
+        return True
+
+    def _step_split(self, data: mujoco.MjData, log: ContactLog | None) -> bool:
+        """One step, ``mj_step1`` + the wrench of this state + ``mj_step2``; False if it was
+        split into substeps."""
+        m = self.model
+        if self._fine_last:  # likely split again: look from the kinematics alone
+            mujoco.mj_kinematics(m, data)
+            n = self._look(data, self._gaps_now())
+            if n > 1:
+                self._fine_step(data, n, log)
+                return False
+            self._fine_last = False
+            mujoco.mj_step1(m, data)
+        else:
+            mujoco.mj_step1(m, data)
+            if not self._skipped():
+                n = self._look(data, self._gaps_now())
+                if n > 1:
+                    self._fine_step(data, n, log)
+                    return False
+        self._xfrc[:] = self.aero.wrench_now(data)
+        mujoco.mj_step2(m, data)
+        return True
+
+    def _step_plain(self, data: mujoco.MjData, log: ContactLog | None) -> bool:
+        """One ``mj_step`` (integrators other than Euler's kind); False if it was split."""
+        if not self._skipped():
+            n = self._look(data, self.gaps_m())
+            if n > 1:
+                self._fine_step(data, n, log)
+                return False
+        self._xfrc[:] = self.aero.wrench(self._q, data.qvel)
+        mujoco.mj_step(self.model, data)
+        return True
+
+    def _look(self, data: mujoco.MjData, gaps: tuple[float, float]) -> int:
+        """Into how many substeps the next step must be split, given the ``gaps`` of the cork
+        and the skirt: ``substeps`` while the cork is within the guard of the strings,
+        ``feather_substeps`` while only the skirt is, 1 otherwise. Far from them, schedules the
+        next look (``_skip``)."""
+        cork, skirt = gaps
         gap = cork if cork < skirt else skirt
         self._near = gap < _FAR_M
         prev_cork, prev_skirt = self._gap_prev
         if prev_cork < math.inf:  # the approach per step since the last look
             since = self._since
-            closing_cork = max(0.0, prev_cork - cork) / since
-            closing_skirt = max(0.0, prev_skirt - skirt) / since
+            closing_cork = (prev_cork - cork) / since if prev_cork > cork else 0.0
+            closing_skirt = (prev_skirt - skirt) / since if prev_skirt > skirt else 0.0
             self._since = 1
         else:  # no previous gap: bound the approach by the shuttle's own speed
             vx, vy, vz = data.qvel[self._vadr : self._vadr + 3].tolist()
@@ -246,6 +337,7 @@ class ShuttleStepper:
         finally:
             m.opt.timestep = dt
         data.time = t_end
+        self._fine_last = True
 
     def _note(self, data: mujoco.MjData, h: float, log: ContactLog) -> None:
         """Log string-bed contacts of the state the last mj_step started from."""
