@@ -10,7 +10,9 @@
   the serve before issue 15) interleaved with them: the flight's cost, before/after. The fall before the motion starts is the same for every
   controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
   so a serve costs its motion, contact substeps (0.125 ms, ``twin/stepping.py``) and
-  follow-through.
+  follow-through;
+* the same complete serves with the default plan (``badminton plan``'s profile, the
+  controller a user serves with: one clean hit) interleaved with them.
 
 Each figure is the median of ``--repeats`` interleaved rounds, so a burst of load on this
 shared machine hits all three alike. Single thread, one core.
@@ -30,6 +32,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin import twin
+from badminton_twin.control.twin_plan import plan_controller
 from badminton_twin.twin import ServeConfig, ServeRunner, Twin, nominal_bang_bang
 
 
@@ -73,9 +76,17 @@ def main() -> None:
     no_flight = ServeRunner(Twin(), ServeConfig(fly_to_floor=False))
     task = runner.config.task
     ctrl = nominal_bang_bang(tw, task)
+    plan = plan_controller(tw, task)
     # 45 env steps = 0.45 s: at 0.02 V the racket reaches neither the hit angle nor a buffer (0.55 s)
     n_env = 45
-    rows: dict[str, list[float]] = {"raw": [], "env": [], "env_wrapped": [], "serves": [], "no_flight": []}
+    rows: dict[str, list[float]] = {
+        "raw": [],
+        "env": [],
+        "env_wrapped": [],
+        "serves": [],
+        "no_flight": [],
+        "plan": [],
+    }
     serves_per_s(runner, ctrl, 3)  # warm up
     serves_per_s(no_flight, ctrl, 3)
     for _ in range(args.repeats):
@@ -85,10 +96,13 @@ def main() -> None:
             rows["env_wrapped"].append(env_steps_per_s(wrapped, n_env))
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
         rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
+        rows["plan"].append(serves_per_s(runner, plan, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
     motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
     substeps = tw.contacts.substeps_taken
+    runner.run(plan)
+    plan_substeps = tw.contacts.substeps_taken
     out = {
         "raw_mujoco_steps_per_s": med["raw"],
         "env_steps_per_s": med["env"],
@@ -97,6 +111,8 @@ def main() -> None:
         "gym_make_env_ratio_to_raw": med["env_wrapped"] * 10 / med["raw"],
         "serves_per_s": med["serves"],
         "serves_without_flight_per_s": med["no_flight"],
+        "plan_serves_per_s": med["plan"],
+        "plan_contact_substeps_per_serve": plan_substeps,
         "flight_steps_per_serve": int(runner.run(ctrl).trace.flight.time_s.size - 1),
         "physics_steps_per_serve": steps_per_serve,
         "simulated_steps_per_serve": motion_steps,
@@ -126,6 +142,10 @@ def main() -> None:
         f"  the same without the flight    {out['serves_without_flight_per_s']:10.1f} serves/s      "
         f"(before issue 15; the flight adds {out['flight_steps_per_serve']} steps of the shuttle alone, "
         f"{1e3 / out['serves_per_s'] - 1e3 / out['serves_without_flight_per_s']:.2f} ms)"
+    )
+    print(
+        f"complete serves, default plan      {out['plan_serves_per_s']:10.1f} serves/s      "
+        f"{1e3 / out['plan_serves_per_s']:.2f} ms each, {plan_substeps} contact substeps"
     )
 
 

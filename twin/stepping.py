@@ -10,6 +10,13 @@ the lively cork-on-strings contact lasts about 1 ms, which a 1 ms step cannot re
 contact, as 0.125 ms is about thirteen of the cork's 1.67 ms). Everywhere else the step is
 the model's own, so the serve keeps its speed.
 
+The distances are lower bounds from the current state's kinematics: with Euler (the scene's
+integrator) a step is ``mj_step1`` (kinematics, velocities, collisions), the look at the
+strings and the wrench from MuJoCo's velocities, then ``mj_step2``, which is ``mj_step``.
+Other integrators fall back to ``mj_step`` with the string bed's pose of the step before.
+``ContactLog.coarse_contact_steps`` counts contact states a whole step integrated (none in a
+serve: ``tests/test_shuttle.py``).
+
 Contacts between the string bed and the shuttle are logged at every (sub)step, so none is
 missed between the 1 ms samples the serve records.
 """
