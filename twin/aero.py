@@ -27,6 +27,10 @@ import numpy as np
 
 from badminton_twin.twin.errors import TwinError, require_non_negative, require_positive
 
+Vec3 = tuple[float, float, float]
+#: (force, torque about the centre of mass), world frame
+Wrench = tuple[float, float, float, float, float, float]
+
 
 @dataclass(frozen=True)
 class AeroConfig:
@@ -84,7 +88,7 @@ class ShuttleAero:
         self._kn = q * c.crossflow_coefficient
         self._kq = q * c.pitch_damping_coefficient * self.lever_m**2
 
-    def wrench(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    def wrench(self, qpos: np.ndarray, qvel: np.ndarray) -> Wrench:
         """(force, torque about the centre of mass), world frame, for the free joint's state."""
         a, b = self._qadr, self._vadr
         w, x, y, z = qpos[a + 3 : a + 7].tolist()
@@ -107,43 +111,36 @@ class ShuttleAero:
         rx = r00 * cx + r01 * cy + r02 * cz  # CoM -> centre of pressure, world
         ry = r10 * cx + r11 * cy + r12 * cz
         rz = r20 * cx + r21 * cy + r22 * cz
-        ux, uy, uz = vx + oy * rz - oz * ry, vy + oz * rx - ox * rz, vz + ox * ry - oy * rx
-        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-        if speed == 0.0:
-            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        ax, ay, az = r02, r12, r22  # the shuttle's axis
-        along = ux * ax + uy * ay + uz * az
-        kd, kn = self._kd * speed, self._kn * speed
-        fx = -kd * ux - kn * (ux - along * ax)
-        fy = -kd * uy - kn * (uy - along * ay)
-        fz = -kd * uz - kn * (uz - along * az)
-        spin = ox * ax + oy * ay + oz * az
-        kq = self._kq * speed
-        tx = ry * fz - rz * fy - kq * (ox - spin * ax)
-        ty = rz * fx - rx * fz - kq * (oy - spin * ay)
-        tz = rx * fy - ry * fx - kq * (oz - spin * az)
-        return (fx, fy, fz, tx, ty, tz)
+        u = (vx + oy * rz - oz * ry, vy + oz * rx - ox * rz, vz + ox * ry - oy * rx)
+        return self._law(u, (ox, oy, oz), (r02, r12, r22), (rx, ry, rz))
 
     @property
     def com_offset_m(self) -> tuple[float, float, float]:
         """The centre of mass in the body frame."""
         return self._ipos  # type: ignore[return-value]
 
-    def wrench_now(self, data: mujoco.MjData) -> tuple[float, float, float, float, float, float]:
+    def wrench_now(self, data: mujoco.MjData) -> Wrench:
         """:meth:`wrench` from MuJoCo's kinematics and velocities of ``data``'s current state
         (valid after ``mj_step1`` or ``mj_forward``): the centre of pressure's velocity is
         MuJoCo's, so only the force law is computed here."""
         b = self.body
         mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, self._site, self._vel, 0)
         ox, oy, oz, ux, uy, uz = self._vel.tolist()  # spin and the pressure centre's velocity, world
+        r = data.xmat[b].tolist()
+        px, py, pz = data.site_xpos[self._site].tolist()
+        cx, cy, cz = data.xipos[b].tolist()
+        return self._law((ux, uy, uz), (ox, oy, oz), (r[2], r[5], r[8]), (px - cx, py - cy, pz - cz))
+
+    def _law(self, u: Vec3, omega: Vec3, axis: Vec3, lever: Vec3) -> Wrench:
+        """The forces of the module docstring, for the centre of pressure's velocity ``u``,
+        the spin ``omega``, the shuttle's ``axis`` and ``lever`` = CoP - CoM (world frame)."""
+        ux, uy, uz = u
         speed = math.sqrt(ux * ux + uy * uy + uz * uz)
         if speed == 0.0:
             return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        r = data.xmat[b].tolist()
-        ax, ay, az = r[2], r[5], r[8]  # the shuttle's axis
-        px, py, pz = data.site_xpos[self._site].tolist()
-        cx, cy, cz = data.xipos[b].tolist()
-        rx, ry, rz = px - cx, py - cy, pz - cz  # CoM -> centre of pressure
+        ox, oy, oz = omega
+        ax, ay, az = axis
+        rx, ry, rz = lever
         along = ux * ax + uy * ay + uz * az
         kd, kn = self._kd * speed, self._kn * speed
         fx = -kd * ux - kn * (ux - along * ax)
