@@ -26,14 +26,9 @@ from badminton_twin.learn.mnac import MNACConfig, train_mnac
 from badminton_twin.learn.policy_io import PolicyFile, load_policy, save_policy
 from badminton_twin.learn.rollout import Episode, collect_episode, evaluate_policy
 from badminton_twin.learn.state import TrainResult, TrainState
-from badminton_twin.learn.switching import (
-    SwitchingConfig,
-    SwitchingResult,
-    SwitchingState,
-    save_switching_checkpoint,
-    train_switching,
-)
+from badminton_twin.learn.switching import SwitchingConfig, SwitchingResult, train_switching
 from badminton_twin.learn.switching_policy import SwitchingPolicy, evaluate_deterministic
+from badminton_twin.learn.switching_state import SwitchingState, save_switching_checkpoint
 
 __all__ = [
     "ENACConfig",

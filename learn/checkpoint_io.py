@@ -29,7 +29,7 @@ from badminton_twin.learn.file_checks import (
     write_atomic,
 )
 from badminton_twin.learn.state import TrainState
-from badminton_twin.learn.switching import (
+from badminton_twin.learn.switching_state import (
     SwitchingState,
     is_switching_checkpoint,
     switching_state_from_npz,

@@ -11,19 +11,35 @@ covariance matrix adaptation, pycma) from the returns of episodes alone, as on h
 
 Search: the coordinates x = (ln a_c, v_c, ln K), started at ``initial_*`` (orders of
 magnitude, not the twin's values) with step ``initial_step``; each generation asks
-``popsize`` candidates, runs one episode of each with exploration noise on the action
-(``action_noise`` of the half range, Gaussian: 0.02 V on the twin, mNAC's lowest sigma) and
-tells CMA-ES their returns (it minimizes -return); then one deterministic episode of the
-new distribution mean, the learned policy. **Every rollout is an episode** and is counted,
-the mean's evaluations included. Why the noise: on a deterministic environment the best
-noise-free return sits on a knife edge (measured on the twin: T = 0.214 s but 70-92 % of
-validation's combined serves, failing the drive-gain and velocity-noise sweeps); the returns
-of perturbed episodes favour policies that are insensitive to perturbations (0.216 s, 100 %).
+``popsize`` candidates, runs ``episodes_per_candidate`` (m) exploring episodes of each, and
+tells CMA-ES their returns (it minimizes -return); then one deterministic, unperturbed
+episode of the new distribution mean: the learned policy. **Every rollout is an episode**
+and is counted, the mean's evaluations included.
+
+**Robust search.** The exploring episodes are perturbed the way a user could perturb them
+on hardware (:mod:`badminton_twin.learn.switching_explore`): the command scaled down by up
+to ``action_gain_spread`` (a weaker drive), the velocity reading lagging by up to
+``velocity_lag_steps`` control steps and noisy by ``velocity_noise_rad_s``; stratum j of a
+candidate's m episodes pairs the strongest weakening with the least lag, and the
+candidate's return is its worst stratum's (``worst_stratum``). Why: the best return of
+the unperturbed task sits where the hit velocity error is cheap (-100 e^2 against -1 per
+ms: hitting 0.1 rad/s too fast costs 1 and saves some 2 ms of braking) and braking
+saturates, so the hit velocity follows the drive's strength (measured: +0.3 rad/s at 90 %
+drive gain, failing ``badminton validate``'s sweeps on 6 of 10 seeds). A worst case over a weaker drive and a
+lagging reading centres the hit velocity between the two errors and keeps braking below
+saturation. The candidates of a generation share the draws of each stratum (common random
+numbers, ``draw_scope``): else the draws' effect on the return (several ms of motion time)
+swamps the candidates' differences; and CMA-ES's mean moves half way each generation
+(``mean_learning_rate``), averaging over the generations' draws. The cost is paid in motion
+time: the learned serve brakes earlier than the nominal optimum (about 1 % of T on the twin,
+see the README). It stays model-free: the perturbations scale and delay signals the learner
+already has (its command, its velocity reading); no plant parameter is known or used.
 
 Randomness: CMA-ES draws its samples through our ``numpy.random.Generator`` (pycma's
 ``randn`` option; its own seeding is off), the environment's reset seed of episode i is
-drawn from ``SeedSequence(seed, spawn_key=(i,))`` and its action noise from
-``SeedSequence(seed, spawn_key=(i, 1))``. So a run is a function of the seed.
+drawn from ``SeedSequence(seed, spawn_key=(i,))`` and the perturbations from keyed
+``SeedSequence``s (:mod:`badminton_twin.learn.switching_explore`). So a run is a function
+of the seed.
 
 Checkpoints (npz, no pickle): the candidates and their returns, episode by episode, and
 the history. Resuming replays them: the generator is re-seeded, each generation is asked
@@ -38,57 +54,70 @@ bounds are read from the action space).
 
 from __future__ import annotations
 
-import io
-import json
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any, cast
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from badminton_twin.atomic import write_bytes_atomic
 from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.rollout import Episode, run_episode
 from badminton_twin.learn.state import EpisodeCallback
+from badminton_twin.learn.switching_explore import Perturbation, exploring_actor
 from badminton_twin.learn.switching_policy import SwitchingPolicy, action_bounds
+from badminton_twin.learn.switching_state import SwitchingState
 
-CHECKPOINT_FORMAT = "badminton-twin/switching-checkpoint"
-VERSION = 1
-#: Per-episode history (the learning curve); the ``best_*`` entries are the incumbent's.
-HISTORY_KEYS = (
-    "total_reward",
-    "steps",
-    "motion_time_s",
-    "hit_velocity_rad_s",
-    "terminated",
-    "sigma",  # CMA-ES step size when the candidate was drawn
-    "angle_rad",  # NaN (no gradient): kept for the shared learning-curve tools
-    "actor_updated",  # 1.0 for the deterministic episode of a new mean (the learned policy)
-    "policy_total_reward",
-    "policy_motion_time_s",
-    "policy_hit_velocity_rad_s",
-)
+#: The fields added after the first release, with the values its runs had (no perturbation
+#: but the action noise): a checkpoint without them resumes as the run it was.
+LEGACY_VALUES: dict[str, Any] = {
+    "action_gain_spread": 0.0,
+    "velocity_lag_steps": 0.0,
+    "velocity_noise_rad_s": 0.0,
+    "episodes_per_candidate": 1,
+    "worst_stratum": False,
+    "draw_scope": "episode",
+    "mean_learning_rate": 1.0,
+}
+DRAW_SCOPES = ("episode", "generation")
 
 
 @dataclass(frozen=True)
 class SwitchingConfig:
-    """Settings of the switching learner. The initial values are orders of magnitude."""
+    """Settings of the switching learner. The initial values are orders of magnitude; the
+    exploring episodes' perturbations are :mod:`badminton_twin.learn.switching_explore`'s."""
 
     initial_accel_rad_s2: float = 20.0  #: a_c at the start
     initial_velocity_rad_s: float = 2.0  #: v_c at the start
     initial_gain_per_rad_s: float = 2.0  #: K at the start (saturates at 0.5 rad/s of error)
     initial_step: float = 0.5  #: CMA-ES sigma_0 in the coordinates (ln a_c, v_c, ln K)
-    popsize: int = 6  #: candidates (episodes) per generation
+    popsize: int = 4  #: candidates per generation
     target_angle: float = 0.0  #: q_c, where the braking curve ends (the hit angle)
     angle_index: int = 0
     velocity_index: int = 1
-    #: exploration noise on the candidates' actions, a fraction of the half range (0.1: 0.02 V,
-    #: mNAC's sigma_min): the returns then favour policies insensitive to perturbations
-    action_noise: float = 0.1
+    #: Gaussian noise on the exploring episodes' actions, a fraction of the half range (0.1:
+    #: 0.02 V on the twin, mNAC's sigma_min); off by default: the perturbations below do its job
+    action_noise: float = 0.0
+    #: d: stratum j of m scales the exploring command by g = 1 - d (j + u) / m, u ~ U[0, 1]: a
+    #: weaker drive, as a drive-gain or inertia mismatch looks to the policy (a fraction)
+    action_gain_spread: float = 0.15
+    #: L: stratum j's velocity reading lags by L (m - 1 - j + u) / m control steps (0.5: about
+    #: what a backward difference lags)
+    velocity_lag_steps: float = 0.5
+    #: std of the noise on the velocity the exploring policy reads, per step (velocity's unit)
+    velocity_noise_rad_s: float = 0.1
+    #: m, the exploring episodes (strata) of each candidate
+    episodes_per_candidate: int = 2
+    #: a candidate's return: its worst stratum's (True: the policy is centred between the
+    #: weak-drive and the lagging-reading errors) or the strata's mean (False)
+    worst_stratum: bool = True
+    #: "generation": the candidates of a generation share the draws of each stratum (common
+    #: random numbers: ranked under the same conditions); "episode": every episode its own
+    draw_scope: str = "generation"
+    #: CMA-ES's c_m (pycma's CMA_cmean): below 1 the mean averages over generations' draws
+    mean_learning_rate: float = 0.5
     max_episode_steps: int = 1000  #: used only if the environment has no TimeLimit
 
     def __post_init__(self) -> None:
@@ -103,10 +132,9 @@ class SwitchingConfig:
             raise LearnError(f"popsize must be an integer >= 2, got {self.popsize}")
         if self.angle_index == self.velocity_index or min(self.angle_index, self.velocity_index) < 0:
             raise LearnError("angle_index and velocity_index must be two different entries")
-        if not (math.isfinite(self.action_noise) and 0.0 <= self.action_noise <= 1.0):
-            raise LearnError(f"action_noise must be in [0, 1], got {self.action_noise}")
         if self.max_episode_steps < 1:
             raise LearnError("max_episode_steps must be >= 1")
+        _check_exploration(self)
 
     def x0(self) -> np.ndarray:
         return np.array(
@@ -122,34 +150,33 @@ class SwitchingConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SwitchingConfig:
-        try:
-            return cls(**d)
+        try:  # a field a checkpoint of an earlier release lacks: the value it was trained with
+            return cls(**{**LEGACY_VALUES, **d})
         except TypeError as exc:
             raise LearnError(f"bad switching configuration: {exc}") from None
 
 
-@dataclass
-class SwitchingState:
-    """The run so far: every candidate and its return (what a resume replays), and the history."""
-
-    algo: str
-    episode: int
-    seed: int
-    candidates: list[list[float]] = field(default_factory=list)  #: search vector of each episode
-    returns: list[float] = field(default_factory=list)
-    kinds: list[float] = field(default_factory=list)  #: 0 an exploring candidate, 1 a mean's evaluation
-    policy_index: int | None = None  #: the episode (0-based) of the learned policy's evaluation
-    history: dict[str, list[float]] = field(default_factory=dict)
-    events: list[dict[str, Any]] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        for key in HISTORY_KEYS:
-            self.history.setdefault(key, [])
-
-    @property
-    def policy_x(self) -> np.ndarray | None:
-        """The search vector of the learned policy (the last evaluated mean), None before one."""
-        return None if self.policy_index is None else np.array(self.candidates[self.policy_index])
+def _check_exploration(c: SwitchingConfig) -> None:
+    """The exploration settings of ``c`` in range, else a one-line LearnError naming the field."""
+    bounded = {  # name: (low, high, high included)
+        "action_noise": (0.0, 1.0, True),
+        "action_gain_spread": (0.0, 1.0, False),
+        "velocity_lag_steps": (0.0, math.inf, False),
+        "velocity_noise_rad_s": (0.0, math.inf, False),
+    }
+    for name, (lo, hi, closed) in bounded.items():
+        v = getattr(c, name)
+        ok = isinstance(v, int | float) and math.isfinite(v) and lo <= v and (v <= hi if closed else v < hi)
+        if not ok:
+            raise LearnError(f"{name} must be in [{lo:g}, {hi:g}{']' if closed else ')'}, got {v}")
+    m = c.episodes_per_candidate
+    if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+        raise LearnError(f"episodes_per_candidate must be an integer >= 1, got {m}")
+    if c.draw_scope not in DRAW_SCOPES:
+        raise LearnError(f"draw_scope must be one of {', '.join(DRAW_SCOPES)}, got {c.draw_scope!r}")
+    r = c.mean_learning_rate
+    if not (isinstance(r, int | float) and 0.0 < r <= 1.0):
+        raise LearnError(f"mean_learning_rate must be in (0, 1], got {r}")
 
 
 @dataclass
@@ -188,6 +215,7 @@ def _make_es(config: SwitchingConfig, seed: int) -> Any:
 
     opts = {
         "popsize": config.popsize,
+        "CMA_cmean": config.mean_learning_rate,
         "randn": randn,
         "seed": math.nan,  # pycma seeds nothing: every draw is ours
         "verbose": -9,
@@ -250,12 +278,19 @@ class _Episodes:
         self.env, self.state, self.make_policy, self.callback = env, state, make_policy, callback
         self.logged = state.episode
         self.max_steps = episode_step_limit(env, config.max_episode_steps)
-        self.noise = (
-            config.action_noise * 0.5 * (make_policy(config.x0()).u_high - make_policy(config.x0()).u_low)
+        p0 = make_policy(config.x0())
+        self.m = config.episodes_per_candidate
+        self.perturbation = Perturbation(
+            action_noise_v=config.action_noise * 0.5 * (p0.u_high - p0.u_low),
+            action_gain_spread=config.action_gain_spread,
+            velocity_noise_rad_s=config.velocity_noise_rad_s,
+            velocity_lag_steps=config.velocity_lag_steps,
         )
 
-    def run(self, i: int, x: np.ndarray, sigma: float, is_mean: bool) -> float:
-        """The return of episode i (0-based) with the policy of x (exploring unless ``is_mean``)."""
+    def run(self, i: int, x: np.ndarray, sigma: float, stratum: tuple[int, int] | None) -> float:
+        """The return of episode i (0-based) with the policy of x: exploring, its draws keyed by
+        ``stratum`` = (key, j), or the mean's deterministic episode if ``stratum`` is None."""
+        is_mean = stratum is None
         st = self.state
         if i < self.logged:  # replay: the checkpoint's episode must come out again
             if not np.array_equal(x, np.array(st.candidates[i])) or st.kinds[i] != float(is_mean):
@@ -263,13 +298,8 @@ class _Episodes:
             return st.returns[i]
         pol = self.make_policy(x)
         act = pol.action
-        if not is_mean and self.noise > 0:  # exploration on the action, as mNAC's sigma
-            rng = np.random.default_rng(np.random.SeedSequence(st.seed, spawn_key=(i, 1)))
-            lo, hi = pol.u_low, pol.u_high
-
-            def act(obs: np.ndarray) -> float:
-                return min(hi, max(lo, pol.action(obs) + self.noise * float(rng.standard_normal())))
-
+        if stratum is not None:
+            act = exploring_actor(pol, self.perturbation, st.seed, stratum[0], (stratum[1], self.m))
         ep = run_episode(self.env, act, self.max_steps, episode_seed(st.seed, i))
         row = _record(st, x, ep, sigma, is_mean)
         row["episode"] = st.episode
@@ -289,8 +319,9 @@ def train_switching(
 ) -> SwitchingResult:
     """Search the switching policy's parameters until ``episodes`` episodes are done in total.
 
-    Each generation: ``popsize`` exploring episodes of the candidates, CMA-ES told their
-    returns, then one deterministic episode of the new mean (the learned policy). ``state``
+    Each generation: ``episodes_per_candidate`` perturbed exploring episodes of each of the
+    ``popsize`` candidates, CMA-ES told their returns (the worst stratum's, or the mean), then
+    one deterministic, unperturbed episode of the new mean (the learned policy). ``state``
     continues a run (its logged episodes are replayed; ``seed`` then is the state's).
     """
     make_policy = _policy_factory(env, config)
@@ -298,99 +329,26 @@ def train_switching(
         state = SwitchingState(algo="switching", episode=0, seed=int(seed))
     es = _make_es(config, state.seed)
     runner = _Episodes(env, config, state, make_policy, callback)
-    i = 0  # episodes consumed, replayed or live
+    m, shared = config.episodes_per_candidate, config.draw_scope == "generation"
+    i = generation = 0  # episodes consumed, replayed or live
     while i < episodes:
         sigma = float(es.sigma)
         X = [np.asarray(x, dtype=np.float64) for x in es.ask()]
         fitness = []
-        for x in X[: episodes - i]:
-            fitness.append(-runner.run(i, x, sigma, False))
-            i += 1
+        for x in X:
+            returns = []
+            for j in range(min(m, episodes - i)):  # stratum j: the draws of (generation, j) or of i
+                returns.append(runner.run(i, x, sigma, (generation * m + j if shared else i, j)))
+                i += 1
+            if len(returns) < m:
+                break
+            fitness.append(-float(np.min(returns) if config.worst_stratum else np.mean(returns)))
         if len(fitness) < len(X):
             break
         es.tell(X, [f if math.isfinite(f) else 1e12 for f in fitness])
         if i < episodes:
-            runner.run(i, np.asarray(es.mean, dtype=np.float64), float(es.sigma), True)
+            runner.run(i, np.asarray(es.mean, dtype=np.float64), float(es.sigma), None)
             i += 1
+        generation += 1
     x_policy = state.policy_x
     return SwitchingResult(state=state, policy=make_policy(config.x0() if x_policy is None else x_policy))
-
-
-# ---------------------------------------------------------------------- checkpoints (npz, no pickle)
-def save_switching_checkpoint(path: Path, state: SwitchingState, **meta: Any) -> Path:
-    """The state as npz (atomically): ``candidates``, ``returns``, ``history_<key>``, ``meta`` (JSON)."""
-    m = {
-        "format": CHECKPOINT_FORMAT,
-        "version": VERSION,
-        "algo": state.algo,
-        "episode": state.episode,
-        "seed": state.seed,
-        "policy_index": state.policy_index,
-        "events": state.events,
-    }
-    m.update(meta)
-    arrays = {
-        "candidates": np.asarray(state.candidates, dtype=np.float64).reshape(-1, 3),
-        "returns": np.asarray(state.returns, dtype=np.float64),
-        "kinds": np.asarray(state.kinds, dtype=np.float64),
-        "meta": np.array(json.dumps(m, allow_nan=False)),
-    }
-    for key in HISTORY_KEYS:
-        arrays[f"history_{key}"] = np.asarray(state.history[key], dtype=np.float64)
-    buf = io.BytesIO()
-    np.savez(buf, **cast("dict[str, Any]", arrays))
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(Path(path), buf.getvalue())
-    return Path(path)
-
-
-def is_switching_checkpoint(meta: Any) -> bool:
-    return isinstance(meta, dict) and meta.get("format") == CHECKPOINT_FORMAT
-
-
-def switching_state_from_npz(
-    arrays: dict[str, np.ndarray], meta: dict[str, Any], where: str
-) -> SwitchingState:
-    """The state of a checkpoint's arrays and meta (validated)."""
-    if meta.get("version") != VERSION:
-        raise LearnError(f"checkpoint {where}: unsupported version {meta.get('version')!r}")
-    need = {"candidates", "returns", "kinds"} | {f"history_{k}" for k in HISTORY_KEYS}
-    missing = sorted(need - set(arrays))
-    if missing:
-        raise LearnError(f"checkpoint {where} lacks {', '.join(missing)}")
-    n = meta.get("episode")
-    if not isinstance(n, int) or n < 0:
-        raise LearnError(f"checkpoint {where}: bad episode count {n!r}")
-    X, R, K = arrays["candidates"], arrays["returns"], arrays["kinds"]
-    if (
-        X.dtype != np.float64
-        or R.dtype != np.float64
-        or X.shape != (n, 3)
-        or R.shape != (n,)
-        or K.shape != (n,)
-    ):
-        raise LearnError(
-            f"checkpoint {where}: candidates {X.shape} / returns {R.shape} do not match {n} episodes"
-        )
-    if not np.all(np.isfinite(X)):
-        raise LearnError(f"checkpoint {where}: non-finite candidates")
-    history = {k: arrays[f"history_{k}"].tolist() for k in HISTORY_KEYS}
-    if any(len(v) != n for v in history.values()):
-        raise LearnError(f"checkpoint {where}: history length differs from the episode count {n}")
-    best = meta.get("policy_index")
-    if best is not None and not (isinstance(best, int) and 0 <= best < n):
-        raise LearnError(f"checkpoint {where}: bad policy_index {best!r}")
-    seed = meta.get("seed")
-    if not isinstance(seed, int):
-        raise LearnError(f"checkpoint {where}: bad seed {seed!r}")
-    return SwitchingState(
-        algo="switching",
-        episode=n,
-        seed=seed,
-        candidates=X.tolist() if n else [],
-        returns=R.tolist(),
-        kinds=K.tolist(),
-        policy_index=best,
-        history=history,
-        events=list(meta.get("events", [])),
-    )
