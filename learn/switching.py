@@ -174,6 +174,8 @@ def _check_exploration(c: SwitchingConfig) -> None:
         raise LearnError(f"episodes_per_candidate must be an integer >= 1, got {m}")
     if c.draw_scope not in DRAW_SCOPES:
         raise LearnError(f"draw_scope must be one of {', '.join(DRAW_SCOPES)}, got {c.draw_scope!r}")
+    if not isinstance(c.worst_stratum, bool):
+        raise LearnError(f"worst_stratum must be true or false, got {c.worst_stratum!r}")
     r = c.mean_learning_rate
     if not (isinstance(r, int | float) and 0.0 < r <= 1.0):
         raise LearnError(f"mean_learning_rate must be in (0, 1], got {r}")

@@ -124,6 +124,7 @@ def test_the_learned_policy_episodes_are_unperturbed() -> None:
         ("episodes_per_candidate", 0),
         ("episodes_per_candidate", 1.5),
         ("draw_scope", "sometimes"),
+        ("worst_stratum", "yes"),
         ("mean_learning_rate", 0.0),
         ("mean_learning_rate", 1.5),
     ],

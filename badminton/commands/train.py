@@ -37,7 +37,7 @@ HYPER = (
     ("--obs-high", "obs_high", "floats", "feature box high corner, comma separated (default: the env's)"),
     ("--min-rcond", "min_rcond", float, "refuse A^-1 b below this reciprocal condition (default 1e-14)"),
     ("--max-abs-theta", "max_abs_theta", float, "refuse updates beyond this |theta|, V (default 10)"),
-    ("--popsize", "popsize", int, "switching: CMA-ES candidates (episodes) per generation (default 6)"),
+    ("--popsize", "popsize", int, "switching: CMA-ES candidates per generation (default 4)"),
     (
         "--initial-step",
         "initial_step",
@@ -52,7 +52,7 @@ HYPER = (
         "--action-noise",
         "action_noise",
         float,
-        "switching: exploration noise, fraction of the half range (0.1)",
+        "switching: Gaussian action noise, fraction of the half range (default 0)",
     ),
 )
 
