@@ -66,7 +66,7 @@ from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.rollout import Episode, run_episode
 from badminton_twin.learn.state import EpisodeCallback
-from badminton_twin.learn.switching_explore import Perturbation, exploring_actor
+from badminton_twin.learn.switching_explore import Actor, Perturbation, exploring_actor
 from badminton_twin.learn.switching_policy import SwitchingPolicy, action_bounds
 from badminton_twin.learn.switching_state import SwitchingState
 
@@ -299,7 +299,7 @@ class _Episodes:
                 raise LearnError(f"the checkpoint does not replay at episode {i + 1} (other settings?)")
             return st.returns[i]
         pol = self.make_policy(x)
-        act = pol.action
+        act: Actor = pol.action
         if stratum is not None:
             act = exploring_actor(pol, self.perturbation, st.seed, stratum[0], (stratum[1], self.m))
         ep = run_episode(self.env, act, self.max_steps, episode_seed(st.seed, i))
