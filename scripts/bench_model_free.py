@@ -4,7 +4,8 @@ Three learners on the default twin, each seed:
 
 * ``switching``: the structured learner (``badminton train --algo switching``: a
   switching-curve policy, its three parameters searched by CMA-ES on episode returns) on
-  ``BadmintonHitMinTime-v0``, ``--episodes`` episodes (every rollout counted);
+  ``BadmintonHitMinTime-v0``, ``--episodes`` episodes (every rollout counted), with the
+  defaults of ``SwitchingConfig`` (the robust search: perturbed, stratified exploring episodes);
 * ``mnac-eq9``: mNAC with the paper's settings on eq. (9) (``BadmintonHit-v0``), measured at
   200 episodes (the paper's budget) and at ``--mnac-episodes`` (default 1000);
 * ``two-step``: the paper's "two-step learning": those first 200 eq. (9) episodes, then mNAC
