@@ -53,6 +53,7 @@ FORMATS = {
     "badminton-twin/lti-model": "lti-model",
     "badminton-twin/voltage-profile": "plan-json",
     "badminton-twin/gaussian-rbf-policy": "policy",
+    "badminton-twin/switching-policy": "policy",
     "badminton-controller/1": "controller",
     "badminton-study/1": "study-manifest",
 }

@@ -196,6 +196,10 @@ def test_resume_continues_and_refuses_a_changed_configuration(tmp_path: Path, ca
         (["--algo", "enac", "--lambda", "0.5"], "--lambda"),
         (["--episodes", "0"], "--episodes"),
         (["--resume"], "not found"),
+        (["--algo", "switching", "--worst-stratum", "maybe"], "--worst-stratum"),
+        (["--algo", "switching", "--action-gain-spread", "1.5"], "action_gain_spread"),
+        (["--algo", "switching", "--draw-scope", "sometimes"], "draw_scope"),
+        (["--velocity-noise", "0.1"], "--velocity-noise"),
     ],
 )
 def test_bad_input_gives_one_line_and_status_2(tmp_path: Path, capsys, argv, message) -> None:
@@ -244,3 +248,31 @@ def test_serve_refuses_unsafe_or_useless_policy_files(tmp_path: Path, capsys) ->
 
 if os.name != "posix":  # pragma: no cover
     pytest.skip("signals", allow_module_level=True)
+
+
+def test_the_switching_robust_search_is_set_from_the_command_line(tmp_path: Path, capsys) -> None:
+    """With its perturbations off and one episode per candidate, the robust search is the plain
+    one: a different run from the default's, and its configuration is the checkpoint's."""
+    base = ["train", "--algo", "switching", "--episodes", "20", "--no-progress", "--json"]
+    assert main([*base, "--out", str(tmp_path / "default")]) == 0
+    default = json.loads(capsys.readouterr().out)
+    plain = [
+        "--action-gain-spread",
+        "0",
+        "--velocity-lag-steps",
+        "0",
+        "--velocity-noise",
+        "0",
+        "--episodes-per-candidate",
+        "1",
+        "--worst-stratum",
+        "false",
+    ]
+    assert main([*base, "--out", str(tmp_path / "plain"), *plain]) == 0
+    off = json.loads(capsys.readouterr().out)
+    assert off["final_total_reward"] != default["final_total_reward"]
+    # the checkpoint records them: a resume goes on with them and refuses another value
+    more = [*base, "--episodes", "24", "--out", str(tmp_path / "plain"), "--resume"]
+    assert main([*more, "--velocity-noise", "0.1"]) == 2
+    assert "velocity_noise_rad_s=0.0" in capsys.readouterr().err
+    assert main(more) == 0

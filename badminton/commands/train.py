@@ -54,6 +54,48 @@ HYPER = (
         float,
         "switching: Gaussian action noise, fraction of the half range (default 0)",
     ),
+    (
+        "--action-gain-spread",
+        "action_gain_spread",
+        float,
+        "switching: exploring commands scaled by 1 - d (j + u) / m, d in [0, 1) (default 0.15; 0: off)",
+    ),
+    (
+        "--velocity-lag-steps",
+        "velocity_lag_steps",
+        float,
+        "switching: exploring velocity readings lag up to this many control steps (default 0.5; 0: off)",
+    ),
+    (
+        "--velocity-noise",
+        "velocity_noise_rad_s",
+        float,
+        "switching: noise on the exploring velocity readings, rad/s (default 0.1; 0: off)",
+    ),
+    (
+        "--episodes-per-candidate",
+        "episodes_per_candidate",
+        int,
+        "switching: perturbed episodes (strata) per candidate (default 2)",
+    ),
+    (
+        "--worst-stratum",
+        "worst_stratum",
+        "bool",
+        "switching: score a candidate by its worst stratum (true, default) or their mean (false)",
+    ),
+    (
+        "--draw-scope",
+        "draw_scope",
+        str,
+        "switching: perturbations shared per generation (default) or episode",
+    ),
+    (
+        "--mean-learning-rate",
+        "mean_learning_rate",
+        float,
+        "switching: CMA-ES mean learning rate (default 0.5)",
+    ),
 )
 
 
@@ -119,6 +161,11 @@ def _parse_value(flag: str, typ: Any, raw: str) -> Any:
             if not all(math.isfinite(v) for v in vals):
                 raise ValueError
             return vals
+        if typ == "bool":
+            low = raw.strip().lower()
+            if low not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return low in ("true", "1", "yes")
         if typ is float:
             v = float(raw)
             if not math.isfinite(v):
