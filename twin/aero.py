@@ -80,7 +80,7 @@ class ShuttleAero:
         self._vel = np.zeros(6)
         ipos = np.asarray(model.body_ipos[self.body], dtype=float)
         # body frame -> centre of mass and centre of pressure, in body coordinates
-        self._ipos = tuple(float(v) for v in ipos)
+        self._ipos: Vec3 = (float(ipos[0]), float(ipos[1]), float(ipos[2]))
         self._cop = tuple(float(v) for v in np.asarray(model.site_pos[site.id]) - ipos)
         self.lever_m = float(np.linalg.norm(self._cop))
         q = 0.5 * c.air_density_kg_m3 * c.area_m2
@@ -117,7 +117,7 @@ class ShuttleAero:
     @property
     def com_offset_m(self) -> tuple[float, float, float]:
         """The centre of mass in the body frame."""
-        return self._ipos  # type: ignore[return-value]
+        return self._ipos
 
     def wrench_now(self, data: mujoco.MjData) -> Wrench:
         """:meth:`wrench` from MuJoCo's kinematics and velocities of ``data``'s current state

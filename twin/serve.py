@@ -34,7 +34,7 @@ from badminton_twin.twin.drop import drop_raise_m, measure_drop_time
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.model import Twin
-from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask
+from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import (
     ContactRecord,
     ServeRecording,
@@ -62,9 +62,6 @@ BRAKE_SATURATION_RAD_S = 0.5
 #: The shuttle's flight is read this long after the first contact (once it is not touching):
 #: a hit can be several impacts while the racket still accelerates.
 SHUTTLE_SETTLE_S = 0.02
-#: q at or beyond these lies in a buffer region of eq. (8) (``rewards.in_buffer``, inlined in
-#: the per-step loops).
-_BUFFER_BELOW_RAD, _BUFFER_ABOVE_RAD = LOWER_BUFFER_RAD[1], UPPER_BUFFER_RAD[0]
 #: Tolerance of "a multiple of the physics step".
 _GRID_TOL_S = 1e-9
 
@@ -361,7 +358,7 @@ class ServeRunner:
                 frac = (q_hit - q_prev) / (q - q_prev)
                 rec.cross_time_s = t_prev + frac * (d.time - t_prev)
                 rec.cross_velocity_rad_s = qd_prev + frac * (vel - qd_prev)
-            elif q <= _BUFFER_BELOW_RAD or q >= _BUFFER_ABOVE_RAD:  # rewards.in_buffer, inlined
+            elif in_buffer(q):
                 rec.buffer_entered = True
                 rec.buffer_time_s = d.time
             else:
@@ -405,10 +402,8 @@ class ServeRunner:
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = qvel[hv]
-            if not in_buffer_after:
-                q = qpos[hq]
-                if q <= _BUFFER_BELOW_RAD or q >= _BUFFER_ABOVE_RAD:
-                    in_buffer_after = True
+            if not in_buffer_after and in_buffer(qpos[hq]):
+                in_buffer_after = True
             if watching or (log.first is not None and contact.first_step < 0):  # touched, flight not read
                 watching = self._watch_contact(contact, i, plan.settle_steps)
         rec.steps = i
