@@ -11,6 +11,8 @@
   controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
   so a serve costs its motion, contact substeps (0.125 ms, ``twin/stepping.py``) and
   follow-through;
+* the same serves with the shuttle's aerodynamics applied from Python instead of the
+  compiled MuJoCo plugin (``Twin(aero_plugin=False)``, the twin before the plugin);
 * the same complete serves with the default plan (``badminton plan``'s profile, the
   controller a user serves with: one clean hit) interleaved with them.
 
@@ -74,6 +76,7 @@ def main() -> None:
     tw = Twin()
     runner = ServeRunner(tw)
     no_flight = ServeRunner(Twin(), ServeConfig(fly_to_floor=False))
+    python_aero = ServeRunner(Twin(aero_plugin=False))  # the force law from Python (no plugin)
     task = runner.config.task
     ctrl = nominal_bang_bang(tw, task)
     plan = plan_controller(tw, task)
@@ -86,9 +89,11 @@ def main() -> None:
         "serves": [],
         "no_flight": [],
         "plan": [],
+        "python_aero": [],
     }
     serves_per_s(runner, ctrl, 3)  # warm up
     serves_per_s(no_flight, ctrl, 3)
+    serves_per_s(python_aero, ctrl, 3)
     for _ in range(args.repeats):
         for _ in range(20):
             rows["raw"].append(raw_steps_per_s(bare, n_env))
@@ -97,6 +102,7 @@ def main() -> None:
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
         rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
         rows["plan"].append(serves_per_s(runner, plan, 40))
+        rows["python_aero"].append(serves_per_s(python_aero, ctrl, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
     motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
@@ -112,6 +118,8 @@ def main() -> None:
         "serves_per_s": med["serves"],
         "serves_without_flight_per_s": med["no_flight"],
         "plan_serves_per_s": med["plan"],
+        "python_aero_serves_per_s": med["python_aero"],
+        "aero_plugin": tw.stepper.aero.compiled,
         "plan_contact_substeps_per_serve": plan_substeps,
         "flight_steps_per_serve": int(runner.run(ctrl).trace.flight.time_s.size - 1),
         "physics_steps_per_serve": steps_per_serve,
@@ -142,6 +150,12 @@ def main() -> None:
         f"  the same without the flight    {out['serves_without_flight_per_s']:10.1f} serves/s      "
         f"(before issue 15; the flight adds {out['flight_steps_per_serve']} steps of the shuttle alone, "
         f"{1e3 / out['serves_per_s'] - 1e3 / out['serves_without_flight_per_s']:.2f} ms)"
+    )
+    print(
+        f"  the same, aerodynamics in Python {out['python_aero_serves_per_s']:8.1f} serves/s      "
+        f"(without the compiled plugin, twin/native.py; the plugin is "
+        f"{'in use' if out['aero_plugin'] else 'NOT installed'}: "
+        f"x{out['serves_per_s'] / out['python_aero_serves_per_s']:.2f})"
     )
     print(
         f"complete serves, default plan      {out['plan_serves_per_s']:10.1f} serves/s      "

@@ -67,7 +67,13 @@ def test_the_environment_id_makes_the_env(tmp_path: Path) -> None:
 
 
 def test_the_distribution_installs_one_top_level_name() -> None:
-    dist = metadata.distribution("badminton-twin")
+    # the installed distribution (an in-place build leaves badminton_twin.egg-info in the checkout)
+    repo = Path(__file__).resolve().parents[1]
+    dist = next(
+        d
+        for d in metadata.distributions(name="badminton-twin")
+        if Path(str(d.locate_file(""))).resolve() != repo
+    )
     files = [str(f) for f in dist.files or []]
     tops = set()
     for f in files:

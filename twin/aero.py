@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.errors import TwinError, require_non_negative, require_positive
+from badminton_twin.twin.native import AERO_NUMERIC, has_aero_plugin
 
 Vec3 = tuple[float, float, float]
 #: (force, torque about the centre of mass), world frame
@@ -87,6 +88,11 @@ class ShuttleAero:
         self._kd = q * c.drag_coefficient
         self._kn = q * c.crossflow_coefficient
         self._kq = q * c.pitch_damping_coefficient * self.lever_m**2
+        #: MuJoCo computes the law in every step (the compiled plugin, :mod:`.native`): the
+        #: coefficients go into the model, and :meth:`apply` is never needed
+        self.compiled = has_aero_plugin(model, self.body)
+        if self.compiled:
+            model.numeric(AERO_NUMERIC).data[:] = (self._kd, self._kn, self._kq)
 
     def wrench(self, qpos: np.ndarray, qvel: np.ndarray) -> Wrench:
         """(force, torque about the centre of mass), world frame, for the free joint's state."""

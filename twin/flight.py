@@ -32,6 +32,7 @@ import numpy as np
 
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
+from badminton_twin.twin.native import AERO_NUMERIC, AERO_PLUGIN, has_aero_plugin
 
 if TYPE_CHECKING:
     from badminton_twin.twin.model import Twin
@@ -121,21 +122,30 @@ class FlightPath:
 
 
 def _free_flight_xml(model: mujoco.MjModel, timestep_s: float) -> str:
-    """MJCF of the shuttle alone (its mass, inertia and centre of pressure from ``model``)."""
+    """MJCF of the shuttle alone (its mass, inertia and centre of pressure from ``model``),
+    with the compiled aerodynamics (:mod:`.native`) where ``model``'s shuttle has them."""
     b = int(model.body("shuttle").id)
     site = int(model.site("shuttle_pressure").id)
+    compiled = has_aero_plugin(model, b)
 
     def fmt(v: np.ndarray) -> str:
         return " ".join(repr(float(x)) for x in v)
 
     return (
         f'<mujoco model="shuttle_alone"><option timestep="{timestep_s!r}" integrator="Euler" '
-        'density="0" viscosity="0" gravity="0 0 -9.81"/><worldbody><body name="shuttle">'
-        '<freejoint name="shuttle_free"/>'
+        'density="0" viscosity="0" gravity="0 0 -9.81"/>'
+        + (
+            f'<custom><numeric name="{AERO_NUMERIC}" size="3"/></custom><extension>'
+            f'<plugin plugin="{AERO_PLUGIN}"><instance name="aero"/></plugin></extension>'
+            if compiled
+            else ""
+        )
+        + '<worldbody><body name="shuttle"><freejoint name="shuttle_free"/>'
         f'<inertial pos="{fmt(model.body_ipos[b])}" quat="{fmt(model.body_iquat[b])}" '
         f'mass="{float(model.body_mass[b])!r}" diaginertia="{fmt(model.body_inertia[b])}"/>'
         f'<site name="shuttle_pressure" pos="{fmt(model.site_pos[site])}"/>'
-        "</body></worldbody></mujoco>"
+        + ('<plugin instance="aero"/>' if compiled else "")
+        + "</body></worldbody></mujoco>"
     )
 
 
@@ -170,6 +180,7 @@ class FreeFlight:
         yaw = math.radians(placement.robot_yaw_deg)
         cy, sy = math.cos(yaw), math.sin(yaw)
         xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench_now, float(m.opt.timestep)
+        compiled = self.aero.compiled  # MuJoCo computes the wrench in mj_step1
         times: list[float] = []
         pos: list[tuple[float, float, float]] = []
         axes: list[tuple[float, float, float]] = []
@@ -211,7 +222,8 @@ class FreeFlight:
                     t_end, end = (k - 1 + f) * h, "floor"
                     break
             prev_y = y
-            xfrc[:] = wrench(d)
+            if not compiled:
+                xfrc[:] = wrench(d)
             mujoco.mj_step2(m, d)
         return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)
 

@@ -1,4 +1,4 @@
-"""The MuJoCo twin of the badminton robot: loading, named SI accessors, variations.
+"""The MuJoCo twin of the badminton robot: named SI accessors, variations (loading: :mod:`.scene`).
 
 The physics lives in ``assets/badminton_robot.xml`` and ``assets/scene.xml``; this module
 only finds things in it by name and reads them out in SI units, like dm_control's
@@ -16,62 +16,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from badminton_twin.twin._assets import default_scene_path
 from badminton_twin.twin.aero import AeroConfig
 from badminton_twin.twin.errors import TwinError, TwinWarning, require_finite
+from badminton_twin.twin.scene import load_model
 from badminton_twin.twin.stepping import ContactLog, RacketContact, ShuttleStepper
 from badminton_twin.twin.variation import ModelVariation
 
 #: (file, recorded, this twin) fingerprint mismatches already warned of in this process.
 _WARNED_FINGERPRINTS: set[tuple[str, str, str]] = set()
-
-#: Names the code relies on; a user's MJCF must define all of them.
-REQUIRED_NAMES: dict[str, tuple[str, ...]] = {
-    "joint": ("rail", "roll", "hit", "racket_flex", "shuttle_free"),
-    "body": ("racket_hub", "racket_shaft", "racket_head", "shuttle", "drop_mechanism"),
-    "geom": ("string_bed", "shuttle_cork", "shuttle_skirt"),
-    "site": ("sweet_spot", "shuttle_cork", "shuttle_centre", "shuttle_pressure", "release_point"),
-    "actuator": ("rail_motor", "roll_motor", "hit_motor"),
-    "equality": ("lock_rail", "lock_roll", "shuttle_hold"),
-    "sensor": ("racket_shuttle_contact",),
-    "key": ("serve_ready",),
-}
-
-_OBJ = {
-    "joint": mujoco.mjtObj.mjOBJ_JOINT,
-    "body": mujoco.mjtObj.mjOBJ_BODY,
-    "geom": mujoco.mjtObj.mjOBJ_GEOM,
-    "site": mujoco.mjtObj.mjOBJ_SITE,
-    "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
-    "equality": mujoco.mjtObj.mjOBJ_EQUALITY,
-    "sensor": mujoco.mjtObj.mjOBJ_SENSOR,
-    "key": mujoco.mjtObj.mjOBJ_KEY,
-}
-
-
-def load_model(path: str | Path | None = None) -> mujoco.MjModel:
-    """Load and check an MJCF scene (the default serve scene when ``path`` is None).
-
-    Raises TwinError with a one-line message for a missing file, an MJCF MuJoCo refuses,
-    or a model that lacks one of the names in :data:`REQUIRED_NAMES`.
-    """
-    scene = Path(path) if path is not None else default_scene_path()
-    if not scene.is_file():
-        raise TwinError(f"MJCF file not found: {scene}")
-    try:
-        model = mujoco.MjModel.from_xml_path(str(scene))
-    except ValueError as exc:  # MuJoCo's parse and compile errors
-        first = " ".join(str(exc).split())
-        raise TwinError(f"malformed MJCF {scene}: {first}") from None
-    missing = [
-        f"{kind} '{name}'"
-        for kind, names in REQUIRED_NAMES.items()
-        for name in names
-        if mujoco.mj_name2id(model, _OBJ[kind], name) < 0
-    ]
-    if missing:
-        raise TwinError(f"MJCF {scene} lacks {', '.join(missing)}")
-    return model
 
 
 def tilt_shuttle(quat: np.ndarray, tilt_deg: float) -> None:
@@ -112,7 +64,7 @@ class TwinAddresses:
 
     @classmethod
     def of(cls, m: mujoco.MjModel) -> TwinAddresses:
-        """The addresses in ``m`` (which must define :data:`REQUIRED_NAMES`)."""
+        """The addresses in ``m`` (which must define :data:`.scene.REQUIRED_NAMES`)."""
         return cls(
             hit_qpos=int(m.joint("hit").qposadr[0]),
             hit_qvel=int(m.joint("hit").dofadr[0]),
@@ -152,8 +104,9 @@ class Twin:
         aero: AeroConfig | None = None,
         contact_substeps: int = 8,
         feather_substeps: int = 2,
+        aero_plugin: bool | None = None,
     ) -> None:
-        self.model = model if model is not None else load_model(scene_path)
+        self.model = model if model is not None else load_model(scene_path, aero_plugin=aero_plugin)
         if variation is not None:
             variation.apply(self.model)
         self.data = mujoco.MjData(self.model)

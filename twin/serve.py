@@ -280,7 +280,10 @@ class ServeRunner:
             return self._fall
         m, d = twin.model, twin.data
         n = max(plan.hit_step, plan.times.start_step) if last_step is None else last_step
-        n_more = plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s)  # wrenches beyond t_h
+        # wrenches beyond t_h, replayed by the Python aerodynamics (the compiled plugin needs none)
+        n_more = (
+            0 if twin.stepper.aero.compiled else plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s)
+        )
         qpos = np.empty((n + 1, m.nq))
         qdot = np.empty(n + 1)
         states = np.empty((n + 1, mujoco.mj_stateSize(m, _STATE)))
@@ -324,7 +327,7 @@ class ServeRunner:
         d, a = twin.data, twin.addresses
         hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-        log = twin.contacts
+        log, step = twin.contacts, twin.stepper.step  # twin.step() without its call
         r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
         contact = rec.contact
         limit = twin.drive_limit_v
@@ -348,7 +351,7 @@ class ServeRunner:
             ctrl[act] = u_drive
             r_ucmd[i] = u_cmd  # applied during [t_i, t_i + dt)
             r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
-            twin.step()
+            step(1, log)
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = vel = qvel[hv]
@@ -378,7 +381,7 @@ class ServeRunner:
         d, a = twin.data, twin.addresses
         hq, hv, act = a.hit_qpos, a.hit_qvel, a.ctrl_hit
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-        log = twin.contacts
+        log, step = twin.contacts, twin.stepper.step  # twin.step() without its call
         r_qpos, r_qd, r_ucmd, r_uapp = rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied
         contact = rec.contact
         limit = twin.drive_limit_v
@@ -398,7 +401,7 @@ class ServeRunner:
             ctrl[act] = u_drive
             r_ucmd[i] = u_cmd
             r_uapp[i] = limit if u_drive > limit else (-limit if u_drive < -limit else u_drive)
-            twin.step()
+            step(1, log)
             i += 1
             r_qpos[i] = qpos
             r_qd[i] = qvel[hv]

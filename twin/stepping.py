@@ -121,6 +121,8 @@ class ShuttleStepper:
         #: no point of the shuttle is further than this from its centre of mass
         self._reach = max([abs(self._cork_c) + self._cork_r] + [math.hypot(z, r) for z, r in self._circles])
         self._vel = np.zeros(6)
+        #: MuJoCo computes the aerodynamics in its passive forces (the compiled plugin)
+        self._compiled = self.aero.compiled
         # views into data (cheap to read every step)
         self._q = data.qpos
         self._eq = data.eq_active
@@ -150,7 +152,7 @@ class ShuttleStepper:
         now, instead of computing it, until the first fine (contact) step or the rows run
         out: the shuttle's free fall is the same whatever the racket does until it is
         touched, so a serve replays the wrenches of the cached fall."""
-        self._given = wrenches
+        self._given = None if self._compiled else wrenches  # compiled: MuJoCo computes them
         self._given_i = 0
 
     def for_data(self, data: mujoco.MjData) -> ShuttleStepper:
@@ -221,6 +223,11 @@ class ShuttleStepper:
     def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
         m, data = self.model, self.data
         for _ in range(nstep):
+            if self._skip > 0 and self._compiled:  # far from the strings, MuJoCo does the wrench
+                self._skip -= 1
+                self._near = False
+                mujoco.mj_step(m, data)
+                continue
             if self._eq[self._hold]:
                 mujoco.mj_step(m, data)
                 continue
@@ -278,6 +285,9 @@ class ShuttleStepper:
                 return False
             self._fine_last = False
             mujoco.mj_step1(m, data)
+        elif self._compiled and self._skipped():  # far from the strings, no wrench to write
+            mujoco.mj_step(m, data)
+            return True
         else:
             mujoco.mj_step1(m, data)
             if not self._skipped():
@@ -285,7 +295,8 @@ class ShuttleStepper:
                 if n > 1:
                     self._fine_step(data, n, log)
                     return False
-        self._xfrc[:] = self.aero.wrench_now(data)
+        if not self._compiled:
+            self._xfrc[:] = self.aero.wrench_now(data)
         mujoco.mj_step2(m, data)
         return True
 
@@ -296,7 +307,8 @@ class ShuttleStepper:
             if n > 1:
                 self._fine_step(data, n, log)
                 return False
-        self._xfrc[:] = self.aero.wrench(self._q, data.qvel)
+        if not self._compiled:
+            self._xfrc[:] = self.aero.wrench(self._q, data.qvel)
         mujoco.mj_step(self.model, data)
         return True
 
@@ -334,7 +346,8 @@ class ShuttleStepper:
         t_end = data.time + dt
         h = dt / n
         m.opt.timestep = h
-        self._xfrc[:] = wrench(self._q, data.qvel)  # ~1 % of a contact force: once per step
+        if not self._compiled:  # ~1 % of a contact force: once per step (compiled: every substep)
+            self._xfrc[:] = wrench(self._q, data.qvel)
         try:
             for _ in range(n):
                 mujoco.mj_step(m, data)

@@ -1,0 +1,49 @@
+"""The compiled part of the package: the shuttle's aerodynamics as a MuJoCo plugin.
+
+Everything else is in ``pyproject.toml``. The plugin (``twin/csrc/shuttle_aero.c``) is built
+against the headers and library of the ``mujoco`` package in the build environment; it is
+optional: where it cannot be built (no C compiler, a platform whose MuJoCo library is named
+differently), the package installs without it and the twin applies the same force law from
+Python (``badminton_twin.twin.native``).
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+class BuildMujocoPlugin(build_ext):
+    """Points the plugin at the build environment's MuJoCo (imported only when building)."""
+
+    def build_extensions(self) -> None:
+        import mujoco
+
+        root = Path(mujoco.__file__).resolve().parent
+        library = f"libmujoco.so.{mujoco.__version__}"
+        if sys.platform.startswith("linux") and (root / library).is_file():
+            for ext in self.extensions:
+                ext.include_dirs.append(str(root / "include"))
+                ext.library_dirs.append(str(root))
+                ext.extra_link_args.append(f"-l:{library}")
+        else:  # optional: a warning, and the pure-Python force law
+            self.extensions = []
+            warnings.warn(f"no {library} in {root}: the aerodynamics plugin is not built", stacklevel=1)
+        super().build_extensions()
+
+
+setup(
+    ext_modules=[
+        Extension(
+            "badminton_twin.twin._shuttle_aero",
+            sources=["twin/csrc/shuttle_aero.c"],
+            extra_compile_args=["-O2", "-std=c99"],
+            optional=True,
+        )
+    ],
+    cmdclass={"build_ext": BuildMujocoPlugin},
+)

@@ -1,0 +1,138 @@
+"""The compiled shuttle aerodynamics (twin/csrc/shuttle_aero.c, twin/native.py): installed,
+the same forces as the Python law, a closed-form drag, and the same serve on both paths."""
+
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+import pytest
+
+from badminton_twin.control.twin_plan import plan_controller
+from badminton_twin.twin import ServeRunner, Twin
+from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.flight import FreeFlight
+from badminton_twin.twin.native import has_aero_plugin, plugin_slot
+from badminton_twin.twin.scene import load_model
+
+
+@pytest.fixture(scope="module")
+def compiled() -> Twin:
+    return Twin(aero_plugin=True)
+
+
+@pytest.fixture(scope="module")
+def python() -> Twin:
+    return Twin(aero_plugin=False)
+
+
+def _free_state(tw: Twin, rng: np.random.Generator) -> None:
+    """The shuttle released, at a random attitude, velocity and spin; forward dynamics."""
+    a = tw.addresses
+    tw.reset()
+    tw.data.eq_active[a.hold_eq] = 0
+    q = rng.normal(size=4)
+    tw.data.qpos[a.shuttle_qpos + 3 : a.shuttle_qpos + 7] = q / np.linalg.norm(q)
+    tw.data.qvel[a.shuttle_qvel : a.shuttle_qvel + 6] = rng.normal(size=6) * [8, 8, 8, 40, 40, 40]
+
+
+def test_the_plugin_is_built_and_used_by_default() -> None:
+    assert plugin_slot() >= 0, "the package was installed without its compiled aerodynamics"
+    tw = Twin()
+    assert tw.stepper.aero.compiled
+    assert has_aero_plugin(tw.model, tw.addresses.shuttle_body)
+    assert not Twin(aero_plugin=False).stepper.aero.compiled
+
+
+def test_compiled_forces_equal_the_python_law(compiled: Twin, python: Twin) -> None:
+    """The plugin's passive force against the Python wrench applied through xfrc_applied:
+    the same generalised accelerations of the shuttle, at random states."""
+    rng = np.random.default_rng(7)
+    v = compiled.addresses.shuttle_qvel
+    aero = ShuttleAero(python.model)
+    for _ in range(20):
+        _free_state(compiled, rng)
+        python.data.qpos[:] = compiled.data.qpos
+        python.data.qvel[:] = compiled.data.qvel
+        python.data.eq_active[:] = compiled.data.eq_active
+        mujoco.mj_forward(compiled.model, compiled.data)
+        mujoco.mj_forward(python.model, python.data)
+        python.data.xfrc_applied[python.addresses.shuttle_body] = aero.wrench_now(python.data)
+        mujoco.mj_forward(python.model, python.data)
+        qacc_c, qacc_p = compiled.data.qacc[v : v + 6], python.data.qacc[v : v + 6]
+        gravity_free = qacc_p - np.array([0, 0, -9.81, 0, 0, 0])  # aerodynamics alone, linear part
+        assert np.abs(gravity_free).max() > 1.0  # a real aerodynamic load
+        np.testing.assert_allclose(qacc_c, qacc_p, rtol=1e-9, atol=1e-9)
+    python.data.xfrc_applied[:] = 0.0
+
+
+def test_axial_flight_feels_the_closed_form_drag(compiled: Twin) -> None:
+    """Cork first along its axis at 10 m/s: no spin, no cross-flow; the drag is
+    rho S C_D v^2 / 2 against the motion (Cohen 2015), with nothing written to xfrc_applied."""
+    tw, a, c = compiled, compiled.addresses, compiled.stepper.aero.config
+    tw.reset()
+    tw.data.eq_active[a.hold_eq] = 0
+    tw.data.qpos[a.shuttle_qpos + 3 : a.shuttle_qpos + 7] = (1, 0, 0, 0)  # axis +z: cork down
+    tw.data.qvel[a.shuttle_qvel : a.shuttle_qvel + 6] = (0, 0, -10.0, 0, 0, 0)
+    mujoco.mj_forward(tw.model, tw.data)
+    assert not tw.data.xfrc_applied.any()
+    drag = 0.5 * c.air_density_kg_m3 * c.area_m2 * c.drag_coefficient * 10.0**2
+    az = tw.data.qacc[a.shuttle_qvel + 2]
+    assert az == pytest.approx(-9.81 + drag / tw.shuttle_mass_kg(), rel=1e-9)
+
+
+def test_the_config_reaches_the_plugin() -> None:
+    """AeroConfig's coefficients are what MuJoCo applies: without drag the shuttle falls freely."""
+    tw = Twin(aero=AeroConfig(drag_coefficient=0.0, crossflow_coefficient=0.0))
+    a = tw.addresses
+    tw.reset()
+    tw.data.eq_active[a.hold_eq] = 0
+    tw.data.qvel[a.shuttle_qvel + 2] = -6.0
+    mujoco.mj_forward(tw.model, tw.data)
+    assert tw.data.qacc[a.shuttle_qvel + 2] == pytest.approx(-9.81, abs=1e-12)
+
+
+def test_copies_keep_the_plugin(compiled: Twin) -> None:
+    """A copied model and a copied data step exactly like the originals; a new data of the
+    copied model carries the plugin too."""
+    rng = np.random.default_rng(3)
+    _free_state(compiled, rng)
+    m, d = compiled.model, compiled.data
+    m2, d2 = copy.deepcopy(m), copy.copy(d)
+    for _ in range(50):
+        mujoco.mj_step(m, d)
+        mujoco.mj_step(m2, d2)
+    np.testing.assert_array_equal(d.qpos, d2.qpos)
+    other = mujoco.MjData(m2)  # a fresh data of the copied model (no solver warm start)
+    other.qpos[:], other.qvel[:], other.eq_active[:] = d.qpos, d.qvel, d.eq_active
+    mujoco.mj_step(m, d)
+    mujoco.mj_step(m2, other)
+    np.testing.assert_allclose(d.qpos, other.qpos, rtol=0, atol=1e-10)
+
+
+def test_a_serve_is_the_same_on_both_paths(compiled: Twin, python: Twin) -> None:
+    """The plan's serve: the same contact, launch within 0.2 %, landing within 2 mm (the
+    compiled law is also applied in every contact substep, the Python one once per step)."""
+    results = []
+    for tw in (compiled, python):
+        runner = ServeRunner(tw)
+        results.append(runner.run(plan_controller(tw, runner.config.task)).score)
+    c, p = results
+    assert c.first_contact_part == p.first_contact_part == "cork"
+    assert c.contact_time_s == p.contact_time_s
+    assert c.shuttle_speed_after_hit_m_s == pytest.approx(p.shuttle_speed_after_hit_m_s, rel=2e-3)
+    assert c.landing_point_m is not None and p.landing_point_m is not None
+    assert np.hypot(*np.subtract(c.landing_point_m, p.landing_point_m)) < 2e-3
+
+
+def test_the_free_flight_uses_the_plugin_of_its_twin(compiled: Twin, python: Twin) -> None:
+    assert FreeFlight(compiled.model).aero.compiled
+    assert not FreeFlight(python.model).aero.compiled
+
+
+def test_a_user_scene_without_a_shuttle_body_is_refused_by_name(tmp_path) -> None:
+    scene = tmp_path / "empty.xml"
+    scene.write_text("<mujoco><worldbody/></mujoco>", encoding="utf-8")
+    with pytest.raises(Exception, match="lacks"):
+        load_model(scene)

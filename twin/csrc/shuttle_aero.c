@@ -1,0 +1,130 @@
+// The shuttle's aerodynamics as a MuJoCo passive-force plugin: the force law of
+// twin/aero.py (ShuttleAero._law), computed inside mj_passive instead of in Python.
+//
+// An instance sits on the shuttle body; it reads the centre of pressure from the site
+// "shuttle_pressure" of that body and its three coefficients, in SI, from the custom numeric
+// "shuttle_aero" = (q S C_D, q S C_N, q S C_q l^2), which ShuttleAero writes (q = rho / 2).
+// From the centre of pressure's velocity u, the spin w and the shuttle's axis a (body z):
+//   F   = -|u| (kd u + kn (u - (u.a) a))        applied at the centre of pressure
+//   tau = -kq |u| (w - (w.a) a)                 a pure torque (pitch damping)
+// both added to qfrc_passive by mj_applyFT.  The library registers the plugin when it is
+// loaded (twin/native.py), and only if it runs against the MuJoCo it was compiled for.
+#include <stdint.h>
+#include <stdlib.h>
+
+#include <mujoco/mujoco.h>
+
+#define AERO_PLUGIN_NAME "badminton_twin.shuttle_aero"
+
+typedef struct {
+  int body;     // the shuttle body carrying the instance
+  int site;     // its centre of pressure
+  int numeric;  // the coefficients
+} AeroInstance;
+
+static int aero_nstate(const mjModel* m, int instance) {
+  (void)m;
+  (void)instance;
+  return 0;
+}
+
+static int aero_init(const mjModel* m, mjData* d, int instance) {
+  int body = -1;
+  for (int b = 1; b < m->nbody; b++) {
+    if (m->body_plugin[b] == instance) {
+      body = b;
+      break;
+    }
+  }
+  int site = mj_name2id(m, mjOBJ_SITE, "shuttle_pressure");
+  int numeric = mj_name2id(m, mjOBJ_NUMERIC, "shuttle_aero");
+  if (body < 0 || site < 0 || m->site_bodyid[site] != body || numeric < 0 ||
+      m->numeric_size[numeric] != 3) {
+    mju_warning(AERO_PLUGIN_NAME ": needs a body carrying it, its site 'shuttle_pressure' "
+                "and a numeric 'shuttle_aero' of size 3");
+    return -1;
+  }
+  AeroInstance* a = (AeroInstance*)malloc(sizeof(AeroInstance));
+  if (!a) return -1;
+  a->body = body;
+  a->site = site;
+  a->numeric = numeric;
+  d->plugin_data[instance] = (uintptr_t)a;
+  return 0;
+}
+
+static void aero_destroy(mjData* d, int instance) {
+  free((void*)d->plugin_data[instance]);
+  d->plugin_data[instance] = 0;
+}
+
+static void aero_copy(mjData* dest, const mjModel* m, const mjData* src, int instance) {
+  (void)m;
+  AeroInstance* a = (AeroInstance*)malloc(sizeof(AeroInstance));
+  if (a) *a = *(const AeroInstance*)src->plugin_data[instance];
+  dest->plugin_data[instance] = (uintptr_t)a;
+}
+
+static void aero_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data, int instance) {
+  (void)m;
+  (void)plugin_state;
+  (void)plugin_data;
+  (void)instance;
+}
+
+static void aero_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
+  if (!(capability_bit & mjPLUGIN_PASSIVE)) return;
+  const AeroInstance* a = (const AeroInstance*)d->plugin_data[instance];
+  const mjtNum* k = m->numeric_data + m->numeric_adr[a->numeric];
+  mjtNum vel[6];  // spin, then the centre of pressure's velocity (world)
+  mj_objectVelocity(m, d, mjOBJ_SITE, a->site, vel, 0);
+  const mjtNum* w = vel;
+  const mjtNum* u = vel + 3;
+  mjtNum speed = mju_norm3(u);
+  if (speed == 0) return;
+  const mjtNum* r = d->xmat + 9 * a->body;
+  mjtNum axis[3] = {r[2], r[5], r[8]};
+  mjtNum along = mju_dot3(u, axis);
+  mjtNum spin = mju_dot3(w, axis);
+  mjtNum kd = k[0] * speed, kn = k[1] * speed, kq = k[2] * speed;
+  mjtNum force[3], torque[3];
+  for (int i = 0; i < 3; i++) {
+    force[i] = -kd * u[i] - kn * (u[i] - along * axis[i]);
+    torque[i] = -kq * (w[i] - spin * axis[i]);
+  }
+  mj_applyFT(m, d, force, torque, d->site_xpos + 3 * a->site, a->body, d->qfrc_passive);
+}
+
+//: the MuJoCo version this library was compiled against (mjVERSION_HEADER)
+int badminton_twin_aero_header_version(void) { return mjVERSION_HEADER; }
+
+//: 1 if the plugin is registered in the running MuJoCo
+int badminton_twin_aero_registered(void) {
+  int slot = -1;
+  return mjp_getPlugin(AERO_PLUGIN_NAME, &slot) != NULL;
+}
+
+mjPLUGIN_LIB_INIT(badminton_twin_shuttle_aero) {
+  if (mj_version() != mjVERSION_HEADER) return;  // another MuJoCo's structs: do not register
+  if (badminton_twin_aero_registered()) return;
+  mjpPlugin p;
+  mjp_defaultPlugin(&p);
+  p.name = AERO_PLUGIN_NAME;
+  p.capabilityflags = mjPLUGIN_PASSIVE;
+  p.nattribute = 0;
+  p.attributes = NULL;
+  p.nstate = aero_nstate;
+  p.init = aero_init;
+  p.destroy = aero_destroy;
+  p.copy = aero_copy;
+  p.reset = aero_reset;
+  p.compute = aero_compute;
+  mjp_registerPlugin(&p);
+}
+
+//: the registry slot of the plugin (-1: not registered)
+int badminton_twin_aero_slot(void) {
+  int slot = -1;
+  mjp_getPlugin(AERO_PLUGIN_NAME, &slot);
+  return slot;
+}
