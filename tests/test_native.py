@@ -4,6 +4,8 @@ the same forces as the Python law, a closed-form drag, and the same serve on bot
 from __future__ import annotations
 
 import copy
+import subprocess
+import sys
 
 import mujoco
 import numpy as np
@@ -122,7 +124,8 @@ def test_a_serve_is_the_same_on_both_paths(compiled: Twin, python: Twin) -> None
     assert c.first_contact_part == p.first_contact_part == "cork"
     assert c.contact_time_s == p.contact_time_s
     assert c.shuttle_speed_after_hit_m_s == pytest.approx(p.shuttle_speed_after_hit_m_s, rel=2e-3)
-    assert c.landing_point_m is not None and p.landing_point_m is not None
+    assert c.landing_point_m is not None
+    assert p.landing_point_m is not None
     assert np.hypot(*np.subtract(c.landing_point_m, p.landing_point_m)) < 2e-3
 
 
@@ -136,3 +139,18 @@ def test_a_user_scene_without_a_shuttle_body_is_refused_by_name(tmp_path) -> Non
     scene.write_text("<mujoco><worldbody/></mujoco>", encoding="utf-8")
     with pytest.raises(Exception, match="lacks"):
         load_model(scene)
+
+
+def test_a_saved_model_loads_in_a_new_process(compiled: Twin, tmp_path) -> None:
+    """Importing the package registers the plugin, so a model that carries it (MuJoCo's
+    binary file here, as a worker process would receive it) can be rebuilt elsewhere."""
+    path = tmp_path / "twin.mjb"
+    mujoco.mj_saveModel(compiled.model, str(path), None)
+    code = (
+        "import mujoco, badminton_twin.twin\n"
+        f"m = mujoco.MjModel.from_binary_path({str(path)!r})\n"
+        "d = mujoco.MjData(m); mujoco.mj_step(m, d); print(m.nplugin)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "1"

@@ -2,7 +2,7 @@
 
 MuJoCo's ellipsoid fluid model applies its drag at the skirt geom's centre and adds an
 added-mass term that destabilises an offset body, so the scene has no fluid (density 0) and
-this module applies, before every physics step, through ``data.xfrc_applied``:
+the twin applies this module's law instead:
 
 * drag along the velocity of the centre of pressure P, ``F_D = -q S C_D |v_P| v_P``;
 * a cross-flow (normal) force against the velocity component across the axis,
@@ -14,7 +14,13 @@ this module applies, before every physics step, through ``data.xfrc_applied``:
 with ``q = rho / 2``, l = |P - CoM|, both forces applied at P (their moment about the
 centre of mass turns the cork into the wind). Coefficients: C_D from Cohen 2015 (S = 28 cm^2,
 C_D = 0.6); C_N and C_q fitted to Cohen's flip and stabilisation times (tests/test_shuttle.py).
-Plain float arithmetic: about 4 us a call.
+
+Where the package was installed with its compiled plugin (:mod:`.native`), MuJoCo computes
+the law inside every step (``twin/csrc/shuttle_aero.c``, the same formulas) and
+:class:`ShuttleAero` only writes the coefficients into the model. Otherwise the stepper
+writes :meth:`ShuttleAero.wrench_now` into ``data.xfrc_applied`` before every step (plain
+float arithmetic, about 4 us a call); ``tests/test_native.py`` holds the two to the same
+forces.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ Once the racket contact has ended and the racket is braked, the shuttle's flight
 depends on the robot, so the serve's MuJoCo simulation of the whole twin stops at the end of
 the follow-through (``ServeConfig.follow_through_s`` after the hit) and :class:`FreeFlight`
 flies the shuttle on from there in a MuJoCo model of its own: the same rigid body (mass,
-inertia, centre of pressure) with the same wrench of :mod:`.aero` applied before every
-step, without the robot, at a 4 ms step (about 6 us a step, a millisecond a flight).
+inertia, centre of pressure) with the same wrench of :mod:`.aero` (the compiled plugin of
+:mod:`.native` where the twin has it), without the robot, at a 4 ms step (about 2 us a
+step, 0.2 ms a flight; 6 us a step with the wrench from Python).
 
 Why not a point mass: 0.1 s after the hit the shuttle still swings 15 deg about its flight
 direction (it weathervanes slowly at 3 m/s), and the cross-flow force of :mod:`.aero`

@@ -1,7 +1,9 @@
 """Physics stepping of the serve scene: the shuttle's aerodynamics and contact substeps.
 
-Every physics step of a free shuttle first writes its aerodynamic wrench
-(:mod:`badminton_twin.twin.aero`). While the cork is within ``guard_m`` plus
+Every physics step of a free shuttle has its aerodynamic wrench
+(:mod:`badminton_twin.twin.aero`): computed by MuJoCo where the compiled plugin is
+installed (:mod:`.native`; then a step far from the strings is a bare ``mj_step``), else
+written here before the step. While the cork is within ``guard_m`` plus
 ``guard_steps`` steps of its approach speed of the string bed, the step is split into
 ``substeps`` steps of ``dt / substeps`` (MuJoCo lets the time step change between steps):
 the lively cork-on-strings contact lasts about 1 ms, which a 1 ms step cannot resolve
@@ -12,7 +14,8 @@ the model's own, so the serve keeps its speed.
 
 The distances are lower bounds from the current state's kinematics: with Euler (the scene's
 integrator) a step is ``mj_step1`` (kinematics, velocities, collisions), the look at the
-strings and the wrench from MuJoCo's velocities, then ``mj_step2``, which is ``mj_step``.
+strings (and, without the plugin, the wrench from MuJoCo's velocities), then ``mj_step2``,
+which is ``mj_step``.
 Other integrators fall back to ``mj_step`` with the string bed's pose of the step before.
 ``ContactLog.coarse_contact_steps`` counts contact states a whole step integrated (none in a
 serve: ``tests/test_shuttle.py``).

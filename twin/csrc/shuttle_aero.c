@@ -9,6 +9,9 @@
 //   tau = -kq |u| (w - (w.a) a)                 a pure torque (pitch damping)
 // both added to qfrc_passive by mj_applyFT.  The library registers the plugin when it is
 // loaded (twin/native.py), and only if it runs against the MuJoCo it was compiled for.
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>  // first, as Python asks: only for the empty module at the end
+
 #include <stdint.h>
 #include <stdlib.h>
 
@@ -128,3 +131,12 @@ int badminton_twin_aero_slot(void) {
   mjp_getPlugin(AERO_PLUGIN_NAME, &slot);
   return slot;
 }
+
+// An empty Python module of the same name, so that tools walking the package (importing
+// every module) can import it; twin/native.py loads the library through ctypes.
+static struct PyModuleDef aero_module = {
+    PyModuleDef_HEAD_INIT, "_shuttle_aero",
+    "The compiled shuttle aerodynamics (a MuJoCo plugin; see badminton_twin.twin.native).", -1,
+    NULL, NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__shuttle_aero(void) { return PyModule_Create(&aero_module); }
