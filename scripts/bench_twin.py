@@ -11,8 +11,9 @@
   controller: ``ServeRunner`` simulates it once and starts each serve from the cached state,
   so a serve costs its motion, contact substeps (0.125 ms, ``twin/stepping.py``) and
   follow-through;
-* the same serves with the shuttle's aerodynamics applied from Python instead of the
-  compiled MuJoCo plugin (``Twin(aero_plugin=False)``, the twin before the plugin);
+* the same serves with the physics step in Python (``stepper.native = None``), and with
+  everything in Python (``Twin(aero_plugin=False)``: neither the aerodynamics plugin nor
+  the C step, ``twin/native.py``), the twin without its compiled library;
 * the same complete serves with the default plan (``badminton plan``'s profile, the
   controller a user serves with: one clean hit) interleaved with them.
 
@@ -76,7 +77,10 @@ def main() -> None:
     tw = Twin()
     runner = ServeRunner(tw)
     no_flight = ServeRunner(Twin(), ServeConfig(fly_to_floor=False))
-    python_aero = ServeRunner(Twin(aero_plugin=False))  # the force law from Python (no plugin)
+    python_aero = ServeRunner(Twin(aero_plugin=False))  # no compiled library: all in Python
+    python_step_twin = Twin()
+    python_step_twin.stepper.native = None  # the compiled aerodynamics, the Python step
+    python_step = ServeRunner(python_step_twin)
     task = runner.config.task
     ctrl = nominal_bang_bang(tw, task)
     plan = plan_controller(tw, task)
@@ -90,10 +94,12 @@ def main() -> None:
         "no_flight": [],
         "plan": [],
         "python_aero": [],
+        "python_step": [],
     }
     serves_per_s(runner, ctrl, 3)  # warm up
     serves_per_s(no_flight, ctrl, 3)
     serves_per_s(python_aero, ctrl, 3)
+    serves_per_s(python_step, ctrl, 3)
     for _ in range(args.repeats):
         for _ in range(20):
             rows["raw"].append(raw_steps_per_s(bare, n_env))
@@ -103,6 +109,7 @@ def main() -> None:
         rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
         rows["plan"].append(serves_per_s(runner, plan, 40))
         rows["python_aero"].append(serves_per_s(python_aero, ctrl, 40))
+        rows["python_step"].append(serves_per_s(python_step, ctrl, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
     motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
@@ -119,7 +126,9 @@ def main() -> None:
         "serves_without_flight_per_s": med["no_flight"],
         "plan_serves_per_s": med["plan"],
         "python_aero_serves_per_s": med["python_aero"],
+        "python_step_serves_per_s": med["python_step"],
         "aero_plugin": tw.stepper.aero.compiled,
+        "compiled_step": tw.stepper.native is not None,
         "plan_contact_substeps_per_serve": plan_substeps,
         "flight_steps_per_serve": int(runner.run(ctrl).trace.flight.time_s.size - 1),
         "physics_steps_per_serve": steps_per_serve,
@@ -152,9 +161,14 @@ def main() -> None:
         f"{1e3 / out['serves_per_s'] - 1e3 / out['serves_without_flight_per_s']:.2f} ms)"
     )
     print(
-        f"  the same, aerodynamics in Python {out['python_aero_serves_per_s']:8.1f} serves/s      "
-        f"(without the compiled plugin, twin/native.py; the plugin is "
-        f"{'in use' if out['aero_plugin'] else 'NOT installed'}: "
+        f"  the same, step in Python         {out['python_step_serves_per_s']:8.1f} serves/s      "
+        f"(the compiled aerodynamics, ShuttleStepper.step in Python instead of "
+        f"twin/csrc/guarded_step.c: x{out['serves_per_s'] / out['python_step_serves_per_s']:.2f})"
+    )
+    print(
+        f"  the same, all in Python          {out['python_aero_serves_per_s']:8.1f} serves/s      "
+        f"(Twin(aero_plugin=False), no compiled library; the library is "
+        f"{'in use' if out['aero_plugin'] and out['compiled_step'] else 'NOT installed'}: "
         f"x{out['serves_per_s'] / out['python_aero_serves_per_s']:.2f})"
     )
     print(

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from badminton_twin.control.twin_plan import plan_controller
-from badminton_twin.twin import ServeRunner, Twin
+from badminton_twin.twin import ServeConfig, ServeRunner, Twin, nominal_bang_bang
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.native import has_aero_plugin, plugin_slot
@@ -44,7 +44,10 @@ def test_the_plugin_is_built_and_used_by_default() -> None:
     tw = Twin()
     assert tw.stepper.aero.compiled
     assert has_aero_plugin(tw.model, tw.addresses.shuttle_body)
-    assert not Twin(aero_plugin=False).stepper.aero.compiled
+    assert tw.stepper.native is not None  # the C step (twin/native_stepping.py)
+    python = Twin(aero_plugin=False)
+    assert not python.stepper.aero.compiled
+    assert python.stepper.native is None
 
 
 def test_compiled_forces_equal_the_python_law(compiled: Twin, python: Twin) -> None:
@@ -154,3 +157,36 @@ def test_a_saved_model_loads_in_a_new_process(compiled: Twin, tmp_path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "1"
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 90.0])
+@pytest.mark.parametrize("kind", ["plan", "bang-bang"])
+def test_the_compiled_step_is_the_python_step_to_the_last_bit(kind: str, tilt_deg: float) -> None:
+    """twin/csrc/guarded_step.c against ShuttleStepper.step (both with the compiled
+    aerodynamics): the same contact substeps and the same serve, bit for bit."""
+    runs = []
+    for native in (True, False):
+        tw = Twin()
+        assert tw.stepper.native is not None
+        if not native:
+            tw.stepper.native = None  # the Python step
+        runner = ServeRunner(tw, ServeConfig(release_tilt_deg=tilt_deg))
+        task = runner.config.task
+        ctrl = plan_controller(tw, task) if kind == "plan" else nominal_bang_bang(tw, task)
+        result = runner.run(ctrl)
+        log = tw.contacts
+        runs.append(
+            (result, log.substeps_taken, log.coarse_contact_steps, log.parts, log.last_time_s, log.first)
+        )
+    (a, *log_a), (b, *log_b) = runs
+    assert log_a[0] > 0  # the contact was substepped
+    assert log_a[:4] == log_b[:4]
+    np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)
+    assert a.score == b.score
+    first_a, first_b = log_a[4], log_b[4]
+    assert (first_a.time_s, first_a.part, first_a.racket_speed_m_s) == (
+        first_b.time_s,
+        first_b.part,
+        first_b.racket_speed_m_s,
+    )
+    np.testing.assert_array_equal(first_a.point_m, first_b.point_m)

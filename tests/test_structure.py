@@ -155,7 +155,9 @@ def test_complexity() -> None:
 
 
 #: Private attributes of other libraries' objects that their public APIs make us name.
-FOREIGN_PRIVATE = ("argparse._SubParsersAction", "ctypes._CFuncPtr")
+#: ``_address``: the mjModel / mjData pointer, which MuJoCo's bindings expose only so (and
+#: test in their bindings_test.py), passed to the compiled step (twin/native_stepping.py).
+FOREIGN_PRIVATE = ("argparse._SubParsersAction", "ctypes._CFuncPtr", "model._address", "data._address")
 
 
 @pytest.mark.parametrize("name", sorted(MODULES))

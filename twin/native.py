@@ -20,7 +20,7 @@ import mujoco
 
 from badminton_twin.twin.errors import TwinError
 
-__all__ = ["AERO_NUMERIC", "AERO_PLUGIN", "add_aero_plugin", "has_aero_plugin", "plugin_slot"]
+__all__ = ["AERO_NUMERIC", "AERO_PLUGIN", "add_aero_plugin", "has_aero_plugin", "library", "plugin_slot"]
 
 #: the plugin's registered name
 AERO_PLUGIN = "badminton_twin.shuttle_aero"
@@ -30,18 +30,23 @@ _INSTANCE = "shuttle_aero"
 
 
 @functools.cache
-def plugin_slot() -> int:
-    """MuJoCo's registry slot of the plugin, loading its library once; -1 where it is not
-    installed or was built for another MuJoCo."""
+def library() -> ctypes.CDLL | None:
+    """The compiled library (loaded once: its constructor registers the plugin), or None
+    where it is not installed or was built for another MuJoCo."""
     for path in sorted(Path(__file__).parent.glob("_shuttle_aero*.so")):
         try:
-            lib = ctypes.CDLL(str(path))  # its constructor registers the plugin
+            lib = ctypes.CDLL(str(path))
         except OSError:  # built against another MuJoCo library: not loadable
             continue
-        slot = int(lib.badminton_twin_aero_slot())
-        if slot >= 0:
-            return slot
-    return -1
+        if int(lib.badminton_twin_aero_slot()) >= 0:
+            return lib
+    return None
+
+
+def plugin_slot() -> int:
+    """MuJoCo's registry slot of the plugin; -1 where it is not installed."""
+    lib = library()
+    return -1 if lib is None else int(lib.badminton_twin_aero_slot())
 
 
 def add_aero_plugin(spec: mujoco.MjSpec) -> None:

@@ -15,62 +15,35 @@ the model's own, so the serve keeps its speed.
 The distances are lower bounds from the current state's kinematics: with Euler (the scene's
 integrator) a step is ``mj_step1`` (kinematics, velocities, collisions), the look at the
 strings (and, without the plugin, the wrench from MuJoCo's velocities), then ``mj_step2``,
-which is ``mj_step``.
-Other integrators fall back to ``mj_step`` with the string bed's pose of the step before.
+which is ``mj_step``. Other integrators fall back to ``mj_step`` with the string bed's pose of the step before.
 ``ContactLog.coarse_contact_steps`` counts contact states a whole step integrated (none in a
 serve: ``tests/test_shuttle.py``).
 
 Contacts between the string bed and the shuttle are logged at every (sub)step, so none is
 missed between the 1 ms samples the serve records.
+
+With the compiled plugin and an Euler-type integrator, :meth:`ShuttleStepper.step` runs in
+C (``twin/csrc/guarded_step.c`` through :mod:`.native_stepping`): the same decisions from
+the same arithmetic, so the same serve to the last bit (``tests/test_native.py``); the
+Python code below is the reference and the fallback (``stepper.native = None``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.contacts import ContactLog, RacketContact
 from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.native_stepping import NativeGuard, native_guard_available
 
 #: Beyond this gap the strings are looked at again only after the time the fastest approach
 #: (racket and shuttle closing at _MAX_CLOSING_M_S) would need to come within it.
 _FAR_M = 0.02
 _MAX_CLOSING_M_S = 20.0
-
-
-@dataclass(frozen=True)
-class RacketContact:
-    """The first string-bed contact of a serve."""
-
-    time_s: float  #: of the state in contact
-    point_m: np.ndarray  #: (3,) world
-    part: str  #: "cork" or "skirt": the shuttle part touching (the deeper one if both)
-    sweet_spot_m: np.ndarray  #: (3,) the sweet spot then
-    racket_speed_m_s: float  #: the sweet spot's speed then
-
-
-@dataclass
-class ContactLog:
-    """String-bed contacts seen while stepping (reset per serve)."""
-
-    first: RacketContact | None = None
-    touching: bool = False  #: in contact at the last (sub)step
-    last_time_s: float | None = None  #: the last state in contact
-    substeps_taken: int = 0  #: fine substeps (for the benchmark)
-    #: states in string-bed contact that a whole model step integrated (the guard was late)
-    coarse_contact_steps: int = 0
-    parts: set[str] = field(default_factory=set)
-
-    def clear(self) -> None:
-        self.first = None
-        self.touching = False
-        self.last_time_s = None
-        self.substeps_taken = 0
-        self.coarse_contact_steps = 0
-        self.parts = set()
 
 
 class ShuttleStepper:
@@ -86,6 +59,7 @@ class ShuttleStepper:
         feather_substeps: int = 2,
         guard_m: float = 0.0005,
         guard_steps: float = 1.5,
+        native: bool = True,
     ) -> None:
         self.model = model
         self.data = data
@@ -140,6 +114,35 @@ class ShuttleStepper:
             mujoco.mjtIntegrator.mjINT_IMPLICIT,
             mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
         )
+        #: this step in C (twin/native_stepping.py), where the aerodynamics are compiled too
+        self.native: NativeGuard | None = None
+        if native and self._compiled and self._split and native_guard_available():
+            (z0, r0), (z1, r1) = self._circles
+            self.native = NativeGuard(
+                model,
+                data,
+                bed=self._bed,
+                cork=self._cork,
+                skirt=self._skirt,
+                hold=self._hold,
+                sweet=self._sweet,
+                body=self.aero.body,
+                vadr=self._vadr,
+                substeps=self.substeps,
+                feather_substeps=self.feather_substeps,
+                bed_half=self._bed_half,
+                cork_c=self._cork_c,
+                cork_r=self._cork_r,
+                z0=z0,
+                r0=r0,
+                z1=z1,
+                r1=r1,
+                reach=self._reach,
+                guard_m=self.guard_m,
+                guard_steps=self.guard_steps,
+                far_m=_FAR_M,
+                max_closing=_MAX_CLOSING_M_S,
+            )
 
     def reset(self) -> None:
         """Forget the previous gap and any prescribed wrenches (after a reset of the data)."""
@@ -149,6 +152,8 @@ class ShuttleStepper:
         self._since = 1
         self._near = True
         self._given = None
+        if self.native is not None:
+            self.native.reset()
 
     def prescribe(self, wrenches: np.ndarray) -> None:
         """Use ``wrenches[k]`` (6,) as the aerodynamic wrench of the k-th coarse step from
@@ -168,6 +173,7 @@ class ShuttleStepper:
             feather_substeps=self.feather_substeps,
             guard_m=self.guard_m,
             guard_steps=self.guard_steps,
+            native=self.native is not None,
         )
 
     # ------------------------------------------------------------------ geometry
@@ -224,6 +230,9 @@ class ShuttleStepper:
 
     # ------------------------------------------------------------------ stepping
     def step(self, nstep: int = 1, log: ContactLog | None = None) -> None:
+        if self.native is not None:
+            self.native.step(nstep, log)
+            return
         m, data = self.model, self.data
         for _ in range(nstep):
             if self._skip > 0 and self._compiled:  # far from the strings, MuJoCo does the wrench
@@ -386,10 +395,11 @@ class ShuttleStepper:
         log.parts.add(part)
         if log.first is None:
             mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, self._sweet, self._vel, 0)
+            vx, vy, vz = self._vel[3:].tolist()
             log.first = RacketContact(
                 time_s=t,
                 point_m=con.pos[best_i].copy(),
                 part=part,
                 sweet_spot_m=data.site_xpos[self._sweet].copy(),
-                racket_speed_m_s=float(np.linalg.norm(self._vel[3:])),
+                racket_speed_m_s=math.sqrt(vx * vx + vy * vy + vz * vz),  # as the C step computes it
             )

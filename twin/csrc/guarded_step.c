@@ -1,0 +1,195 @@
+// The serve scene's physics step with the contact guard, in C: ShuttleStepper.step of
+// twin/stepping.py for a model with the compiled aerodynamics and an Euler-type integrator,
+// the same decisions in the same order (tests/test_native.py holds the two to identical
+// serves). twin/native_stepping.py owns the Guard struct (ctypes) and reads its log.
+//
+// A step: far from the string bed (a look scheduled later), a bare mj_step; else mj_step1,
+// the gaps of the cork and of the skirt from this state's kinematics, and either mj_step2
+// or the step split into fine substeps (m->opt.timestep changed between them); string-bed
+// contacts are logged at every (sub)step that may touch.
+#include <math.h>
+
+#include <mujoco/mujoco.h>
+
+// Keep in step with _Guard in twin/native_stepping.py (badminton_twin_guard_size checks it).
+typedef struct {
+  // constants
+  int bed, cork, skirt, hold, sweet, body, vadr, substeps, feather_substeps;
+  double bed_half[3];
+  double cork_c, cork_r, z0, r0, z1, r1, reach;
+  double guard_m, guard_steps, far_m, max_closing;
+  // the guard's state (ShuttleStepper.reset)
+  double gap_prev_cork, gap_prev_skirt;
+  int skip, since, near, fine_last;
+  // the log of one call (zeroed by it)
+  int touching, noted, substeps_taken, coarse_contact_steps, parts, has_first, first_part, has_last;
+  double first_time, first_point[3], first_sweet[3], first_speed, last_time;
+  double dt;  // the model's own step while substeps run (0 otherwise)
+} Guard;
+
+int badminton_twin_guard_size(void) { return (int)sizeof(Guard); }
+
+// _gaps of stepping.py: lower bounds of the cork's and the skirt's distance from the bed
+static void gaps(const mjData* d, const Guard* g, double* cork, double* skirt) {
+  const double* c = d->xipos + 3 * g->body;
+  const double* rs = d->xmat + 9 * g->body;
+  double ax = rs[2], ay = rs[5], az = rs[8];
+  const double* gp = d->geom_xpos + 3 * g->bed;
+  const double* r = d->geom_xmat + 9 * g->bed;
+  double dx = c[0] - gp[0], dy = c[1] - gp[1], dz = c[2] - gp[2];
+  double lx = r[0] * dx + r[3] * dy + r[6] * dz;
+  double lz = r[2] * dx + r[5] * dy + r[8] * dz;
+  double ex = fabs(lx) - g->bed_half[0], ez = fabs(lz) - g->bed_half[2];
+  ex = ex > 0.0 ? ex : 0.0;
+  ez = ez > 0.0 ? ez : 0.0;
+  double nx = r[1], ny = r[4], nz = r[7];
+  double side = nx * dx + ny * dy + nz * dz >= 0.0 ? 1.0 : -1.0;
+  nx = side * nx;
+  ny = side * ny;
+  nz = side * nz;
+  double h = nx * dx + ny * dy + nz * dz - g->bed_half[1];
+  if (ex != 0.0 || ez != 0.0) {
+    double hp = h > 0.0 ? h : 0.0;
+    double edge = sqrt(ex * ex + ez * ez + hp * hp) - g->reach;
+    if (edge > 0.0) {
+      *cork = edge;
+      *skirt = edge;
+      return;
+    }
+  }
+  double na = nx * ax + ny * ay + nz * az;
+  double c2 = 1.0 - na * na;
+  double across = c2 > 0.0 ? sqrt(c2) : 0.0;
+  double s0 = na * g->z0 - g->r0 * across, s1 = na * g->z1 - g->r1 * across;
+  *cork = h + na * g->cork_c - g->cork_r;
+  *skirt = h + (s0 < s1 ? s0 : s1);
+}
+
+// _look of stepping.py: into how many substeps the next step is split
+static int look(const mjModel* m, const mjData* d, Guard* g) {
+  double cork, skirt;
+  gaps(d, g, &cork, &skirt);
+  double gap = cork < skirt ? cork : skirt;
+  g->near = gap < g->far_m;
+  double closing_cork, closing_skirt;
+  if (g->gap_prev_cork < INFINITY) {
+    double since = (double)g->since;
+    closing_cork = g->gap_prev_cork > cork ? (g->gap_prev_cork - cork) / since : 0.0;
+    closing_skirt = g->gap_prev_skirt > skirt ? (g->gap_prev_skirt - skirt) / since : 0.0;
+    g->since = 1;
+  } else {
+    const double* v = d->qvel + g->vadr;
+    closing_cork = closing_skirt = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) * m->opt.timestep;
+  }
+  g->gap_prev_cork = cork;
+  g->gap_prev_skirt = skirt;
+  if (cork < g->guard_m + g->guard_steps * closing_cork) return g->substeps;
+  if (skirt < g->guard_m + g->guard_steps * closing_skirt) return g->feather_substeps;
+  if (gap > 2 * g->far_m) {
+    g->skip = (int)((gap - g->far_m) / (g->max_closing * m->opt.timestep));
+    g->since = g->skip + 1;
+  }
+  return 1;
+}
+
+// _note of stepping.py: log the string-bed contacts of the state the last mj_step started from
+static void note(const mjModel* m, const mjData* d, double h, Guard* g) {
+  int touching = 0, best_i = -1;
+  double best = INFINITY;
+  g->noted = 1;
+  for (int i = 0; i < d->ncon; i++) {
+    const mjContact* con = d->contact + i;
+    if (con->geom[0] == g->bed || con->geom[1] == g->bed) {
+      touching = 1;
+      if (con->dist < best) {
+        best = con->dist;
+        best_i = i;
+      }
+    }
+  }
+  g->touching = touching;
+  if (best_i < 0) return;
+  double t = d->time - h;
+  g->has_last = 1;
+  g->last_time = t;
+  const mjContact* con = d->contact + best_i;
+  int other = con->geom[0] == g->bed ? con->geom[1] : con->geom[0];
+  int part = other == g->cork ? 0 : 1;  // 0 cork, 1 skirt
+  g->parts |= 1 << part;
+  if (!g->has_first) {
+    double vel[6];
+    mj_objectVelocity(m, d, mjOBJ_SITE, g->sweet, vel, 0);
+    g->has_first = 1;
+    g->first_time = t;
+    g->first_part = part;
+    for (int k = 0; k < 3; k++) {
+      g->first_point[k] = con->pos[k];
+      g->first_sweet[k] = d->site_xpos[3 * g->sweet + k];
+    }
+    g->first_speed = sqrt(vel[3] * vel[3] + vel[4] * vel[4] + vel[5] * vel[5]);
+  }
+}
+
+// _fine_step of stepping.py
+static void fine_step(mjModel* m, mjData* d, int n, Guard* g, int logging) {
+  double dt = m->opt.timestep;
+  double t_end = d->time + dt;
+  double h = dt / n;
+  g->dt = dt;
+  m->opt.timestep = h;
+  for (int k = 0; k < n; k++) {
+    mj_step(m, d);
+    if (logging) {
+      g->substeps_taken++;
+      note(m, d, h, g);
+    }
+  }
+  m->opt.timestep = dt;
+  g->dt = 0;  // restored (Python restores it from g->dt after an error inside the loop)
+  d->time = t_end;
+  g->fine_last = 1;
+}
+
+// ShuttleStepper.step for nstep steps; logging != 0: log contacts (a ContactLog is given).
+// Returns 0 when nothing was logged (the log need not be read). `touching` keeps its value
+// between calls, as ContactLog.touching does: it changes only where a (sub)step is noted.
+int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+  g->noted = g->substeps_taken = g->coarse_contact_steps = g->parts = 0;
+  g->has_first = g->has_last = 0;
+  for (int s = 0; s < nstep; s++) {
+    if (g->skip > 0) {  // far from the strings
+      g->skip--;
+      g->near = 0;
+      mj_step(m, d);
+      continue;
+    }
+    if (d->eq_active[g->hold]) {
+      mj_step(m, d);
+      continue;
+    }
+    int n;
+    if (g->fine_last) {  // likely split again: look from the kinematics alone
+      mj_kinematics(m, d);
+      n = look(m, d, g);
+      if (n > 1) {
+        fine_step(m, d, n, g, logging);
+        continue;
+      }
+      g->fine_last = 0;
+      mj_step1(m, d);
+    } else {
+      mj_step1(m, d);
+      n = look(m, d, g);
+      if (n > 1) {
+        fine_step(m, d, n, g, logging);
+        continue;
+      }
+    }
+    mj_step2(m, d);
+    if (g->near && logging) {
+      note(m, d, m->opt.timestep, g);
+      if (g->touching) g->coarse_contact_steps++;
+    }
+  }
+  return g->noted || g->substeps_taken;
+}

@@ -1,0 +1,129 @@
+"""The contact-guarded physics step in C (``twin/csrc/guarded_step.c``): what
+:meth:`ShuttleStepper.step <badminton_twin.twin.stepping.ShuttleStepper.step>` does for a
+model with the compiled aerodynamics and an Euler-type integrator, in one call per step.
+
+The C code takes the same decisions in the same order from the same floating-point
+operations (compiled without FMA contraction), so a serve is identical to the last bit
+on either path (``tests/test_native.py``); the Python code stays the reference and the
+fallback. A call returns non-zero when it logged something: only then is the struct read
+back into the :class:`~badminton_twin.twin.stepping.ContactLog`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.contacts import ContactLog, RacketContact
+from badminton_twin.twin.native import library
+
+__all__ = ["NativeGuard", "native_guard_available"]
+
+_I, _D = ctypes.c_int, ctypes.c_double
+
+
+class _Guard(ctypes.Structure):
+    """The C ``Guard`` struct, field for field."""
+
+    _fields_ = [
+        *((name, _I) for name in ("bed", "cork", "skirt", "hold", "sweet", "body", "vadr")),
+        ("substeps", _I),
+        ("feather_substeps", _I),
+        ("bed_half", _D * 3),
+        *((name, _D) for name in ("cork_c", "cork_r", "z0", "r0", "z1", "r1", "reach")),
+        *((name, _D) for name in ("guard_m", "guard_steps", "far_m", "max_closing")),
+        ("gap_prev_cork", _D),
+        ("gap_prev_skirt", _D),
+        *((name, _I) for name in ("skip", "since", "near", "fine_last")),
+        *((name, _I) for name in ("touching", "noted", "substeps_taken", "coarse_contact_steps")),
+        *((name, _I) for name in ("parts", "has_first", "first_part", "has_last")),
+        ("first_time", _D),
+        ("first_point", _D * 3),
+        ("first_sweet", _D * 3),
+        ("first_speed", _D),
+        ("last_time", _D),
+        ("dt", _D),
+    ]
+
+
+def _function() -> Any | None:
+    lib = library()
+    if lib is None or not hasattr(lib, "badminton_twin_guarded_step"):
+        return None
+    if int(lib.badminton_twin_guard_size()) != ctypes.sizeof(_Guard):
+        return None  # a library of another version of this file
+    fn = lib.badminton_twin_guarded_step
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), _I, _I)
+    fn.restype = _I
+    return fn
+
+
+_FUNCTION = _function()
+
+
+def native_guard_available() -> bool:
+    """Whether the installed library has the C step."""
+    return _FUNCTION is not None
+
+
+class NativeGuard:
+    """The C step bound to one stepper's model, data and constants (read at construction)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, **constants: Any) -> None:
+        """``constants``: the fields of the C struct's first block (ids, substeps, the
+        shuttle's and the bed's extent, the guard's distances), from the stepper."""
+        if _FUNCTION is None:
+            raise RuntimeError("the compiled step is not installed")
+        g = _Guard(**{k: (_D * 3)(*v) if k == "bed_half" else v for k, v in constants.items()})
+        self._g = g
+        self._model, self._data = model, data  # kept alive with the pointers
+        self._args = (ctypes.c_void_p(model._address), ctypes.c_void_p(data._address), ctypes.byref(g))
+        self._fn = _FUNCTION
+        self.reset()
+
+    def reset(self) -> None:
+        g = self._g
+        g.gap_prev_cork = g.gap_prev_skirt = math.inf
+        g.skip, g.since, g.near, g.fine_last, g.touching = 0, 1, 1, 0, 0
+
+    def step(self, nstep: int, log: ContactLog | None) -> None:
+        m, d, g = self._args
+        try:
+            changed = self._fn(m, d, g, nstep, log is not None)
+        except BaseException:  # a MuJoCo error inside a substep: give the model its step back
+            if self._g.dt > 0:
+                self._model.opt.timestep = self._g.dt
+                self._g.dt = 0.0
+            raise
+        if changed and log is not None:
+            self._read(log)
+
+    def _read(self, log: ContactLog) -> None:
+        """Add the call's log to ``log``, as ShuttleStepper._note would have written it."""
+        g = self._g
+        if g.noted:
+            log.touching = bool(g.touching)
+        log.substeps_taken += g.substeps_taken
+        log.coarse_contact_steps += g.coarse_contact_steps
+        if g.parts & 1:
+            log.parts.add("cork")
+        if g.parts & 2:
+            log.parts.add("skirt")
+        if g.has_last:
+            log.last_time_s = g.last_time
+        if g.has_first and log.first is None:
+            log.first = self._first()
+
+    def _first(self) -> RacketContact:
+        g = self._g
+        return RacketContact(
+            time_s=g.first_time,
+            point_m=np.array(g.first_point[:]),
+            part="cork" if g.first_part == 0 else "skirt",
+            sweet_spot_m=np.array(g.first_sweet[:]),
+            racket_speed_m_s=g.first_speed,
+        )
