@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from badminton_twin.control.twin_plan import plan_controller
-from badminton_twin.twin import ServeConfig, ServeRunner, Twin, nominal_bang_bang
+from badminton_twin.twin import (
+    EncoderConfig,
+    ServeConfig,
+    ServeRunner,
+    StateFeedback,
+    Twin,
+    nominal_bang_bang,
+)
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.native import has_aero_plugin, plugin_slot
@@ -159,21 +166,32 @@ def test_a_saved_model_loads_in_a_new_process(compiled: Twin, tmp_path) -> None:
     assert proc.stdout.strip() == "1"
 
 
+def _controller(tw: Twin, task, kind: str):
+    """The plan, the bang-bang baseline, or the plan's profile replayed by a state-feedback
+    controller (the motion loop in Python, with the C step)."""
+    plan = plan_controller(tw, task)
+    if kind == "plan":
+        return plan
+    if kind == "bang-bang":
+        return nominal_bang_bang(tw, task)
+    samples = iter(plan.voltages_v.tolist())
+    return StateFeedback(lambda q, qdot: next(samples, 0.0), plan.control_dt_s, plan.motion_time_s)
+
+
 @pytest.mark.parametrize("tilt_deg", [0.0, 90.0])
-@pytest.mark.parametrize("kind", ["plan", "bang-bang"])
+@pytest.mark.parametrize("kind", ["plan", "bang-bang", "feedback"])
 def test_the_compiled_step_is_the_python_step_to_the_last_bit(kind: str, tilt_deg: float) -> None:
-    """twin/csrc/guarded_step.c against ShuttleStepper.step (both with the compiled
-    aerodynamics): the same contact substeps and the same serve, bit for bit."""
+    """twin/csrc/guarded_step.c (the step, and the motion of an open-loop profile) against
+    ShuttleStepper.step and ServeRunner._motion in Python, both with the compiled
+    aerodynamics: the same contact substeps and the same serve, bit for bit."""
     runs = []
     for native in (True, False):
         tw = Twin()
         assert tw.stepper.native is not None
         if not native:
-            tw.stepper.native = None  # the Python step
+            tw.stepper.native = None  # the Python step and motion loop
         runner = ServeRunner(tw, ServeConfig(release_tilt_deg=tilt_deg))
-        task = runner.config.task
-        ctrl = plan_controller(tw, task) if kind == "plan" else nominal_bang_bang(tw, task)
-        result = runner.run(ctrl)
+        result = runner.run(_controller(tw, runner.config.task, kind))
         log = tw.contacts
         runs.append(
             (result, log.substeps_taken, log.coarse_contact_steps, log.parts, log.last_time_s, log.first)
@@ -182,6 +200,7 @@ def test_the_compiled_step_is_the_python_step_to_the_last_bit(kind: str, tilt_de
     assert log_a[0] > 0  # the contact was substepped
     assert log_a[:4] == log_b[:4]
     np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)
+    np.testing.assert_array_equal(a.trace.u_applied, b.trace.u_applied)
     assert a.score == b.score
     first_a, first_b = log_a[4], log_b[4]
     assert (first_a.time_s, first_a.part, first_a.racket_speed_m_s) == (
@@ -190,3 +209,20 @@ def test_the_compiled_step_is_the_python_step_to_the_last_bit(kind: str, tilt_de
         first_b.racket_speed_m_s,
     )
     np.testing.assert_array_equal(first_a.point_m, first_b.point_m)
+
+
+def test_a_noisy_sensor_keeps_the_motion_loop_in_python() -> None:
+    """The C motion reads no sensor: with encoder noise (random draws) the serve runs the
+    Python loop, and the same seed still gives the same serve."""
+    tw = Twin()
+    cfg = ServeConfig(encoder=EncoderConfig(angle_noise_std_rad=1e-3))
+    runner = ServeRunner(tw, cfg)
+    plan = plan_controller(tw, cfg.task)
+    fresh = np.random.default_rng(5).bit_generator.state
+    rng = np.random.default_rng(5)
+    one = runner.run(plan, rng).score
+    assert rng.bit_generator.state != fresh  # the sensor was read, with its noise
+    assert runner.run(plan, np.random.default_rng(5)).score == one
+    quiet = np.random.default_rng(5)
+    ServeRunner(tw).run(plan, quiet)  # an ideal sensor draws nothing
+    assert quiet.bit_generator.state == fresh

@@ -1,6 +1,8 @@
 """The contact-guarded physics step in C (``twin/csrc/guarded_step.c``): what
 :meth:`ShuttleStepper.step <badminton_twin.twin.stepping.ShuttleStepper.step>` does for a
-model with the compiled aerodynamics and an Euler-type integrator, in one call per step.
+model with the compiled aerodynamics and an Euler-type integrator, in one call per step;
+and the motion loop of ``ServeRunner._motion`` for an open-loop profile, in one call until
+a step needs Python (a contact to watch, the hit, a buffer).
 
 The C code takes the same decisions in the same order from the same floating-point
 operations (compiled without FMA contraction), so a serve is identical to the last bit
@@ -50,24 +52,51 @@ class _Guard(ctypes.Structure):
     ]
 
 
-def _function() -> Any | None:
+class _Motion(ctypes.Structure):
+    """The C ``Motion`` struct (an open-loop profile's motion phase), field for field."""
+
+    _fields_ = [
+        *((name, ctypes.c_void_p) for name in ("u", "r_qpos", "r_qd", "r_ucmd", "r_uapp")),
+        *((name, _I) for name in ("nu", "i_start", "n_ctrl", "n_max", "act", "hq", "hv", "nq", "logging")),
+        *((name, _D) for name in ("q_hit", "buffer_low", "buffer_high", "limit")),
+        ("i", _I),
+        ("k", _I),
+        *((name, _D) for name in ("u_cmd", "q_prev", "qd_prev", "t_prev")),
+        ("reason", _I),
+        ("changed", _I),
+    ]
+
+
+def _functions() -> tuple[Any, Any] | tuple[None, None]:
     lib = library()
-    if lib is None or not hasattr(lib, "badminton_twin_guarded_step"):
-        return None
+    if lib is None or not hasattr(lib, "badminton_twin_profile_motion"):
+        return None, None
     if int(lib.badminton_twin_guard_size()) != ctypes.sizeof(_Guard):
-        return None  # a library of another version of this file
+        return None, None  # a library of another version of this file
+    if int(lib.badminton_twin_motion_size()) != ctypes.sizeof(_Motion):
+        return None, None
     fn = lib.badminton_twin_guarded_step
     fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), _I, _I)
     fn.restype = _I
-    return fn
+    motion = lib.badminton_twin_profile_motion
+    motion.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), ctypes.POINTER(_Motion))
+    motion.restype = None
+    return fn, motion
 
 
-_FUNCTION = _function()
+_FUNCTION, _MOTION = _functions()
+
+
+def _address(a: np.ndarray, ndim: int) -> int:
+    """The data pointer of a C-contiguous float64 array (the C code writes into it)."""
+    if a.dtype != np.float64 or not a.flags.c_contiguous or a.ndim != ndim:
+        raise ValueError("the compiled motion needs C-contiguous float64 recordings")
+    return int(a.ctypes.data)
 
 
 def native_guard_available() -> bool:
     """Whether the installed library has the C step."""
-    return _FUNCTION is not None
+    return _FUNCTION is not None and _MOTION is not None
 
 
 class NativeGuard:
@@ -76,13 +105,13 @@ class NativeGuard:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, **constants: Any) -> None:
         """``constants``: the fields of the C struct's first block (ids, substeps, the
         shuttle's and the bed's extent, the guard's distances), from the stepper."""
-        if _FUNCTION is None:
+        if _FUNCTION is None or _MOTION is None:
             raise RuntimeError("the compiled step is not installed")
         g = _Guard(**{k: (_D * 3)(*v) if k == "bed_half" else v for k, v in constants.items()})
         self._g = g
         self._model, self._data = model, data  # kept alive with the pointers
         self._args = (ctypes.c_void_p(model._address), ctypes.c_void_p(data._address), ctypes.byref(g))
-        self._fn = _FUNCTION
+        self._fn, self._motion = _FUNCTION, _MOTION
         self.reset()
 
     def reset(self) -> None:
@@ -94,13 +123,48 @@ class NativeGuard:
         m, d, g = self._args
         try:
             changed = self._fn(m, d, g, nstep, log is not None)
-        except BaseException:  # a MuJoCo error inside a substep: give the model its step back
-            if self._g.dt > 0:
-                self._model.opt.timestep = self._g.dt
-                self._g.dt = 0.0
+        except BaseException:
+            self._restore_timestep()
             raise
         if changed and log is not None:
             self._read(log)
+
+    def profile_motion(
+        self, voltages: np.ndarray, rec_arrays: tuple[np.ndarray, ...], log: ContactLog, **loop: Any
+    ) -> _Motion:
+        """Run ``ServeRunner._motion``'s loop for an open-loop profile in C until q crosses
+        ``q_hit``, enters a buffer, the stepper logs a contact (read into ``log``) or the
+        cap; ``rec_arrays``: the recording's (qpos, qdot, u_cmd, u_applied); ``loop``: the
+        struct's other inputs. Returns the struct (the step, the reason, ...)."""
+        qpos, qd, ucmd, uapp = rec_arrays
+        mo = _Motion(
+            u=_address(voltages, 1),
+            r_qpos=_address(qpos, 2),
+            r_qd=_address(qd, 1),
+            r_ucmd=_address(ucmd, 1),
+            r_uapp=_address(uapp, 1),
+            nu=voltages.size,
+            nq=qpos.shape[1],
+            logging=1,
+            **loop,
+        )
+        if not 0 <= mo.i < mo.n_max <= qpos.shape[0] - 1 or mo.n_max > ucmd.shape[0]:
+            raise ValueError("the recording is shorter than the motion's cap")
+        m, d, g = self._args
+        try:
+            self._motion(m, d, g, ctypes.byref(mo))
+        except BaseException:
+            self._restore_timestep()
+            raise
+        if mo.changed:
+            self._read(log)
+        return mo
+
+    def _restore_timestep(self) -> None:
+        """After a MuJoCo error inside a substep: give the model its own step back."""
+        if self._g.dt > 0:
+            self._model.opt.timestep = self._g.dt
+            self._g.dt = 0.0
 
     def _read(self, log: ContactLog) -> None:
         """Add the call's log to ``log``, as ShuttleStepper._note would have written it."""

@@ -16,27 +16,28 @@ Timeline of one serve, in simulation time:
 The score comes from the racket-shuttle contacts the twin logs at every (contact) substep,
 not from the joint angle. The shuttle's fall before the motion starts is the same for every
 controller of a scenario: it is simulated once per runner and the motion starts from the
-cached state (:meth:`ServeRunner.fall`).
+cached state (:meth:`ServeRunner.fall`). An open-loop profile (the plan, the bang-bang
+baseline) read by a sensor without noise runs its motion in C where the twin's library is
+compiled (:mod:`.native_stepping`): the same loop, the same serve to the last bit.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import mujoco
 import numpy as np
 
-from badminton_twin.twin.controllers import Controller
+from badminton_twin.twin.controllers import Controller, OpenLoopProfile
 from badminton_twin.twin.court import CourtPlacement
 from badminton_twin.twin.drop import drop_raise_m, measure_drop_time
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.model import Twin
-from badminton_twin.twin.rewards import ServeTask, in_buffer
+from badminton_twin.twin.native_stepping import NativeGuard
+from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask, in_buffer
 from badminton_twin.twin.score import (
-    ContactRecord,
     ServeRecording,
     ServeResult,
     ServeScore,
@@ -45,6 +46,14 @@ from badminton_twin.twin.score import (
     score_serve,
 )
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
+from badminton_twin.twin.serve_contact import finish_contact, watch_contact
+from badminton_twin.twin.serve_timeline import (
+    FALL_STATE,
+    Fall,
+    Schedule,
+    grid_steps,
+    simulate_fall,
+)
 
 __all__ = [
     "ServeConfig",
@@ -62,8 +71,6 @@ BRAKE_SATURATION_RAD_S = 0.5
 #: The shuttle's flight is read this long after the first contact (once it is not touching):
 #: a hit can be several impacts while the racket still accelerates.
 SHUTTLE_SETTLE_S = 0.02
-#: Tolerance of "a multiple of the physics step".
-_GRID_TOL_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -105,53 +112,6 @@ class ServeConfig:
             require_finite(f"release_offset_m[{i}]", v)
 
 
-#: The part of MuJoCo's state a cached fall restores (everything the next step depends on).
-_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-
-
-@dataclass(frozen=True)
-class _Fall:
-    """The controller-independent waiting phase: state i at t0 + i dt."""
-
-    qpos: np.ndarray  #: (n + 1, nq)
-    qdot: np.ndarray  #: (n + 1,) of the hit joint
-    states: np.ndarray  #: (n + 1, nstate) MuJoCo integration state
-    wrenches: np.ndarray  #: (m, 6) the shuttle's aerodynamic wrench during step i -> i + 1
-    key: tuple[Any, ...]  #: (ServeConfig, physics fingerprint) it was simulated for
-    #: (n + 1, mjNWARNING) MuJoCo's warning counters at state i (an unstable model shows here)
-    warning_counts: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=int))
-
-    def warnings_until(self, i: int) -> dict[str, int]:
-        """The warnings of the fall up to state ``i``, named ``drop:<warning>``; a non-finite
-        state adds ``drop:nonfinite_state``."""
-        out = {f"drop:{mujoco.mjtWarning(k).name}": int(c) for k, c in enumerate(self.warning_counts[i]) if c}
-        if not np.all(np.isfinite(self.qpos[: i + 1])):
-            out["drop:nonfinite_state"] = 1
-        return out
-
-
-@dataclass(frozen=True)
-class _Schedule:
-    """The timeline of one serve on the physics grid (step counts of dt)."""
-
-    times: ServeTimes
-    release_step: int
-    ctrl_every: int  #: physics steps per controller period
-    drive_delay_steps: int
-    brake_delay_steps: int
-    follow_steps: int
-    settle_steps: int
-    hit_step: int  #: round(t_h / dt)
-    max_steps: int  #: hard cap of the simulation
-
-
-def _steps(duration_s: float, dt: float, what: str) -> int:
-    n = round(duration_s / dt)
-    if abs(n * dt - duration_s) > _GRID_TOL_S:
-        raise TwinError(f"{what} {duration_s} s is not a multiple of the physics step {dt} s")
-    return n
-
-
 class ServeRunner:
     """Runs serves on one twin with one configuration; T_drop is measured once."""
 
@@ -165,7 +125,7 @@ class ServeRunner:
                 raise TwinError(f"{name} angle {q:.4f} rad outside the hit joint range [{lo:.4f}, {hi:.4f}]")
         self._drop = (self.config.release_tilt_deg, self.config.drop_height_m)
         self.drop_time_s = measure_drop_time(twin, *self._drop)
-        self._fall: _Fall | None = None
+        self._fall: Fall | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
         self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config)
 
@@ -181,7 +141,7 @@ class ServeRunner:
         self._motion(controller, encoder, rec, plan, delay_line)
         if rec.after_step >= 0:
             self._after_hit(rec, plan, delay_line)
-        self._finish_contact(rec)
+        finish_contact(self.twin, rec)
         return score_serve(
             self.twin,
             rec,
@@ -194,7 +154,7 @@ class ServeRunner:
         )
 
     # ------------------------------------------------------------------ timeline
-    def _schedule(self, controller: Controller) -> _Schedule:
+    def _schedule(self, controller: Controller) -> Schedule:
         """When the shuttle is released, the controller started, the hit due (on the grid)."""
         cfg = self.config
         dt = self.twin.timestep_s
@@ -202,12 +162,12 @@ class ServeRunner:
             self._drop = (cfg.release_tilt_deg, cfg.drop_height_m)
             self.drop_time_s = measure_drop_time(self.twin, *self._drop)
         T = require_positive("controller motion time", controller.motion_time_s)
-        n_ctrl = _steps(controller.control_dt_s, dt, "controller period")
+        n_ctrl = grid_steps(controller.control_dt_s, dt, "controller period")
         if n_ctrl < 1:
             raise TwinError(
                 f"controller period {controller.control_dt_s} s is not a multiple of the physics step {dt} s"
             )
-        n_delay = _steps(cfg.drive_delay_s, dt, "drive delay")
+        n_delay = grid_steps(cfg.drive_delay_s, dt, "drive delay")
         latency = cfg.release_sensor_latency_s
         assumed = latency if cfg.assumed_sensor_latency_s is None else cfg.assumed_sensor_latency_s
         t_r = cfg.release_time_s
@@ -222,7 +182,7 @@ class ServeRunner:
         i_release = round(t_r / dt)
         i_start = max(round(t_start_wanted / dt), i_release + 1)
         n_follow = round(cfg.follow_through_s / dt)
-        return _Schedule(
+        return Schedule(
             times=ServeTimes(T, t_r, self.drop_time_s, t_h, i_start * dt, i_start),
             release_step=i_release,
             ctrl_every=n_ctrl,
@@ -235,7 +195,7 @@ class ServeRunner:
         )
 
     # ------------------------------------------------------------------ phases
-    def _start(self, controller: Controller, plan: _Schedule) -> ServeRecording:
+    def _start(self, controller: Controller, plan: Schedule) -> ServeRecording:
         """The racket at the task's start state (eq. 1), axes locked, the shuttle held."""
         task = self.config.task
         twin = self.twin
@@ -249,7 +209,7 @@ class ServeRunner:
         rec.qdot[0] = d.qvel[twin.addresses.hit_qvel]
         return rec
 
-    def _wait(self, rec: ServeRecording, plan: _Schedule) -> None:
+    def _wait(self, rec: ServeRecording, plan: Schedule) -> None:
         """The shuttle is held, then falls; the racket rests at q0 until the start. The same
         for every controller: replayed from :meth:`fall` up to the start step."""
         fall = self.fall(plan)
@@ -260,7 +220,7 @@ class ServeRunner:
         twin = self.twin
         rec.qpos[: i_start + 1] = fall.qpos[: i_start + 1]
         rec.qdot[: i_start + 1] = fall.qdot[: i_start + 1]
-        mujoco.mj_setState(twin.model, twin.data, fall.states[i_start], _STATE)
+        mujoco.mj_setState(twin.model, twin.data, fall.states[i_start], FALL_STATE)
         twin.data.warning.number[:] = 0  # the fall's are in rec.drop_warnings; from here the serve's
         rec.drop_warnings = fall.warnings_until(i_start)
         twin.data.ctrl[twin.addresses.ctrl_hit] = 0.0
@@ -270,7 +230,7 @@ class ServeRunner:
         twin.stepper.prescribe(fall.wrenches[i_start:])
         rec.steps = i_start
 
-    def fall(self, plan: _Schedule, last_step: int | None = None) -> _Fall:
+    def fall(self, plan: Schedule, last_step: int | None = None) -> Fall:
         """The waiting phase (release at ``plan.release_step``, racket at rest at the start
         state), simulated once up to ``last_step`` (default: the hit step) and cached for the
         runner's configuration and the twin's physics (:meth:`Twin.physics_fingerprint`)."""
@@ -278,40 +238,21 @@ class ServeRunner:
         key = (self.config, twin.physics_fingerprint())
         if self._fall is not None and self._fall.key == key:
             return self._fall
-        m, d = twin.model, twin.data
         n = max(plan.hit_step, plan.times.start_step) if last_step is None else last_step
-        # wrenches beyond t_h, replayed by the Python aerodynamics (the compiled plugin needs none)
-        n_more = (
-            0 if twin.stepper.aero.compiled else plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s)
+        cfg = self.config
+        self._fall = simulate_fall(
+            twin,
+            n,
+            # wrenches beyond t_h, replayed by the Python aerodynamics (the compiled plugin needs none)
+            0
+            if twin.stepper.aero.compiled
+            else plan.follow_steps + round(SHUTTLE_SETTLE_S / twin.timestep_s),
+            (cfg.task.start_angle_rad, cfg.task.start_velocity_rad_s),
+            plan.release_step,
+            np.asarray(cfg.release_offset_m) + np.array([0.0, 0.0, drop_raise_m(twin, cfg.drop_height_m)]),
+            cfg.release_tilt_deg,
+            key,
         )
-        qpos = np.empty((n + 1, m.nq))
-        qdot = np.empty(n + 1)
-        states = np.empty((n + 1, mujoco.mj_stateSize(m, _STATE)))
-        wrenches = np.empty((n + n_more, 6))
-        body = twin.addresses.shuttle_body
-        task = self.config.task
-        twin.reset(task.start_angle_rad)
-        twin.set_hit_state(task.start_angle_rad, task.start_velocity_rad_s)
-        twin.lock_axes(True)
-        d.ctrl[twin.addresses.ctrl_hit] = 0.0
-        hv = twin.addresses.hit_qvel
-        counts = np.zeros((n + 1, len(d.warning.number)), dtype=int)
-        for i in range(n + 1):
-            qpos[i] = d.qpos
-            qdot[i] = d.qvel[hv]
-            counts[i] = d.warning.number
-            mujoco.mj_getState(m, d, states[i], _STATE)
-            if i == plan.release_step:
-                raise_m = drop_raise_m(twin, self.config.drop_height_m)
-                offset = np.asarray(self.config.release_offset_m) + np.array([0.0, 0.0, raise_m])
-                twin.release_shuttle(offset, self.config.release_tilt_deg)
-            if i < n:
-                twin.step()
-                wrenches[i] = d.xfrc_applied[body]
-        for i in range(n, n + n_more):  # the free fall goes on beside the resting racket
-            twin.step()
-            wrenches[i] = d.xfrc_applied[body]
-        self._fall = _Fall(qpos, qdot, states, wrenches, key, counts)
         return self._fall
 
     def _motion(
@@ -319,7 +260,7 @@ class ServeRunner:
         controller: Controller,
         encoder: Encoder,
         rec: ServeRecording,
-        plan: _Schedule,
+        plan: Schedule,
         delay: list[float],
     ) -> None:
         """From the start until q crosses the hit angle or enters a buffer (eq. 8), or the cap."""
@@ -336,6 +277,20 @@ class ServeRunner:
         u_cmd, k, i, n_max = 0.0, 0, rec.steps, plan.max_steps
         q_prev, qd_prev, t_prev = qpos[hq], qvel[hv], d.time
         watching = contact.pending
+        native = twin.stepper.native
+        if (
+            native is not None
+            and not n_delay
+            and not watching
+            and isinstance(controller, OpenLoopProfile)
+            and self._reads_nothing(controller)
+        ):
+            state = self._profile_motion(
+                native, controller, rec, plan, (i, k, u_cmd, q_prev, qd_prev, t_prev)
+            )
+            if state is None:  # ended in C
+                return
+            i, k, u_cmd, q_prev, qd_prev, t_prev, watching = state
         while i < n_max:
             if (i - i_start) % n_ctrl == 0:
                 qm, vm = encoder.read(qpos[hq], qvel[hv])
@@ -367,14 +322,84 @@ class ServeRunner:
             else:
                 ended = False
             if watching or (log.first is not None and contact.first_step < 0):  # touched, flight not read
-                watching = self._watch_contact(contact, i, plan.settle_steps)
+                watching = watch_contact(self.twin, contact, i, plan.settle_steps)
             if ended:
                 rec.after_step = i
                 break
             q_prev, qd_prev, t_prev = q, vel, d.time
         rec.steps = i
 
-    def _after_hit(self, rec: ServeRecording, plan: _Schedule, delay: list[float]) -> None:
+    def _profile_motion(
+        self,
+        native: NativeGuard,
+        controller: OpenLoopProfile,
+        rec: ServeRecording,
+        plan: Schedule,
+        state: tuple[int, int, float, float, float, float],
+    ) -> tuple[int, int, float, float, float, float, bool] | None:
+        """:meth:`_motion`'s loop in C (``twin/csrc/guarded_step.c``) until a step needs
+        Python, whose end is taken here as there: None when the motion ended, else the loop's
+        state (i, k, u_cmd, q_prev, qd_prev, t_prev, watching) to go on from."""
+        twin, contact = self.twin, rec.contact
+        d, a, log = twin.data, twin.addresses, twin.contacts
+        i, k, u_cmd, q_prev, qd_prev, t_prev = state
+        q_hit = self.config.task.hit_angle_rad
+        watching = False
+        loop = {
+            "i_start": plan.times.start_step,
+            "n_ctrl": plan.ctrl_every,
+            "n_max": plan.max_steps,
+            "act": a.ctrl_hit,
+            "hq": a.hit_qpos,
+            "hv": a.hit_qvel,
+            "limit": twin.drive_limit_v,
+            "q_hit": q_hit,
+            "buffer_low": LOWER_BUFFER_RAD[1],
+            "buffer_high": UPPER_BUFFER_RAD[0],
+        }
+        arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
+        while i < plan.max_steps:
+            mo = native.profile_motion(
+                controller.voltages_v,
+                arrays,
+                log,
+                **loop,
+                i=i,
+                k=k,
+                u_cmd=u_cmd,
+                q_prev=q_prev,
+                qd_prev=qd_prev,
+                t_prev=t_prev,
+            )
+            i, k, u_cmd, q, vel = mo.i, mo.k, mo.u_cmd, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
+            if mo.reason == 1:  # q crossed the hit angle
+                frac = (q_hit - mo.q_prev) / (q - mo.q_prev)
+                rec.cross_time_s = mo.t_prev + frac * (d.time - mo.t_prev)
+                rec.cross_velocity_rad_s = mo.qd_prev + frac * (vel - mo.qd_prev)
+            elif mo.reason == 2:  # a buffer
+                rec.buffer_entered = True
+                rec.buffer_time_s = d.time
+            if log.first is not None and contact.first_step < 0:
+                watching = watch_contact(self.twin, contact, i, plan.settle_steps)
+            if mo.reason in (1, 2):
+                rec.after_step = rec.steps = i
+                return None
+            q_prev, qd_prev, t_prev = q, vel, d.time
+            if watching or mo.reason == 0:  # touched (watched step by step in Python), or the cap
+                break
+        return i, k, u_cmd, q_prev, qd_prev, t_prev, watching
+
+    def _reads_nothing(self, controller: OpenLoopProfile) -> bool:
+        """A plain open-loop profile, and a sensor that draws no noise: the motion can run in
+        C without reading it (the serve is the same to the last bit, tests/test_native.py)."""
+        enc = self.config.encoder
+        return (
+            type(controller).voltage is OpenLoopProfile.voltage
+            and enc.angle_noise_std_rad == 0.0
+            and enc.velocity_noise_std_rad_s == 0.0
+        )
+
+    def _after_hit(self, rec: ServeRecording, plan: Schedule, delay: list[float]) -> None:
         """After the hit: coast brake_delay_s, then brake (at once after a buffer stop), and
         follow through until follow_through_s after the later of t_h and the hit."""
         twin = self.twin
@@ -408,39 +433,6 @@ class ServeRunner:
             if not in_buffer_after and in_buffer(qpos[hq]):
                 in_buffer_after = True
             if watching or (log.first is not None and contact.first_step < 0):  # touched, flight not read
-                watching = self._watch_contact(contact, i, plan.settle_steps)
+                watching = watch_contact(self.twin, contact, i, plan.settle_steps)
         rec.steps = i
         rec.buffer_entered_after_hit = in_buffer_after
-
-    # ------------------------------------------------------------------ contact
-    def _watch_contact(self, c: ContactRecord, i: int, settle_steps: int) -> bool:
-        """After physics step i: note the first racket-shuttle contact (the twin logs them at
-        every contact substep, so a 1 ms contact between two samples is not missed), and the
-        shuttle's flight ``settle_steps`` after it once it no longer touches. Returns whether
-        to go on watching (:attr:`ContactRecord.pending`)."""
-        twin = self.twin
-        log = twin.contacts
-        first = log.first
-        if first is not None and c.first_step < 0:
-            c.first_step = min(i - 1, math.floor(first.time_s / twin.timestep_s + _GRID_TOL_S))
-            c.time_s = first.time_s
-            c.point_m = first.point_m
-            c.sweet_spot_m = first.sweet_spot_m
-            c.racket_speed_m_s = first.racket_speed_m_s
-            c.part = first.part
-        if not log.touching and c.pending and i - 1 - c.first_step >= settle_steps:
-            c.shuttle_velocity_m_s, c.shuttle_spin_rad_s = (
-                twin.shuttle_com_velocity(),
-                twin.shuttle_spin_rad_s(),
-            )
-        return c.pending
-
-    def _finish_contact(self, rec: ServeRecording) -> None:
-        """A shuttle still touching at the end: its flight is read from the last state."""
-        c = rec.contact
-        if c.pending:
-            mujoco.mj_forward(self.twin.model, self.twin.data)
-            c.shuttle_velocity_m_s, c.shuttle_spin_rad_s = (
-                self.twin.shuttle_com_velocity(),
-                self.twin.shuttle_spin_rad_s(),
-            )

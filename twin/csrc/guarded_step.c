@@ -8,6 +8,7 @@
 // or the step split into fine substeps (m->opt.timestep changed between them); string-bed
 // contacts are logged at every (sub)step that may touch.
 #include <math.h>
+#include <string.h>
 
 #include <mujoco/mujoco.h>
 
@@ -153,7 +154,7 @@ static void fine_step(mjModel* m, mjData* d, int n, Guard* g, int logging) {
 // ShuttleStepper.step for nstep steps; logging != 0: log contacts (a ContactLog is given).
 // Returns 0 when nothing was logged (the log need not be read). `touching` keeps its value
 // between calls, as ContactLog.touching does: it changes only where a (sub)step is noted.
-int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+static int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
   g->noted = g->substeps_taken = g->coarse_contact_steps = g->parts = 0;
   g->has_first = g->has_last = 0;
   for (int s = 0; s < nstep; s++) {
@@ -192,4 +193,71 @@ int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int 
     }
   }
   return g->noted || g->substeps_taken;
+}
+
+int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+  return guarded_step(m, d, g, nstep, logging);
+}
+
+// The motion phase of ServeRunner._motion (twin/serve.py) for an open-loop profile without
+// a drive delay: the same loop, whose controller reads no sensor. Keep in step with _Motion
+// in twin/native_stepping.py.
+typedef struct {
+  const double* u;  // the profile's voltages
+  double* r_qpos;   // the serve's recording, rows of nq
+  double* r_qd;
+  double* r_ucmd;
+  double* r_uapp;
+  int nu, i_start, n_ctrl, n_max, act, hq, hv, nq, logging;
+  double q_hit, buffer_low, buffer_high, limit;
+  int i, k;  // in and out: the step, the next control period
+  double u_cmd, q_prev, qd_prev, t_prev;
+  int reason;   // out: 0 the cap, 1 q crossed q_hit, 2 a buffer, 3 the stepper logged contacts
+  int changed;  // out: the last step logged something (read the Guard)
+} Motion;
+
+int badminton_twin_motion_size(void) { return (int)sizeof(Motion); }
+
+void badminton_twin_profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
+  int i = mo->i, k = mo->k, changed = 0, reason = 0;
+  double u_cmd = mo->u_cmd, q_prev = mo->q_prev, qd_prev = mo->qd_prev, t_prev = mo->t_prev;
+  double limit = mo->limit;
+  while (i < mo->n_max) {
+    if ((i - mo->i_start) % mo->n_ctrl == 0) {
+      u_cmd = k < mo->nu ? mo->u[k] : 0.0;
+      k++;
+    }
+    d->ctrl[mo->act] = u_cmd;
+    mo->r_ucmd[i] = u_cmd;
+    mo->r_uapp[i] = u_cmd > limit ? limit : (u_cmd < -limit ? -limit : u_cmd);
+    changed = guarded_step(m, d, g, 1, mo->logging);
+    i++;
+    memcpy(mo->r_qpos + (size_t)i * mo->nq, d->qpos, sizeof(double) * mo->nq);
+    double vel = d->qvel[mo->hv];
+    mo->r_qd[i] = vel;
+    double q = d->qpos[mo->hq];
+    if (q >= mo->q_hit && q_prev < mo->q_hit) {
+      reason = 1;
+      break;
+    }
+    if (q <= mo->buffer_low || q >= mo->buffer_high) {
+      reason = 2;
+      break;
+    }
+    if (changed) {
+      reason = 3;
+      break;
+    }
+    q_prev = q;
+    qd_prev = vel;
+    t_prev = d->time;
+  }
+  mo->i = i;
+  mo->k = k;
+  mo->u_cmd = u_cmd;
+  mo->q_prev = q_prev;
+  mo->qd_prev = qd_prev;
+  mo->t_prev = t_prev;
+  mo->reason = reason;
+  mo->changed = changed;
 }

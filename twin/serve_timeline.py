@@ -1,0 +1,106 @@
+"""The serve's timeline on the physics grid and its cached fall (:mod:`.serve`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.model import Twin
+from badminton_twin.twin.score import ServeTimes
+
+__all__ = ["FALL_STATE", "GRID_TOL_S", "Fall", "Schedule", "grid_steps", "simulate_fall"]
+
+#: Tolerance of "a multiple of the physics step".
+GRID_TOL_S = 1e-9
+
+
+#: The part of MuJoCo's state a cached fall restores (everything the next step depends on).
+FALL_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass(frozen=True)
+class Fall:
+    """The controller-independent waiting phase: state i at t0 + i dt."""
+
+    qpos: np.ndarray  #: (n + 1, nq)
+    qdot: np.ndarray  #: (n + 1,) of the hit joint
+    states: np.ndarray  #: (n + 1, nstate) MuJoCo integration state
+    wrenches: np.ndarray  #: (m, 6) the shuttle's aerodynamic wrench during step i -> i + 1
+    key: tuple[Any, ...]  #: (ServeConfig, physics fingerprint) it was simulated for
+    #: (n + 1, mjNWARNING) MuJoCo's warning counters at state i (an unstable model shows here)
+    warning_counts: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=int))
+
+    def warnings_until(self, i: int) -> dict[str, int]:
+        """The warnings of the fall up to state ``i``, named ``drop:<warning>``; a non-finite
+        state adds ``drop:nonfinite_state``."""
+        out = {f"drop:{mujoco.mjtWarning(k).name}": int(c) for k, c in enumerate(self.warning_counts[i]) if c}
+        if not np.all(np.isfinite(self.qpos[: i + 1])):
+            out["drop:nonfinite_state"] = 1
+        return out
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The timeline of one serve on the physics grid (step counts of dt)."""
+
+    times: ServeTimes
+    release_step: int
+    ctrl_every: int  #: physics steps per controller period
+    drive_delay_steps: int
+    brake_delay_steps: int
+    follow_steps: int
+    settle_steps: int
+    hit_step: int  #: round(t_h / dt)
+    max_steps: int  #: hard cap of the simulation
+
+
+def grid_steps(duration_s: float, dt: float, what: str) -> int:
+    n = round(duration_s / dt)
+    if abs(n * dt - duration_s) > GRID_TOL_S:
+        raise TwinError(f"{what} {duration_s} s is not a multiple of the physics step {dt} s")
+    return n
+
+
+def simulate_fall(
+    twin: Twin,
+    n: int,
+    n_more: int,
+    start: tuple[float, float],
+    release_step: int,
+    release_offset_m: np.ndarray,
+    release_tilt_deg: float,
+    key: tuple[Any, ...],
+) -> Fall:
+    """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
+    locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
+    0..n recorded, and ``n_more`` aerodynamic wrenches beyond them."""
+    m, d = twin.model, twin.data
+    qpos = np.empty((n + 1, m.nq))
+    qdot = np.empty(n + 1)
+    states = np.empty((n + 1, mujoco.mj_stateSize(m, FALL_STATE)))
+    wrenches = np.empty((n + n_more, 6))
+    body = twin.addresses.shuttle_body
+    twin.reset(start[0])
+    twin.set_hit_state(*start)
+    twin.lock_axes(True)
+    d.ctrl[twin.addresses.ctrl_hit] = 0.0
+    hv = twin.addresses.hit_qvel
+    counts = np.zeros((n + 1, len(d.warning.number)), dtype=int)
+    for i in range(n + 1):
+        qpos[i] = d.qpos
+        qdot[i] = d.qvel[hv]
+        counts[i] = d.warning.number
+        mujoco.mj_getState(m, d, states[i], FALL_STATE)
+        if i == release_step:
+            twin.release_shuttle(release_offset_m, release_tilt_deg)
+        if i < n:
+            twin.step()
+            wrenches[i] = d.xfrc_applied[body]
+    for i in range(n, n + n_more):  # the free fall goes on beside the resting racket
+        twin.step()
+        wrenches[i] = d.xfrc_applied[body]
+    return Fall(qpos, qdot, states, wrenches, key, counts)
