@@ -42,7 +42,7 @@ setup(
             "badminton_twin.twin._shuttle_aero",
             sources=["twin/csrc/shuttle_aero.c", "twin/csrc/guarded_step.c"],
             # no FMA contraction: the C guard decides as twin/stepping.py does, to the last bit
-            extra_compile_args=["-O2", "-std=c99", "-ffp-contract=off"],
+            extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
             optional=True,
         )
     ],

@@ -4,6 +4,7 @@ the same forces as the Python law, a closed-form drag, and the same serve on bot
 from __future__ import annotations
 
 import copy
+import os
 import subprocess
 import sys
 
@@ -21,9 +22,13 @@ from badminton_twin.twin import (
     nominal_bang_bang,
 )
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
+from badminton_twin.twin.errors import TwinError
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.native import has_aero_plugin, plugin_slot
 from badminton_twin.twin.scene import load_model
+
+if plugin_slot() < 0 and not os.environ.get("BADMINTON_TWIN_REQUIRE_NATIVE"):  # .ci/run sets it
+    pytest.skip("installed without the compiled library (no C compiler?)", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
@@ -226,3 +231,45 @@ def test_a_noisy_sensor_keeps_the_motion_loop_in_python() -> None:
     quiet = np.random.default_rng(5)
     ServeRunner(tw).run(plan, quiet)  # an ideal sensor draws nothing
     assert quiet.bit_generator.state == fresh
+
+
+def test_a_mujoco_error_in_the_c_code_is_raised_and_restores_the_step() -> None:
+    """MuJoCo's default error handler would end the process: the C code's comes back as
+    mujoco.FatalError, the model's own step given back, and the twin steps on."""
+    tw = Twin()
+    assert tw.stepper.native is not None
+    dt = tw.model.opt.timestep
+    with pytest.raises(mujoco.FatalError, match="self-test"):
+        tw.stepper.native.error_selftest()
+    assert tw.model.opt.timestep == dt
+    tw.reset()
+    tw.step(5)
+    assert tw.data.time == pytest.approx(5 * dt)
+
+
+def test_two_configurations_on_one_model_are_refused() -> None:
+    """The plugin reads its coefficients from the model: a second twin on the same model
+    with another AeroConfig would change the first one's aerodynamics."""
+    first = Twin()
+    with pytest.raises(TwinError, match="another AeroConfig"):
+        Twin(model=first.model, aero=AeroConfig(drag_coefficient=0.0))
+    Twin(model=first.model)  # the same configuration is fine
+
+
+def test_a_model_without_passive_forces_is_refused() -> None:
+    """mj_passive skips its plugins when springs and dampers are both disabled."""
+    model = load_model()
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SPRING) | int(
+        mujoco.mjtDisableBit.mjDSBL_DAMPER
+    )
+    with pytest.raises(TwinError, match="aero_plugin=False"):
+        Twin(model=model)
+
+
+def test_asking_for_a_missing_plugin_names_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import badminton_twin.twin.scene as scene
+
+    monkeypatch.setattr(scene, "plugin_slot", lambda: -1)
+    with pytest.raises(TwinError, match=r"^the compiled shuttle aerodynamics is not installed"):
+        load_model(aero_plugin=True)
+    assert not Twin(model=load_model()).stepper.aero.compiled  # the default falls back to Python

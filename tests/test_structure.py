@@ -157,7 +157,14 @@ def test_complexity() -> None:
 #: Private attributes of other libraries' objects that their public APIs make us name.
 #: ``_address``: the mjModel / mjData pointer, which MuJoCo's bindings expose only so (and
 #: test in their bindings_test.py), passed to the compiled step (twin/native_stepping.py).
-FOREIGN_PRIVATE = ("argparse._SubParsersAction", "ctypes._CFuncPtr", "model._address", "data._address")
+#: ``_fields_``: ctypes' declaration of a Structure's fields (its documented API).
+FOREIGN_PRIVATE = (
+    "argparse._SubParsersAction",
+    "ctypes._CFuncPtr",
+    "model._address",
+    "data._address",
+    "struct._fields_",
+)
 
 
 @pytest.mark.parametrize("name", sorted(MODULES))

@@ -98,7 +98,27 @@ class ShuttleAero:
         #: coefficients go into the model, and :meth:`apply` is never needed
         self.compiled = has_aero_plugin(model, self.body)
         if self.compiled:
-            model.numeric(AERO_NUMERIC).data[:] = (self._kd, self._kn, self._kq)
+            self._install(model)
+
+    def _install(self, model: mujoco.MjModel) -> None:
+        """Write the coefficients into the model's numeric, which the plugin reads: refused
+        where another configuration's are there already (two twins on one model), or where
+        the model disables the passive forces the plugin is part of."""
+        off = mujoco.mjtDisableBit
+        both = int(off.mjDSBL_SPRING) | int(off.mjDSBL_DAMPER)
+        if int(model.opt.disableflags) & both == both:  # mj_passive then skips its plugins
+            raise TwinError(
+                "the model disables springs and dampers, and so the compiled aerodynamics: "
+                "load it with aero_plugin=False"
+            )
+        numeric = model.numeric(AERO_NUMERIC).data
+        mine = (self._kd, self._kn, self._kq)
+        if numeric.any() and tuple(numeric.tolist()) != mine:
+            raise TwinError(
+                "this model's compiled aerodynamics already carry another AeroConfig's "
+                "coefficients: give each configuration its own model (load_model())"
+            )
+        numeric[:] = mine
 
     def wrench(self, qpos: np.ndarray, qvel: np.ndarray) -> Wrench:
         """(force, torque about the centre of mass), world frame, for the free joint's state."""

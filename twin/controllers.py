@@ -44,11 +44,12 @@ class OpenLoopProfile:
         motion_time_s: float | None = None,
         name: str = "profile",
     ) -> None:
-        u = np.asarray(voltages_v, dtype=float).ravel()
+        u = np.array(voltages_v, dtype=float).ravel()  # a copy: the C motion reads it (read only)
         if u.size == 0:
             raise TwinError("a voltage profile needs at least one sample")
         if not np.all(np.isfinite(u)):
             raise TwinError("the voltage profile holds non-finite values")
+        u.setflags(write=False)
         self.voltages_v = u
         self.control_dt_s = require_positive("sample_time_s", sample_time_s)
         self.motion_time_s = (

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import warnings
 from pathlib import Path
 
 import mujoco
 
-from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.errors import TwinError, TwinWarning
 
 __all__ = ["AERO_NUMERIC", "AERO_PLUGIN", "add_aero_plugin", "has_aero_plugin", "library", "plugin_slot"]
 
@@ -33,13 +34,23 @@ _INSTANCE = "shuttle_aero"
 def library() -> ctypes.CDLL | None:
     """The compiled library (loaded once: its constructor registers the plugin), or None
     where it is not installed or was built for another MuJoCo."""
+    refused = []
     for path in sorted(Path(__file__).parent.glob("_shuttle_aero*.so")):
         try:
             lib = ctypes.CDLL(str(path))
-        except OSError:  # built against another MuJoCo library: not loadable
+        except OSError as exc:  # built against another MuJoCo library: not loadable
+            refused.append(f"{path.name} ({exc})")
             continue
         if int(lib.badminton_twin_aero_slot()) >= 0:
             return lib
+        refused.append(f"{path.name} (built for MuJoCo {lib.badminton_twin_aero_header_version()})")
+    if refused:
+        warnings.warn(
+            f"the compiled library does not fit this MuJoCo {mujoco.mj_versionString()}: "
+            f"{'; '.join(refused)}; the twin runs in Python (reinstall badminton-twin to rebuild it)",
+            TwinWarning,
+            stacklevel=2,
+        )
     return None
 
 

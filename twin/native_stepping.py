@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import ctypes
 import math
+import warnings
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from badminton_twin.twin.contacts import ContactLog, RacketContact
+from badminton_twin.twin.errors import TwinWarning
 from badminton_twin.twin.native import library
 
 __all__ = ["NativeGuard", "native_guard_available"]
@@ -49,6 +51,7 @@ class _Guard(ctypes.Structure):
         ("first_speed", _D),
         ("last_time", _D),
         ("dt", _D),
+        ("error", _I),
     ]
 
 
@@ -67,24 +70,45 @@ class _Motion(ctypes.Structure):
     ]
 
 
-def _functions() -> tuple[Any, Any] | tuple[None, None]:
+def _same_layout(lib: ctypes.CDLL, which: int, struct: type[ctypes.Structure]) -> bool:
+    """Whether the C struct has the fields of ``struct`` at the same offsets and size."""
+    names = [f[0] for f in struct._fields_]
+    out = (_I * len(names))()
+    count = int(lib.badminton_twin_layout(which, out, len(names)))
+    size = lib.badminton_twin_motion_size() if which else lib.badminton_twin_guard_size()
+    offsets = [getattr(struct, name).offset for name in names]
+    return count == len(names) and list(out) == offsets and int(size) == ctypes.sizeof(struct)
+
+
+def _functions() -> tuple[Any, Any, Any] | tuple[None, None, None]:
     lib = library()
-    if lib is None or not hasattr(lib, "badminton_twin_profile_motion"):
-        return None, None
-    if int(lib.badminton_twin_guard_size()) != ctypes.sizeof(_Guard):
-        return None, None  # a library of another version of this file
-    if int(lib.badminton_twin_motion_size()) != ctypes.sizeof(_Motion):
-        return None, None
+    if lib is None or not hasattr(lib, "badminton_twin_layout"):
+        return None, None, None
+    if not (_same_layout(lib, 0, _Guard) and _same_layout(lib, 1, _Motion)):
+        warnings.warn(
+            "the compiled library's step does not match this version of badminton_twin: the twin "
+            "steps in Python (reinstall the package to rebuild it)",
+            TwinWarning,
+            stacklevel=2,
+        )
+        return None, None, None
     fn = lib.badminton_twin_guarded_step
     fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), _I, _I)
     fn.restype = _I
     motion = lib.badminton_twin_profile_motion
     motion.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), ctypes.POINTER(_Motion))
-    motion.restype = None
-    return fn, motion
+    motion.restype = _I
+    message = lib.badminton_twin_error_message
+    message.restype = ctypes.c_char_p
+    return fn, motion, message
 
 
-_FUNCTION, _MOTION = _functions()
+_FUNCTION, _MOTION, _MESSAGE = _functions()
+
+
+def _raise_mujoco_error() -> None:
+    text = _MESSAGE().decode(errors="replace") if _MESSAGE is not None else "unknown error"
+    raise mujoco.FatalError(text)
 
 
 def _address(a: np.ndarray, ndim: int) -> int:
@@ -121,13 +145,13 @@ class NativeGuard:
 
     def step(self, nstep: int, log: ContactLog | None) -> None:
         m, d, g = self._args
-        try:
-            changed = self._fn(m, d, g, nstep, log is not None)
-        except BaseException:
-            self._restore_timestep()
-            raise
+        changed = self._fn(m, d, g, nstep, log is not None)
         if changed and log is not None:
+            if changed < 0:
+                _raise_mujoco_error()
             self._read(log)
+        elif changed < 0:
+            _raise_mujoco_error()
 
     def profile_motion(
         self, voltages: np.ndarray, rec_arrays: tuple[np.ndarray, ...], log: ContactLog, **loop: Any
@@ -148,23 +172,32 @@ class NativeGuard:
             logging=1,
             **loop,
         )
-        if not 0 <= mo.i < mo.n_max <= qpos.shape[0] - 1 or mo.n_max > ucmd.shape[0]:
+        n_max = mo.n_max
+        if qpos.shape[1] != self._model.nq:
+            raise ValueError(
+                f"the recording's rows have {qpos.shape[1]} values, the model's qpos {self._model.nq}"
+            )
+        if not 0 <= mo.i < n_max < min(qpos.shape[0], qd.shape[0]) or n_max > min(
+            ucmd.shape[0], uapp.shape[0]
+        ):
             raise ValueError("the recording is shorter than the motion's cap")
         m, d, g = self._args
-        try:
-            self._motion(m, d, g, ctypes.byref(mo))
-        except BaseException:
-            self._restore_timestep()
-            raise
+        if self._motion(m, d, g, ctypes.byref(mo)) < 0:
+            _raise_mujoco_error()
         if mo.changed:
             self._read(log)
         return mo
 
-    def _restore_timestep(self) -> None:
-        """After a MuJoCo error inside a substep: give the model its own step back."""
-        if self._g.dt > 0:
-            self._model.opt.timestep = self._g.dt
-            self._g.dt = 0.0
+    def error_selftest(self) -> None:
+        """Raise a MuJoCo error inside the C code as if in a substep (for the tests): it
+        comes back as mujoco.FatalError, with the model's own step restored."""
+        lib = library()
+        assert lib is not None
+        fn = lib.badminton_twin_error_selftest
+        fn.argtypes = (ctypes.c_void_p, ctypes.POINTER(_Guard))
+        fn.restype = _I
+        if fn(self._args[0], self._args[2]) < 0:
+            _raise_mujoco_error()
 
     def _read(self, log: ContactLog) -> None:
         """Add the call's log to ``log``, as ShuttleStepper._note would have written it."""

@@ -51,6 +51,8 @@ def load_model(path: str | Path | None = None, *, aero_plugin: bool | None = Non
         raise TwinError(f"MJCF file not found: {scene}")
     if aero_plugin is None:
         aero_plugin = plugin_slot() >= 0
+    elif aero_plugin and plugin_slot() < 0:
+        raise TwinError("the compiled shuttle aerodynamics is not installed (reinstall with a C compiler)")
     try:
         spec = mujoco.MjSpec.from_file(str(scene))
         if aero_plugin and spec.body("shuttle") is not None:  # (a scene without it fails below)

@@ -35,8 +35,7 @@ from badminton_twin.twin.drop import drop_raise_m, measure_drop_time
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative, require_positive
 from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.model import Twin
-from badminton_twin.twin.native_stepping import NativeGuard
-from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, ServeTask, in_buffer
+from badminton_twin.twin.rewards import ServeTask, in_buffer
 from badminton_twin.twin.score import (
     ServeRecording,
     ServeResult,
@@ -47,6 +46,7 @@ from badminton_twin.twin.score import (
 )
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
 from badminton_twin.twin.serve_contact import finish_contact, watch_contact
+from badminton_twin.twin.serve_profile import profile_motion
 from badminton_twin.twin.serve_timeline import (
     FALL_STATE,
     Fall,
@@ -285,12 +285,11 @@ class ServeRunner:
             and isinstance(controller, OpenLoopProfile)
             and self._reads_nothing(controller)
         ):
-            state = self._profile_motion(
-                native, controller, rec, plan, (i, k, u_cmd, q_prev, qd_prev, t_prev)
-            )
-            if state is None:  # ended in C
+            state = (i, k, u_cmd, q_prev, qd_prev, t_prev)
+            went_on = profile_motion(twin, native, controller, rec, plan, q_hit, state)
+            if went_on is None:  # ended in C
                 return
-            i, k, u_cmd, q_prev, qd_prev, t_prev, watching = state
+            (i, k, u_cmd, q_prev, qd_prev, t_prev), watching = went_on
         while i < n_max:
             if (i - i_start) % n_ctrl == 0:
                 qm, vm = encoder.read(qpos[hq], qvel[hv])
@@ -328,66 +327,6 @@ class ServeRunner:
                 break
             q_prev, qd_prev, t_prev = q, vel, d.time
         rec.steps = i
-
-    def _profile_motion(
-        self,
-        native: NativeGuard,
-        controller: OpenLoopProfile,
-        rec: ServeRecording,
-        plan: Schedule,
-        state: tuple[int, int, float, float, float, float],
-    ) -> tuple[int, int, float, float, float, float, bool] | None:
-        """:meth:`_motion`'s loop in C (``twin/csrc/guarded_step.c``) until a step needs
-        Python, whose end is taken here as there: None when the motion ended, else the loop's
-        state (i, k, u_cmd, q_prev, qd_prev, t_prev, watching) to go on from."""
-        twin, contact = self.twin, rec.contact
-        d, a, log = twin.data, twin.addresses, twin.contacts
-        i, k, u_cmd, q_prev, qd_prev, t_prev = state
-        q_hit = self.config.task.hit_angle_rad
-        watching = False
-        loop = {
-            "i_start": plan.times.start_step,
-            "n_ctrl": plan.ctrl_every,
-            "n_max": plan.max_steps,
-            "act": a.ctrl_hit,
-            "hq": a.hit_qpos,
-            "hv": a.hit_qvel,
-            "limit": twin.drive_limit_v,
-            "q_hit": q_hit,
-            "buffer_low": LOWER_BUFFER_RAD[1],
-            "buffer_high": UPPER_BUFFER_RAD[0],
-        }
-        arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
-        while i < plan.max_steps:
-            mo = native.profile_motion(
-                controller.voltages_v,
-                arrays,
-                log,
-                **loop,
-                i=i,
-                k=k,
-                u_cmd=u_cmd,
-                q_prev=q_prev,
-                qd_prev=qd_prev,
-                t_prev=t_prev,
-            )
-            i, k, u_cmd, q, vel = mo.i, mo.k, mo.u_cmd, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
-            if mo.reason == 1:  # q crossed the hit angle
-                frac = (q_hit - mo.q_prev) / (q - mo.q_prev)
-                rec.cross_time_s = mo.t_prev + frac * (d.time - mo.t_prev)
-                rec.cross_velocity_rad_s = mo.qd_prev + frac * (vel - mo.qd_prev)
-            elif mo.reason == 2:  # a buffer
-                rec.buffer_entered = True
-                rec.buffer_time_s = d.time
-            if log.first is not None and contact.first_step < 0:
-                watching = watch_contact(self.twin, contact, i, plan.settle_steps)
-            if mo.reason in (1, 2):
-                rec.after_step = rec.steps = i
-                return None
-            q_prev, qd_prev, t_prev = q, vel, d.time
-            if watching or mo.reason == 0:  # touched (watched step by step in Python), or the cap
-                break
-        return i, k, u_cmd, q_prev, qd_prev, t_prev, watching
 
     def _reads_nothing(self, controller: OpenLoopProfile) -> bool:
         """A plain open-loop profile, and a sensor that draws no noise: the motion can run in

@@ -44,6 +44,8 @@ from badminton_twin.twin.native_stepping import NativeGuard, native_guard_availa
 #: (racket and shuttle closing at _MAX_CLOSING_M_S) would need to come within it.
 _FAR_M = 0.02
 _MAX_CLOSING_M_S = 20.0
+#: ... but at least every 2^30 steps (an int in the C step)
+_MAX_SKIP = 1 << 30
 
 
 class ShuttleStepper:
@@ -347,7 +349,7 @@ class ShuttleStepper:
         if skirt < self.guard_m + self.guard_steps * closing_skirt:
             return self.feather_substeps
         if gap > 2 * _FAR_M:
-            self._skip = int((gap - _FAR_M) / (_MAX_CLOSING_M_S * self.model.opt.timestep))
+            self._skip = min(int((gap - _FAR_M) / (_MAX_CLOSING_M_S * self.model.opt.timestep)), _MAX_SKIP)
             self._since = self._skip + 1
         return 1
 
@@ -386,7 +388,7 @@ class ShuttleStepper:
                 if con.dist[i] < best:
                     best, best_i = float(con.dist[i]), i
         log.touching = touching
-        if not touching:
+        if best_i < 0:  # not touching (or only at NaN distances: nothing to record)
             return
         t = data.time - h
         log.last_time_s = t

@@ -8,24 +8,36 @@
 // or the step split into fine substeps (m->opt.timestep changed between them); string-bed
 // contacts are logged at every (sub)step that may touch.
 #include <math.h>
+#include <setjmp.h>
+#include <stddef.h>
+#include <stdio.h>
 #include <string.h>
 
 #include <mujoco/mujoco.h>
 
-// Keep in step with _Guard in twin/native_stepping.py (badminton_twin_guard_size checks it).
+// The structs are declared once, as lists of fields: the C struct and the table of field
+// offsets that twin/native_stepping.py compares with its ctypes declaration (_Guard, _Motion)
+// before it uses the library (badminton_twin_layout).
+#define AS_INT(n) int n;
+#define AS_DBL(n) double n;
+#define AS_ARR(n, k) double n[k];
+#define AS_PTR(n) double* n;
+#define OFFSET_OF(n) (int)offsetof(STRUCT, n),
+#define OFFSET_OF_ARR(n, k) (int)offsetof(STRUCT, n),
+
+// constants; the guard's state (ShuttleStepper.reset); the log of one call (zeroed by it);
+// dt: the model's own step while substeps run (0 otherwise)
+#define GUARD_FIELDS(I, D, A)                                                               \
+  I(bed) I(cork) I(skirt) I(hold) I(sweet) I(body) I(vadr) I(substeps) I(feather_substeps) \
+  A(bed_half, 3) D(cork_c) D(cork_r) D(z0) D(r0) D(z1) D(r1) D(reach)                       \
+  D(guard_m) D(guard_steps) D(far_m) D(max_closing)                                         \
+  D(gap_prev_cork) D(gap_prev_skirt) I(skip) I(since) I(near) I(fine_last)                  \
+  I(touching) I(noted) I(substeps_taken) I(coarse_contact_steps) I(parts) I(has_first)       \
+  I(first_part) I(has_last) D(first_time) A(first_point, 3) A(first_sweet, 3)               \
+  D(first_speed) D(last_time) D(dt) I(error)
+
 typedef struct {
-  // constants
-  int bed, cork, skirt, hold, sweet, body, vadr, substeps, feather_substeps;
-  double bed_half[3];
-  double cork_c, cork_r, z0, r0, z1, r1, reach;
-  double guard_m, guard_steps, far_m, max_closing;
-  // the guard's state (ShuttleStepper.reset)
-  double gap_prev_cork, gap_prev_skirt;
-  int skip, since, near, fine_last;
-  // the log of one call (zeroed by it)
-  int touching, noted, substeps_taken, coarse_contact_steps, parts, has_first, first_part, has_last;
-  double first_time, first_point[3], first_sweet[3], first_speed, last_time;
-  double dt;  // the model's own step while substeps run (0 otherwise)
+  GUARD_FIELDS(AS_INT, AS_DBL, AS_ARR)
 } Guard;
 
 int badminton_twin_guard_size(void) { return (int)sizeof(Guard); }
@@ -87,7 +99,8 @@ static int look(const mjModel* m, const mjData* d, Guard* g) {
   if (cork < g->guard_m + g->guard_steps * closing_cork) return g->substeps;
   if (skirt < g->guard_m + g->guard_steps * closing_skirt) return g->feather_substeps;
   if (gap > 2 * g->far_m) {
-    g->skip = (int)((gap - g->far_m) / (g->max_closing * m->opt.timestep));
+    double skip = (gap - g->far_m) / (g->max_closing * m->opt.timestep);
+    g->skip = skip < (double)(1 << 30) ? (int)skip : 1 << 30;  // _MAX_SKIP of stepping.py
     g->since = g->skip + 1;
   }
   return 1;
@@ -195,30 +208,85 @@ static int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging)
   return g->noted || g->substeps_taken;
 }
 
+// MuJoCo's fatal errors inside a call: MuJoCo's default handler would end the process
+// (Python's bindings catch them only in their own calls), so the calls below install one
+// that jumps back out, give the model its own step back, and flag the error (g->error,
+// badminton_twin_error_message); Python raises it as mujoco.FatalError.
+static _Thread_local jmp_buf* error_jump = NULL;
+static _Thread_local char error_message[1024];
+
+static void on_error(const char* msg) {
+  snprintf(error_message, sizeof(error_message), "%s", msg);
+  longjmp(*error_jump, 1);
+}
+
+const char* badminton_twin_error_message(void) { return error_message; }
+
+#define GUARDED(g, m, call)                                     \
+  do {                                                          \
+    jmp_buf here;                                               \
+    jmp_buf* outer = error_jump;                                \
+    void (*previous)(const char*) = mju_user_error;             \
+    (g)->error = 0;                                             \
+    if (setjmp(here)) {                                         \
+      mju_user_error = previous;                                \
+      error_jump = outer;                                       \
+      if ((g)->dt > 0) {                                        \
+        (m)->opt.timestep = (g)->dt;                            \
+        (g)->dt = 0;                                            \
+      }                                                         \
+      (g)->error = 1;                                           \
+      return -1;                                                \
+    }                                                           \
+    error_jump = &here;                                         \
+    mju_user_error = on_error;                                  \
+    call;                                                       \
+    mju_user_error = previous;                                  \
+    error_jump = outer;                                         \
+  } while (0)
+
+// ShuttleStepper.step for nstep steps (see guarded_step); -1 after a MuJoCo error.
 int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
-  return guarded_step(m, d, g, nstep, logging);
+  int changed = 0;
+  GUARDED(g, m, changed = guarded_step(m, d, g, nstep, logging));
+  return changed;
 }
 
 // The motion phase of ServeRunner._motion (twin/serve.py) for an open-loop profile without
 // a drive delay: the same loop, whose controller reads no sensor. Keep in step with _Motion
 // in twin/native_stepping.py.
+// inputs: the profile's voltages, the serve's recording (rows of nq), the loop's constants;
+// in and out: the step, the next control period, the loop's state; out: the reason it
+// stopped (0 the cap, 1 q crossed q_hit, 2 a buffer, 3 the stepper logged contacts) and
+// whether its last step logged something (then read the Guard)
+#define MOTION_FIELDS(P, I, D)                                                             \
+  P(u) P(r_qpos) P(r_qd) P(r_ucmd) P(r_uapp)                                               \
+  I(nu) I(i_start) I(n_ctrl) I(n_max) I(act) I(hq) I(hv) I(nq) I(logging)                  \
+  D(q_hit) D(buffer_low) D(buffer_high) D(limit) I(i) I(k)                                 \
+  D(u_cmd) D(q_prev) D(qd_prev) D(t_prev) I(reason) I(changed)
+
 typedef struct {
-  const double* u;  // the profile's voltages
-  double* r_qpos;   // the serve's recording, rows of nq
-  double* r_qd;
-  double* r_ucmd;
-  double* r_uapp;
-  int nu, i_start, n_ctrl, n_max, act, hq, hv, nq, logging;
-  double q_hit, buffer_low, buffer_high, limit;
-  int i, k;  // in and out: the step, the next control period
-  double u_cmd, q_prev, qd_prev, t_prev;
-  int reason;   // out: 0 the cap, 1 q crossed q_hit, 2 a buffer, 3 the stepper logged contacts
-  int changed;  // out: the last step logged something (read the Guard)
+  MOTION_FIELDS(AS_PTR, AS_INT, AS_DBL)
 } Motion;
+
+#define STRUCT Guard
+static const int guard_layout[] = {GUARD_FIELDS(OFFSET_OF, OFFSET_OF, OFFSET_OF_ARR)};
+#undef STRUCT
+#define STRUCT Motion
+static const int motion_layout[] = {MOTION_FIELDS(OFFSET_OF, OFFSET_OF, OFFSET_OF)};
+#undef STRUCT
+
+// The field offsets of Guard (which = 0) or Motion (1) into out[0..n); returns their count.
+int badminton_twin_layout(int which, int* out, int n) {
+  const int* layout = which ? motion_layout : guard_layout;
+  int count = which ? (int)(sizeof(motion_layout) / sizeof(int)) : (int)(sizeof(guard_layout) / sizeof(int));
+  for (int k = 0; k < count && k < n; k++) out[k] = layout[k];
+  return count;
+}
 
 int badminton_twin_motion_size(void) { return (int)sizeof(Motion); }
 
-void badminton_twin_profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
+static void profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
   int i = mo->i, k = mo->k, changed = 0, reason = 0;
   double u_cmd = mo->u_cmd, q_prev = mo->q_prev, qd_prev = mo->qd_prev, t_prev = mo->t_prev;
   double limit = mo->limit;
@@ -260,4 +328,22 @@ void badminton_twin_profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) 
   mo->t_prev = t_prev;
   mo->reason = reason;
   mo->changed = changed;
+}
+
+// The motion phase (see profile_motion); -1 after a MuJoCo error (the serve is then given
+// up: Python raises it).
+int badminton_twin_profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
+  GUARDED(g, m, profile_motion(m, d, g, mo));
+  return 0;
+}
+
+// A MuJoCo error raised inside a substep, for tests/test_native.py: the handler above must
+// give the model its step back and report the message.
+int badminton_twin_error_selftest(mjModel* m, Guard* g) {
+  GUARDED(g, m, {
+    g->dt = m->opt.timestep;
+    m->opt.timestep = g->dt / 8;
+    mju_error("badminton_twin: the error self-test");
+  });
+  return 0;
 }

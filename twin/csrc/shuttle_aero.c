@@ -63,9 +63,15 @@ static void aero_destroy(mjData* d, int instance) {
 
 static void aero_copy(mjData* dest, const mjModel* m, const mjData* src, int instance) {
   (void)m;
-  AeroInstance* a = (AeroInstance*)malloc(sizeof(AeroInstance));
-  if (a) *a = *(const AeroInstance*)src->plugin_data[instance];
-  dest->plugin_data[instance] = (uintptr_t)a;
+  const AeroInstance* from = (const AeroInstance*)src->plugin_data[instance];
+  AeroInstance* to = (AeroInstance*)dest->plugin_data[instance];  // dest's own, if it has one
+  if (!from) return;
+  if (!to) {
+    to = (AeroInstance*)malloc(sizeof(AeroInstance));
+    if (!to) return;
+    dest->plugin_data[instance] = (uintptr_t)to;
+  }
+  *to = *from;
 }
 
 static void aero_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data, int instance) {
