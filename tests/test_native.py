@@ -273,3 +273,19 @@ def test_asking_for_a_missing_plugin_names_it(monkeypatch: pytest.MonkeyPatch) -
     with pytest.raises(TwinError, match=r"^the compiled shuttle aerodynamics is not installed"):
         load_model(aero_plugin=True)
     assert not Twin(model=load_model()).stepper.aero.compiled  # the default falls back to Python
+
+
+def test_the_ctypes_call_gives_the_same_serve(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The step through ctypes (an older library without its Python module's step) and
+    through the module: the same serve."""
+    import badminton_twin.twin.native_stepping as native_stepping
+
+    results = []
+    for fast in (True, False):
+        if not fast:
+            monkeypatch.setattr(native_stepping, "_fast_step", None)
+        tw = Twin()
+        runner = ServeRunner(tw)
+        results.append(runner.run(_controller(tw, runner.config.task, "feedback")))
+    np.testing.assert_array_equal(results[0].trace.qpos, results[1].trace.qpos)
+    assert results[0].score == results[1].score

@@ -119,7 +119,8 @@ def test_no_private_names_across_modules(name: str) -> None:
         ]
         if target.rpartition(".")[2].startswith("_") and not target.endswith("__"):
             bad.append(f"line {line}: imports the private module {target}")
-    own_private = {"badminton_twin.twin._assets"}  # resolves the package data; twin's own
+    # twin's own: _assets resolves the package data, _shuttle_aero is the compiled library
+    own_private = {"badminton_twin.twin._assets", "badminton_twin.twin._shuttle_aero"}
     bad = [
         b for b in bad if not any(p in b for p in own_private) or not name.startswith("badminton_twin.twin")
     ]

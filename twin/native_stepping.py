@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import math
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -105,6 +106,12 @@ def _functions() -> tuple[Any, Any, Any] | tuple[None, None, None]:
 
 _FUNCTION, _MOTION, _MESSAGE = _functions()
 
+_fast_step: Callable[[int, int, int, int, int], int] | None
+try:  # the same step through the library's Python module: a tenth of a ctypes call's cost
+    from badminton_twin.twin._shuttle_aero import step as _fast_step
+except ImportError:  # an older build without it: the ctypes call
+    _fast_step = None
+
 
 def _raise_mujoco_error() -> None:
     text = _MESSAGE().decode(errors="replace") if _MESSAGE is not None else "unknown error"
@@ -135,6 +142,7 @@ class NativeGuard:
         self._g = g
         self._model, self._data = model, data  # kept alive with the pointers
         self._args = (ctypes.c_void_p(model._address), ctypes.c_void_p(data._address), ctypes.byref(g))
+        self._addresses = (int(model._address), int(data._address), ctypes.addressof(g))
         self._fn, self._motion = _FUNCTION, _MOTION
         self.reset()
 
@@ -144,8 +152,11 @@ class NativeGuard:
         g.skip, g.since, g.near, g.fine_last, g.touching = 0, 1, 1, 0, 0
 
     def step(self, nstep: int, log: ContactLog | None) -> None:
-        m, d, g = self._args
-        changed = self._fn(m, d, g, nstep, log is not None)
+        if _fast_step is not None:
+            m_address, d_address, g_address = self._addresses
+            changed = _fast_step(m_address, d_address, g_address, nstep, log is not None)
+        else:
+            changed = self._fn(*self._args, nstep, log is not None)
         if changed and log is not None:
             if changed < 0:
                 _raise_mujoco_error()

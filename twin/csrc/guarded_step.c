@@ -246,7 +246,8 @@ const char* badminton_twin_error_message(void) { return error_message; }
   } while (0)
 
 // ShuttleStepper.step for nstep steps (see guarded_step); -1 after a MuJoCo error.
-int badminton_twin_guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+int badminton_twin_guarded_step(mjModel* m, mjData* d, void* guard, int nstep, int logging) {
+  Guard* g = (Guard*)guard;
   int changed = 0;
   GUARDED(g, m, changed = guarded_step(m, d, g, nstep, logging));
   return changed;

@@ -138,11 +138,42 @@ int badminton_twin_aero_slot(void) {
   return slot;
 }
 
-// An empty Python module of the same name, so that tools walking the package (importing
-// every module) can import it; twin/native.py loads the library through ctypes.
+// The Python module of the same name: twin/native.py loads the library through ctypes (the
+// plugin, the structs, the motion), and twin/native_stepping.py calls step() once per physics
+// step through it, which costs a tenth of a ctypes call.
+int badminton_twin_guarded_step(mjModel* m, mjData* d, void* g, int nstep, int logging);
+
+static PyObject* py_step(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  (void)self;
+  if (nargs != 5) {
+    PyErr_SetString(PyExc_TypeError, "step(model_address, data_address, guard_address, nstep, logging)");
+    return NULL;
+  }
+  mjModel* m = (mjModel*)PyLong_AsVoidPtr(args[0]);
+  mjData* d = (mjData*)PyLong_AsVoidPtr(args[1]);
+  void* g = PyLong_AsVoidPtr(args[2]);
+  long nstep = PyLong_AsLong(args[3]);
+  long logging = PyLong_AsLong(args[4]);
+  if (PyErr_Occurred()) return NULL;
+  if (!m || !d || !g || nstep < 0) {
+    PyErr_SetString(PyExc_ValueError, "step: null address or negative nstep");
+    return NULL;
+  }
+  int changed;
+  Py_BEGIN_ALLOW_THREADS
+  changed = badminton_twin_guarded_step(m, d, g, (int)nstep, (int)logging);
+  Py_END_ALLOW_THREADS
+  return PyLong_FromLong(changed);
+}
+
+static PyMethodDef aero_methods[] = {
+    {"step", (PyCFunction)(void (*)(void))py_step, METH_FASTCALL,
+     "The guarded physics step (twin/csrc/guarded_step.c) on raw addresses: internal."},
+    {NULL, NULL, 0, NULL}};
+
 static struct PyModuleDef aero_module = {
     PyModuleDef_HEAD_INIT, "_shuttle_aero",
-    "The compiled shuttle aerodynamics (a MuJoCo plugin; see badminton_twin.twin.native).", -1,
-    NULL, NULL, NULL, NULL, NULL};
+    "The compiled shuttle aerodynamics and physics step (see badminton_twin.twin.native).", -1,
+    aero_methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__shuttle_aero(void) { return PyModule_Create(&aero_module); }
