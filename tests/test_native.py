@@ -289,3 +289,21 @@ def test_the_ctypes_call_gives_the_same_serve(monkeypatch: pytest.MonkeyPatch) -
         results.append(runner.run(_controller(tw, runner.config.task, "feedback")))
     np.testing.assert_array_equal(results[0].trace.qpos, results[1].trace.qpos)
     assert results[0].score == results[1].score
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 30.0])
+def test_the_fall_is_recorded_in_c_as_in_python(tilt_deg: float) -> None:
+    """The cached fall (serve_timeline.simulate_fall) in C and in Python: the same states,
+    positions, velocities and warning counters, bit for bit."""
+    falls = []
+    for native in (True, False):
+        tw = Twin()
+        if not native:
+            tw.stepper.native = None
+        runner = ServeRunner(tw, ServeConfig(release_tilt_deg=tilt_deg))
+        plan = runner._schedule(plan_controller(tw, runner.config.task))
+        falls.append(runner.fall(plan))
+    a, b = falls
+    assert a.qpos.shape[0] > 400  # the release and the whole fall
+    for name in ("qpos", "qdot", "states", "warning_counts"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))

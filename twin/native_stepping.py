@@ -14,6 +14,7 @@ back into the :class:`~badminton_twin.twin.stepping.ContactLog`.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import math
 import warnings
 from collections.abc import Callable
@@ -71,28 +72,44 @@ class _Motion(ctypes.Structure):
     ]
 
 
+class _Record(ctypes.Structure):
+    """The C ``Record`` struct (the fall's recording), field for field."""
+
+    _fields_ = [
+        *((name, ctypes.c_void_p) for name in ("qpos", "qdot", "states", "counts")),
+        *((name, _I) for name in ("nq", "hv", "nstate", "spec", "first", "last", "step_below")),
+    ]
+
+
 def _same_layout(lib: ctypes.CDLL, which: int, struct: type[ctypes.Structure]) -> bool:
     """Whether the C struct has the fields of ``struct`` at the same offsets and size."""
     names = [f[0] for f in struct._fields_]
     out = (_I * len(names))()
-    count = int(lib.badminton_twin_layout(which, out, len(names)))
-    size = lib.badminton_twin_motion_size() if which else lib.badminton_twin_guard_size()
+    if which == 2:
+        count = int(lib.badminton_twin_record_layout(out, len(names)))
+        size = lib.badminton_twin_record_size()
+    else:
+        count = int(lib.badminton_twin_layout(which, out, len(names)))
+        size = lib.badminton_twin_motion_size() if which else lib.badminton_twin_guard_size()
     offsets = [getattr(struct, name).offset for name in names]
     return count == len(names) and list(out) == offsets and int(size) == ctypes.sizeof(struct)
 
 
-def _functions() -> tuple[Any, Any, Any] | tuple[None, None, None]:
+def _functions() -> tuple[Any, Any, Any, Any] | tuple[None, None, None, None]:
     lib = library()
-    if lib is None or not hasattr(lib, "badminton_twin_layout"):
-        return None, None, None
-    if not (_same_layout(lib, 0, _Guard) and _same_layout(lib, 1, _Motion)):
+    if lib is None or not hasattr(lib, "badminton_twin_record_layout"):
+        return None, None, None, None
+    layouts = _same_layout(lib, 0, _Guard) and _same_layout(lib, 1, _Motion) and _same_layout(lib, 2, _Record)
+    if not layouts or int(lib.badminton_twin_nwarning()) != len(
+        mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning
+    ):
         warnings.warn(
             "the compiled library's step does not match this version of badminton_twin: the twin "
             "steps in Python (reinstall the package to rebuild it)",
             TwinWarning,
             stacklevel=2,
         )
-        return None, None, None
+        return None, None, None, None
     fn = lib.badminton_twin_guarded_step
     fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), _I, _I)
     fn.restype = _I
@@ -101,16 +118,28 @@ def _functions() -> tuple[Any, Any, Any] | tuple[None, None, None]:
     motion.restype = _I
     message = lib.badminton_twin_error_message
     message.restype = ctypes.c_char_p
-    return fn, motion, message
+    record = lib.badminton_twin_record_steps
+    record.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), ctypes.POINTER(_Record))
+    record.restype = _I
+    return fn, motion, message, record
 
 
-_FUNCTION, _MOTION, _MESSAGE = _functions()
+_FUNCTION, _MOTION, _MESSAGE, _RECORD = _functions()
 
-_fast_step: Callable[[int, int, int, int, int], int] | None
-try:  # the same step through the library's Python module: a tenth of a ctypes call's cost
-    from badminton_twin.twin._shuttle_aero import step as _fast_step
-except ImportError:  # an older build without it: the ctypes call
-    _fast_step = None
+
+def _module_step() -> Callable[[int, int, int, int, int], int] | None:
+    """The same step through the library's Python module (an optional compiled module, so
+    imported by name): a tenth of a ctypes call's cost; None for a build without it."""
+    try:
+        step: Callable[[int, int, int, int, int], int] = importlib.import_module(
+            "badminton_twin.twin._shuttle_aero"
+        ).step
+        return step
+    except (ImportError, AttributeError):
+        return None
+
+
+_fast_step = _module_step() if _FUNCTION is not None else None
 
 
 def _raise_mujoco_error() -> None:
@@ -127,7 +156,7 @@ def _address(a: np.ndarray, ndim: int) -> int:
 
 def native_guard_available() -> bool:
     """Whether the installed library has the C step."""
-    return _FUNCTION is not None and _MOTION is not None
+    return _FUNCTION is not None and _MOTION is not None and _RECORD is not None
 
 
 class NativeGuard:
@@ -136,14 +165,14 @@ class NativeGuard:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, **constants: Any) -> None:
         """``constants``: the fields of the C struct's first block (ids, substeps, the
         shuttle's and the bed's extent, the guard's distances), from the stepper."""
-        if _FUNCTION is None or _MOTION is None:
+        if _FUNCTION is None or _MOTION is None or _RECORD is None:
             raise RuntimeError("the compiled step is not installed")
         g = _Guard(**{k: (_D * 3)(*v) if k == "bed_half" else v for k, v in constants.items()})
         self._g = g
         self._model, self._data = model, data  # kept alive with the pointers
         self._args = (ctypes.c_void_p(model._address), ctypes.c_void_p(data._address), ctypes.byref(g))
         self._addresses = (int(model._address), int(data._address), ctypes.addressof(g))
-        self._fn, self._motion = _FUNCTION, _MOTION
+        self._fn, self._motion, self._record = _FUNCTION, _MOTION, _RECORD
         self.reset()
 
     def reset(self) -> None:
@@ -198,6 +227,35 @@ class NativeGuard:
         if mo.changed:
             self._read(log)
         return mo
+
+    def record_steps(
+        self, arrays: tuple[np.ndarray, ...], spec: int, hv: int, first: int, last: int, step_below: int
+    ) -> None:
+        """For i in [first, last]: record state i into ``arrays`` = (qpos (n, nq), qdot (n,),
+        states (n, nstate) of MuJoCo's state ``spec``, warning counts (n, mjNWARNING) int64),
+        then step if i < step_below (no contact log: the fall's is not kept)."""
+        qpos, qdot, states, counts = arrays
+        if not 0 <= first <= last < min(qpos.shape[0], qdot.shape[0], states.shape[0], counts.shape[0]):
+            raise ValueError("the fall's recording is shorter than its steps")
+        if qpos.shape[1] != self._model.nq or states.shape[1] != mujoco.mj_stateSize(self._model, spec):
+            raise ValueError("the fall's recording does not fit the model")
+        if (
+            counts.dtype != np.int64
+            or not counts.flags.c_contiguous
+            or counts.shape[1] != len(self._data.warning)
+        ):
+            raise ValueError("the warning counts need a C-contiguous int64 array of mjNWARNING columns")
+        r = _Record(
+            qpos=_address(qpos, 2),
+            qdot=_address(qdot, 1),
+            states=_address(states, 2),
+            counts=int(counts.ctypes.data),
+            **dict(nq=qpos.shape[1], hv=hv, nstate=states.shape[1], spec=int(spec)),
+            **dict(first=first, last=last, step_below=step_below),
+        )
+        m, d, g = self._args
+        if self._record(m, d, g, ctypes.byref(r)) < 0:
+            _raise_mujoco_error()
 
     def error_selftest(self) -> None:
         """Raise a MuJoCo error inside the C code as if in a substep (for the tests): it

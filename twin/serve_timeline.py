@@ -77,7 +77,9 @@ def simulate_fall(
 ) -> Fall:
     """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
     locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
-    0..n recorded, and ``n_more`` aerodynamic wrenches beyond them."""
+    0..n recorded, and ``n_more`` aerodynamic wrenches beyond them. With the compiled step
+    (and so the compiled aerodynamics, ``n_more`` = 0) the loop runs in C, in three parts
+    around the release: the same fall to the last bit (tests/test_native.py)."""
     m, d = twin.model, twin.data
     qpos = np.empty((n + 1, m.nq))
     qdot = np.empty(n + 1)
@@ -89,7 +91,22 @@ def simulate_fall(
     twin.lock_axes(True)
     d.ctrl[twin.addresses.ctrl_hit] = 0.0
     hv = twin.addresses.hit_qvel
-    counts = np.zeros((n + 1, len(d.warning.number)), dtype=int)
+    counts = np.zeros((n + 1, len(d.warning.number)), dtype=np.int64)
+    native = twin.stepper.native
+    if native is not None and n_more == 0:  # the same loop in C, the release between its parts
+        wrenches[:] = 0.0  # MuJoCo computes them (the compiled aerodynamics)
+        arrays, spec = (qpos, qdot, states, counts), int(FALL_STATE)
+        if release_step > n:
+            native.record_steps(arrays, spec, hv, 0, n, n)
+        else:
+            if release_step > 0:
+                native.record_steps(arrays, spec, hv, 0, release_step - 1, release_step)
+            native.record_steps(arrays, spec, hv, release_step, release_step, release_step)
+            twin.release_shuttle(release_offset_m, release_tilt_deg)
+            if release_step < n:
+                twin.step()
+                native.record_steps(arrays, spec, hv, release_step + 1, n, n)
+        return Fall(qpos, qdot, states, wrenches, key, counts)
     for i in range(n + 1):
         qpos[i] = d.qpos
         qdot[i] = d.qvel[hv]

@@ -348,3 +348,50 @@ int badminton_twin_error_selftest(mjModel* m, Guard* g) {
   });
   return 0;
 }
+
+// The controller-independent fall of serve_timeline.simulate_fall: for i in [first, last],
+// record state i (qpos row, the hit joint's qdot, MuJoCo's warning counters, the state of
+// `spec`), then take the guarded step if i < step_below. Keep in step with _Record in
+// twin/native_stepping.py.
+#define RECORD_FIELDS(P, I) \
+  P(qpos) P(qdot) P(states) P(counts) I(nq) I(hv) I(nstate) I(spec) I(first) I(last) I(step_below)
+
+#define AS_VOID(n) void* n;
+typedef struct {
+  RECORD_FIELDS(AS_VOID, AS_INT)
+} Record;
+
+#define STRUCT Record
+static const int record_layout[] = {RECORD_FIELDS(OFFSET_OF, OFFSET_OF)};
+#undef STRUCT
+
+int badminton_twin_record_layout(int* out, int n) {
+  int count = (int)(sizeof(record_layout) / sizeof(int));
+  for (int k = 0; k < count && k < n; k++) out[k] = record_layout[k];
+  return count;
+}
+
+int badminton_twin_record_size(void) { return (int)sizeof(Record); }
+
+static void record_steps(mjModel* m, mjData* d, Guard* g, const Record* r) {
+  double* qpos = (double*)r->qpos;
+  double* qdot = (double*)r->qdot;
+  double* states = (double*)r->states;
+  long long* counts = (long long*)r->counts;
+  for (int i = r->first; i <= r->last; i++) {
+    memcpy(qpos + (size_t)i * r->nq, d->qpos, sizeof(double) * r->nq);
+    qdot[i] = d->qvel[r->hv];
+    for (int k = 0; k < mjNWARNING; k++) counts[(size_t)i * mjNWARNING + k] = d->warning[k].number;
+    mj_getState(m, d, states + (size_t)i * r->nstate, r->spec);
+    if (i < r->step_below) guarded_step(m, d, g, 1, 0);
+  }
+}
+
+// -1 after a MuJoCo error.
+int badminton_twin_record_steps(mjModel* m, mjData* d, Guard* g, const Record* r) {
+  GUARDED(g, m, record_steps(m, d, g, r));
+  return 0;
+}
+
+// mjNWARNING of the MuJoCo this was compiled against (the counters' row length)
+int badminton_twin_nwarning(void) { return mjNWARNING; }

@@ -1,3 +1,0 @@
-# The Python module of the compiled library (twin/csrc/shuttle_aero.c).
-
-def step(model_address: int, data_address: int, guard_address: int, nstep: int, logging: int, /) -> int: ...
