@@ -14,6 +14,8 @@
 * the same serves with the physics step in Python (``stepper.native = None``), and with
   everything in Python (``Twin(aero_plugin=False)``: neither the aerodynamics plugin nor
   the C step, ``twin/native.py``), the twin without its compiled library;
+* the plan's profile replayed by a state-feedback controller (the serve's motion loop in
+  Python, as for mNAC and MPC policies), with the C step and with the Python step;
 * the same complete serves with the default plan (``badminton plan``'s profile, the
   controller a user serves with: one clean hit) interleaved with them.
 
@@ -36,7 +38,7 @@ import numpy as np
 
 from badminton_twin import twin
 from badminton_twin.control.twin_plan import plan_controller
-from badminton_twin.twin import ServeConfig, ServeRunner, Twin, nominal_bang_bang
+from badminton_twin.twin import ServeConfig, ServeRunner, StateFeedback, Twin, nominal_bang_bang
 
 
 def raw_steps_per_s(env: twin.HitMotionEnv, n_calls: int) -> float:
@@ -63,6 +65,21 @@ def serves_per_s(runner: ServeRunner, controller, n: int) -> float:
     t0 = time.perf_counter()
     for _ in range(n):
         runner.run(controller)
+    return n / (time.perf_counter() - t0)
+
+
+def feedback_serves_per_s(runner: ServeRunner, profile, n: int) -> float:
+    """The plan's profile replayed by a state-feedback controller, which the serve cannot
+    run in C (its motion loop stays in Python, calling the controller every step)."""
+
+    def replay() -> StateFeedback:
+        samples = iter(profile.voltages_v.tolist())
+        return StateFeedback(lambda q, qdot: next(samples, 0.0), profile.control_dt_s, profile.motion_time_s)
+
+    controllers = [replay() for _ in range(n)]
+    t0 = time.perf_counter()
+    for c in controllers:
+        runner.run(c)
     return n / (time.perf_counter() - t0)
 
 
@@ -95,6 +112,8 @@ def main() -> None:
         "plan": [],
         "python_aero": [],
         "python_step": [],
+        "feedback": [],
+        "feedback_python_step": [],
     }
     serves_per_s(runner, ctrl, 3)  # warm up
     serves_per_s(no_flight, ctrl, 3)
@@ -110,6 +129,8 @@ def main() -> None:
         rows["plan"].append(serves_per_s(runner, plan, 40))
         rows["python_aero"].append(serves_per_s(python_aero, ctrl, 40))
         rows["python_step"].append(serves_per_s(python_step, ctrl, 40))
+        rows["feedback"].append(feedback_serves_per_s(runner, plan, 40))
+        rows["feedback_python_step"].append(feedback_serves_per_s(python_step, plan, 40))
     med = {k: statistics.median(v) for k, v in rows.items()}
     steps_per_serve = runner.run(ctrl).trace.time_s.size - 1
     motion_steps = steps_per_serve - runner.run(ctrl).score.start_time_s / tw.timestep_s
@@ -127,6 +148,8 @@ def main() -> None:
         "plan_serves_per_s": med["plan"],
         "python_aero_serves_per_s": med["python_aero"],
         "python_step_serves_per_s": med["python_step"],
+        "feedback_serves_per_s": med["feedback"],
+        "feedback_python_step_serves_per_s": med["feedback_python_step"],
         "aero_plugin": tw.stepper.aero.compiled,
         "compiled_step": tw.stepper.native is not None,
         "plan_contact_substeps_per_serve": plan_substeps,
@@ -170,6 +193,11 @@ def main() -> None:
         f"(Twin(aero_plugin=False), no compiled library; the library is "
         f"{'in use' if out['aero_plugin'] and out['compiled_step'] else 'NOT installed'}: "
         f"x{out['serves_per_s'] / out['python_aero_serves_per_s']:.2f})"
+    )
+    print(
+        f"  the plan replayed by feedback    {out['feedback_serves_per_s']:8.1f} serves/s      "
+        f"(StateFeedback: the motion loop in Python; with the step in Python too "
+        f"{out['feedback_python_step_serves_per_s']:.1f}/s)"
     )
     print(
         f"complete serves, default plan      {out['plan_serves_per_s']:10.1f} serves/s      "
