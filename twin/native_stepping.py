@@ -100,9 +100,7 @@ def _functions() -> tuple[Any, Any, Any, Any] | tuple[None, None, None, None]:
     if lib is None or not hasattr(lib, "badminton_twin_record_layout"):
         return None, None, None, None
     layouts = _same_layout(lib, 0, _Guard) and _same_layout(lib, 1, _Motion) and _same_layout(lib, 2, _Record)
-    if not layouts or int(lib.badminton_twin_nwarning()) != len(
-        mujoco.MjData(mujoco.MjModel.from_xml_string("<mujoco/>")).warning
-    ):
+    if not layouts or int(lib.badminton_twin_nwarning()) != int(mujoco.mjtWarning.mjNWARNING):
         warnings.warn(
             "the compiled library's step does not match this version of badminton_twin: the twin "
             "steps in Python (reinstall the package to rebuild it)",

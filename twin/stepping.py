@@ -299,9 +299,6 @@ class ShuttleStepper:
                 return False
             self._fine_last = False
             mujoco.mj_step1(m, data)
-        elif self._compiled and self._skipped():  # far from the strings, no wrench to write
-            mujoco.mj_step(m, data)
-            return True
         else:
             mujoco.mj_step1(m, data)
             if not self._skipped():
