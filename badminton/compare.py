@@ -54,7 +54,7 @@ from badminton_twin.open_question import (
 )
 from badminton_twin.reports import compare_figures as figs
 from badminton_twin.reports.compare_report import COLUMNS, PAPER, markdown_table, table_row, write_readme
-from badminton_twin.reports.video import render_side_by_side_video
+from badminton_twin.reports.video import check_video_possible, render_side_by_side_video
 from badminton_twin.training import TrainingRun, run_training
 from badminton_twin.twin import ServeRunner, Twin, TwinError, backends_of, bang_bang_double_integrator
 
@@ -143,6 +143,8 @@ def _chain(
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     twin = Twin()
+    if config.video:  # refused now, not after the whole chain: no GL, no video extra
+        check_video_possible(twin)
     runner = ServeRunner(twin)
     task = runner.config.task
     rng = np.random.default_rng(config.seed)
@@ -435,10 +437,9 @@ def _summary(
 
 
 def _video(out: Path, twin: Any, serves: dict[str, Any]) -> str:
-    """``serves.mp4``: every serve side by side, aligned at t_h; or why it was left out."""
+    """``serves.mp4``: every serve side by side, aligned at t_h. A failed video (the writer's
+    failure, a full disk) fails the run: the report folder is not made (it is built under a
+    temporary name, badminton_twin.atomic.atomic_folder), the command exits 2 in one line."""
 
-    try:
-        res = render_side_by_side_video(out / "serves.mp4", twin, {k: r.trace for k, r in serves.items()})
-    except TwinError as exc:  # no GL backend, no video writer: the report says so in one line
-        return f"no side-by-side video: {exc}"
+    res = render_side_by_side_video(out / "serves.mp4", twin, {k: r.trace for k, r in serves.items()})
     return f"{res.path.name}: every serve side by side, aligned at t_h ({res.frames} frames)"

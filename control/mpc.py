@@ -68,6 +68,10 @@ from badminton_twin.control.planner_spec import PlanSpec
 MPC_FORMAT = "badminton-twin/mpc"
 
 
+#: The longest re-solve period: a second is longer than any serve's motion (T* is about 0.2 s).
+MAX_REPLAN_PERIOD_S = 1.0
+
+
 @dataclass(frozen=True)
 class MpcConfig:
     """The MPC's options (defaults documented; ``margin`` and ``replan_period_s`` on the CLI)."""
@@ -95,6 +99,11 @@ class MpcConfig:
             "overrun_horizon_s",
         ):
             require_positive(name, getattr(self, name))
+        if self.replan_period_s > MAX_REPLAN_PERIOD_S:  # longer than any serve: never re-solved
+            raise ControlError(
+                f"replan_period_s must be in (0, {MAX_REPLAN_PERIOD_S:g}] s (longer than any serve's motion), "
+                f"got {self.replan_period_s:g}"
+            )
         for name in ("hard_max_iter", "soft_max_iter"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ControlError(f"{name} must be an integer >= 1")

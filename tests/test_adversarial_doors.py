@@ -190,6 +190,8 @@ CLI_CASES: dict[str, dict[str, list[str]]] = {
             "--out",
             "t",
         ],
+        "replan-period-1e9": ["serve", "--controller", "mpc", "--replan-period", "1e9"],
+        "replan-period-inf": ["serve", "--controller", "mpc", "--replan-period", "inf"],
         "excite-band-above-nyquist": [
             "excite",
             "--experiment",
@@ -343,6 +345,20 @@ def test_init_policy_inside_the_out_folder_is_refused_even_with_force(tmp_path, 
     assert (out / "policy.json").read_bytes() == policy
 
 
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--latency", "1e9"], "--latency must be in [0, 0.202] s"),
+        (["--latency", "nan"], "--latency must be in [0, 0.202] s"),
+        (["--controller", "mpc", "--replan-period", "inf"], "--replan-period: expected a finite number"),
+        (["--controller", "mpc", "--margin", "nan"], "--margin: expected a finite number"),
+        (["--controller", "mpc", "--replan-period", "1e9"], "replan_period_s must be in (0, 1] s"),
+    ],
+)
+def test_a_timing_option_out_of_range_is_named_with_its_range(argv, named, tmp_path, capsys) -> None:
+    assert named in assert_refused(capsys, ["serve", *argv], tmp_path)
+
+
 def test_case_counts() -> None:
     """At least one case per class, and 30 for the new commands and keys."""
     assert all(len(v) >= 1 for v in CLI_CASES.values())
@@ -369,6 +385,23 @@ def test_a_bad_mujoco_gl_is_refused_by_a_command_that_renders(tmp_path) -> None:
     assert err[0].startswith("badminton: error: MUJOCO_GL='bogus'")
     assert "egl" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_compare_video_without_a_gl_backend_is_refused_before_any_work(tmp_path) -> None:
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "badminton_twin.cli", "compare", "--video", "--quick", "--out", "cmp"]
+    env.pop("MUJOCO_GL", None)  # GLFW without a display: nothing can render
+    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120, check=False)
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2
+    assert len(err) == 1, err
+    assert err[0].startswith("badminton: error: cannot render offscreen")
+    assert list(tmp_path.iterdir()) == []  # refused before the chain: no report, no build folder
 
 
 def test_a_bad_mujoco_gl_is_a_warning_for_a_command_that_renders_nothing(tmp_path) -> None:

@@ -59,7 +59,7 @@ def test_same_seed_same_json(capsys):
         (["--controller", "nope"], "unknown controller 'nope'"),
         (["--hit-angle", "1.0"], "--hit-angle: must be <="),
         (["--hit-velocity", "nan"], "must be finite"),
-        (["--latency", "-0.1"], "--latency must be >= 0"),
+        (["--latency", "-0.1"], "--latency must be in [0, 0.202] s"),
         (["--scene", "/no/such/scene.xml"], "MJCF file not found"),
         (["--seed", "-1"], "--seed: must be an integer >= 0"),
         (["--hit-velocity", "-3"], "--hit-velocity: must be > 0"),

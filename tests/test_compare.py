@@ -172,3 +172,40 @@ def test_the_open_question_has_mnac_on_the_time_optimal_task(quick_report):
     policy = json.loads((quick_report / "mnac_min" / "policy.json").read_text())
     assert policy["env_id"].endswith("BadmintonHitMinTime-v0")
     assert "mNAC on the time-optimal task" in (quick_report / "README.md").read_text()
+
+
+def test_compare_video_on_a_full_disk_exits_2_and_leaves_nothing(quick_report, tmp_path, monkeypatch, capsys):
+    """``compare --video`` when the disk fills while serves.mp4 is written: the report folder is
+    built under a temporary name (atomic_folder), so a failed video leaves no report, no
+    half-built folder and no partial video; one line, exit 2. The disk is /dev/full: the
+    video's temporary file in the folder being built is a link to it, so every write ffmpeg
+    makes fails with the kernel's ENOSPC (nothing faked; the hook only plants the link)."""
+    import tempfile
+
+    from badminton_twin.reports.video import check_video_possible
+    from badminton_twin.twin import Twin, TwinError
+
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full on this system")
+    try:
+        check_video_possible(Twin())
+    except TwinError as exc:
+        pytest.skip(f"no video here: {exc}")
+    out = tmp_path / "report"
+    real = tempfile.mkdtemp
+
+    def mkdtemp(*args, **kwargs):  # the report folder being built gets the link to /dev/full
+        made = real(*args, **kwargs)
+        if kwargs.get("prefix") == f".{out.name}." and kwargs.get("suffix") == ".build":
+            (Path(made) / f".serves.partial{os.getpid()}.mp4").symlink_to("/dev/full")
+        return made
+
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
+    policy = quick_report / "train" / "policy.json"
+    assert main(["compare", "--video", "--policy", str(policy), "--out", str(out), "--json"]) == 2
+    captured = capsys.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("badminton: error: the video writer failed")
+    assert captured.out == ""
+    assert list(tmp_path.iterdir()) == []  # no report, no .report.*.build folder, no partial video

@@ -37,7 +37,7 @@ RANGES: dict[str, dict[str, str]] = {
         **ENCODER,
         "--seed": SEED,
         "--fps": "config: VideoConfig.fps in [1, 240]",
-        "--latency": "rule: the motion must start after the drop detection (ServeConfig)",
+        "--latency": "registry:sensor_latency_error_s",  # about the nominal latency
         "--start-angle": "rule: ServeTask (between the lower buffer and the hit angle)",
         "--hit-angle": "registry:target_hit_angle_rad",
         "--hit-velocity": "registry:target_hit_velocity_rad_s",

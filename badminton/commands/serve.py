@@ -147,17 +147,37 @@ def _check_ranges(args: argparse.Namespace) -> None:
                 raise TwinError(f"{flag} applies only with --video FILE.mp4")
 
 
+def _latency(value: float) -> float:
+    """``--latency``: the true drop-sensor latency, in the registry's range of its error
+    (``sensor_latency_error_s``) about the nominal latency the scheduler compensates."""
+    import math
+
+    from badminton_twin.study.parameters import NOMINAL_SENSOR_LATENCY_S, PARAMETERS
+    from badminton_twin.twin import TwinError
+
+    err = PARAMETERS["sensor_latency_error_s"]
+    lo, hi = (
+        NOMINAL_SENSOR_LATENCY_S + float(err.minimum or 0.0),
+        NOMINAL_SENSOR_LATENCY_S + float(err.maximum or 0.0),
+    )
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise TwinError(
+            f"--latency must be in [{lo:g}, {hi:g}] s (the nominal {NOMINAL_SENSOR_LATENCY_S:g} s plus the "
+            f"registry's sensor_latency_error_s range), got {value:g}"
+        )
+    return float(value)
+
+
 def run(args: argparse.Namespace) -> int:
     from badminton_twin.controllers import serve_once
     from badminton_twin.study.parameters import PARAMETERS
     from badminton_twin.twin import EncoderConfig, ServeConfig
-    from badminton_twin.twin.errors import require_non_negative
 
     _check_ranges(args)
     task = task_from_args(args)
     kwargs = {}
     if args.latency is not None:
-        kwargs["release_sensor_latency_s"] = require_non_negative("--latency", args.latency)
+        kwargs["release_sensor_latency_s"] = _latency(args.latency)
     encoder = EncoderConfig(
         counts_per_rev=args.counts_per_rev,
         angle_noise_std_rad=args.angle_noise,

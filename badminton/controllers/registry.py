@@ -192,7 +192,10 @@ def check_options(name: str, options: Mapping[str, Any] | None, where: str = "")
     mine = kind(name).option_rows()
     out: dict[str, Any] = {}
     for opt, value in (options or {}).items():
-        key = f"{where}{opt}" if where else f"controller option {opt}"
+        # a study file names the option's key, the command line its flag
+        key = (
+            f"{where}{opt}" if where else (every[opt][0].flag if opt in every else f"controller option {opt}")
+        )
         if opt not in every:
             raise _error(f"unknown controller option {opt!r}: choose one of {', '.join(every) or 'none'}")
         if opt not in mine:

@@ -126,6 +126,29 @@ def _writer(path: Path, fps: int):
         raise TwinError(f"cannot start the ffmpeg writer: {' '.join(str(exc).split())[:200]}") from None
 
 
+def check_video_possible(twin: Twin) -> None:
+    """TwinError (one line) unless a video can be made here: the [video] extra with its ffmpeg
+    binary, and an offscreen OpenGL context (one 8 x 8 frame of ``twin`` is rendered). A
+    command that films at its end (``compare --video``) calls it before any work."""
+    try:
+        import imageio.v2  # noqa: F401
+        import imageio_ffmpeg
+    except ImportError:
+        raise TwinError(
+            "writing a video needs imageio and imageio-ffmpeg: pip install 'badminton-twin[video]'"
+        ) from None
+    try:
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as exc:  # no ffmpeg binary
+        raise TwinError(f"cannot start the ffmpeg writer: {' '.join(str(exc).split())[:200]}") from None
+    frames = FrameRenderer(twin.model, width=8, height=8)
+    try:
+        mujoco.mj_kinematics(twin.model, twin.data)
+        frames.render(twin.data)
+    finally:
+        frames.close()
+
+
 def _render_state(
     model: mujoco.MjModel, data: mujoco.MjData, frames: FrameRenderer, qpos: np.ndarray
 ) -> np.ndarray:
