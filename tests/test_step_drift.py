@@ -57,8 +57,8 @@ SCALES = [k for k, p in PARAMETERS.items() if k.endswith("_scale")]
 
 def _draw(rng: np.random.Generator) -> tuple[dict, str]:
     """One scenario of the study's space (a dict of its parameters) and a controller kind.
-    Half are "quiet" (no drive delay, no sensor noise): an open-loop profile then runs the C
-    motion loop, the rest its Python loop on the C step."""
+    Half are "quiet" (no drive delay, no sensor noise), half have a delayed drive and a noisy
+    encoder (the C loop's delay ring and the generator's draws, Encoder.skip)."""
     p = dict(nominal_parameters())
     for k in SCALES:  # log-uniform within 0.5x..2x (the study allows 0.01x..100x)
         p[k] = float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
@@ -73,7 +73,7 @@ def _draw(rng: np.random.Generator) -> tuple[dict, str]:
         p[f"release_offset_{axis}_m"] = float(rng.uniform(-0.01, 0.01))
     p["start_delay_s"] = float(rng.uniform(-0.01, 0.01))
     p["sensor_latency_error_s"] = float(rng.uniform(-0.001, 0.005))
-    if rng.random() < 0.5:  # delayed drive, noisy encoder (the motion loop in Python)
+    if rng.random() < 0.5:  # delayed drive, noisy encoder
         p["drive_delay_s"] = float(rng.integers(1, 6)) * 0.001
         p["angle_noise_std_rad"] = float(rng.uniform(0.0, 2e-3))
         p["velocity_noise_std_rad_s"] = float(rng.uniform(0.0, 0.05))
@@ -126,11 +126,15 @@ def _serve(pair: _Pair, step: str, params: dict, kind: str):
     config = serve_config(ServeTask(), params)
     runner = ServeRunner(tw, config)
     # a fresh controller per serve (a feedback controller's samples are consumed)
-    result = runner.run(_controller(kind, pair.nominal, config.task), np.random.default_rng(7))
+    rng = np.random.default_rng(7)
+    result = runner.run(_controller(kind, pair.nominal, config.task), rng)
     log = tw.contacts
     first = log.first
     contact = None if first is None else (first.time_s, first.part, first.racket_speed_m_s, *first.point_m)
-    return result, (log.substeps_taken, log.coarse_contact_steps, sorted(log.parts), log.last_time_s, contact)
+    events = [(e.part, e.start_s, e.duration_s, e.impulse_N_s) for e in log.events()]
+    logged = (log.substeps_taken, log.coarse_contact_steps, sorted(log.parts), log.last_time_s, contact)
+    # the generator where the serve left it: the C loop's skipped readings drew as Python's did
+    return result, (*logged, events, rng.bit_generator.state)
 
 
 def _same(pair: _Pair, params: dict, kind: str):
@@ -152,13 +156,18 @@ def test_a_drawn_scenario_is_the_same_serve_on_both_backends(pair: _Pair, index:
     a = _same(pair, params, kind)
     quiet = params["drive_delay_s"] == 0.0 and not params["angle_noise_std_rad"]
     quiet = quiet and not params["velocity_noise_std_rad_s"]
-    assert a.motion_backend == ("c" if quiet and kind == "bang-bang" else "python")
+    assert a.motion_backend == ("c" if kind == "bang-bang" else "python")
 
 
 def test_the_draw_covers_both_motion_loops_and_the_contact() -> None:
-    """The sweep is not vacuous: quiet open-loop serves (the C loop) and the rest, both."""
+    """The sweep is not vacuous: open-loop serves (the C loop) quiet and with a delayed drive
+    and a noisy encoder, and feedback serves (the Python loop)."""
     quiet = [p["drive_delay_s"] == 0.0 and k == "bang-bang" for p, k in SCENARIOS]
+    noisy = [
+        p["drive_delay_s"] > 0.0 and p["angle_noise_std_rad"] > 0.0 and k == "bang-bang" for p, k in SCENARIOS
+    ]
     assert 8 <= sum(quiet) <= N_SCENARIOS - 8
+    assert sum(noisy) >= 8
     assert sum(k == "feedback" for _, k in SCENARIOS) >= 5
 
 
@@ -178,10 +187,13 @@ def test_the_c_loop_ends_in_a_buffer_and_at_the_cap_as_python_does(pair: _Pair, 
 
 
 # ---------------------------------------------------------------------------- the predicate
-#: A value of each refused field that the C loop does not implement (the serve must go to Python).
-REFUSED_VALUES = {
+#: A value of each refused field that the C loop does not implement (the serve must go to
+#: Python): none now; a field added to C_REFUSES adds its value here.
+REFUSED_VALUES: dict[str, object] = {}
+#: Values of honoured fields the C loop once refused (a delay line, a noisy sensor): in C now.
+ONCE_REFUSED = {
     "drive_delay_s": 0.002,
-    "encoder": EncoderConfig(angle_noise_std_rad=1e-3),
+    "encoder": EncoderConfig(angle_noise_std_rad=1e-3, velocity_noise_std_rad_s=0.01, counts_per_rev=4096),
 }
 
 
@@ -207,8 +219,9 @@ def test_the_predicate_refuses_every_refused_field(pair: _Pair) -> None:
     for name, value in REFUSED_VALUES.items():
         config = dataclasses.replace(ServeConfig(), **{name: value})
         assert not motion_runs_in_c(profile, config, tw.stepper, False), name
-    with_velocity_noise = ServeConfig(encoder=EncoderConfig(velocity_noise_std_rad_s=0.01))
-    assert not motion_runs_in_c(profile, with_velocity_noise, tw.stepper, False)
+    for name, value in ONCE_REFUSED.items():
+        config = dataclasses.replace(ServeConfig(), **{name: value})
+        assert motion_runs_in_c(profile, config, tw.stepper, False), name
     python = pair.twins["python"]
     assert not motion_runs_in_c(profile, ServeConfig(), python.stepper, False)
 

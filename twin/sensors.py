@@ -70,6 +70,21 @@ class Encoder:
     def reset(self) -> None:
         self._last_q = None
 
+    @property
+    def quantized(self) -> bool:
+        """Whether a reading rounds to counts (then a non-finite angle raises in :meth:`read`)."""
+        return self._resolution > 0.0
+
+    def skip(self, n: int) -> None:
+        """Advance the generator as ``n`` readings would, without reading (for an open-loop
+        profile, whose voltages read no sensor: the serve's motion loop in C,
+        ``twin/step/serve_loops.py``). The draws are the same standard normals as
+        :meth:`read`'s, so the generator ends where ``n`` readings leave it."""
+        c = self.config
+        draws = n * ((c.angle_noise_std_rad > 0.0) + (c.velocity_noise_std_rad_s > 0.0))
+        if draws > 0:
+            self.rng.standard_normal(draws)
+
     def read(self, q: float, qdot: float) -> tuple[float, float]:
         if self._ideal:
             return q, qdot

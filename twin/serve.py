@@ -17,8 +17,8 @@ The score comes from the racket-shuttle contacts the twin logs at every (contact
 not from the joint angle. The shuttle's fall before the motion starts is the same for every
 controller of a scenario: it is simulated once per runner and the motion starts from the
 cached state (:meth:`ServeRunner.fall`). An open-loop profile (the plan, the bang-bang
-baseline) read by a sensor without noise runs its motion in C where the twin's library is
-compiled (:mod:`.step.native`): the same loop, the same serve to the last bit.
+baseline) runs its motion in C where the twin's library is compiled (:mod:`.step.native`),
+and every serve its phase after the hit: the same loops, the same serve to the last bit.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ from badminton_twin.twin.serve_vision import (
     sees_camera,
     with_prediction_errors,
 )
-from badminton_twin.twin.step.serve_loops import motion_runs_in_c, profile_motion
+from badminton_twin.twin.step.serve_loops import after_hit, motion_runs_in_c, profile_motion
 
 __all__ = [
     "ServeConfig",
@@ -282,7 +282,7 @@ class ServeRunner:
         if native is not None and motion_runs_in_c(controller, self.config, twin.stepper, watching):
             rec.motion_backend = "c"
             state = (i, k, u_cmd, q_prev, qd_prev, t_prev)
-            went_on = profile_motion(twin, native, controller, rec, plan, q_hit, state)
+            went_on = profile_motion(twin, native, controller, rec, plan, q_hit, state, encoder, delay)
             if went_on is None:  # ended in C
                 return
             (i, k, u_cmd, q_prev, qd_prev, t_prev), watching = went_on
@@ -340,6 +340,10 @@ class ServeRunner:
         i = rec.steps
         i_brake = i if rec.buffer_entered else i + plan.brake_delay_steps
         i_end = min(plan.max_steps, max(i, plan.hit_step) + plan.follow_steps)
+        if twin.stepper.native is not None:  # the same loop in C (twin/step/serve_loops.py)
+            brake = (brake_gain, i_brake, i_end)
+            rec.buffer_entered_after_hit = after_hit(twin, twin.stepper.native, rec, plan, delay, brake)
+            return
         watching, in_buffer_after = contact.pending, False
         while i < i_end:
             u_cmd = 0.0 if i < i_brake else min(limit, max(-limit, -brake_gain * qvel[hv]))

@@ -3,8 +3,8 @@
 <badminton_twin.twin.step.stepper.ShuttleStepper.step>` does for a model with the compiled
 aerodynamics and an Euler-type integrator, in one call per step; and the serve's loops
 around it (``twin/step/serve_loops.c``): the motion of ``ServeRunner._motion`` for an
-open-loop profile, in one call until a step needs Python (a contact to watch, the hit, a
-buffer), and the fall's recording.
+open-loop profile and the follow-through of ``_after_hit``, in one call until a step needs
+Python (a contact to look at, the hit, a buffer), and the fall's recording.
 
 The C code takes the same decisions in the same order from the same floating-point
 operations (compiled without FMA contraction), so a serve is identical to the last bit
@@ -32,7 +32,7 @@ from badminton_twin.twin.step.plugin import library
 __all__ = ["NativeGuard", "native_guard_available"]
 
 _I, _D = ctypes.c_int, ctypes.c_double
-_MAX_CLOSED = 16  #: MAX_CLOSED of stepper.h
+_MAX_CLOSED = 64  #: MAX_CLOSED of stepper.h
 
 
 class _Guard(ctypes.Structure):
@@ -66,14 +66,15 @@ class _Guard(ctypes.Structure):
 
 
 class _Motion(ctypes.Structure):
-    """The C ``Motion`` struct (an open-loop profile's motion phase), field for field."""
+    """The C ``Motion`` struct (a phase of the serve: an open-loop motion, the after-hit), field for field."""
 
     _fields_ = [
-        *((name, ctypes.c_void_p) for name in ("u", "r_qpos", "r_qd", "r_ucmd", "r_uapp")),
+        *((name, ctypes.c_void_p) for name in ("u", "r_qpos", "r_qd", "r_ucmd", "r_uapp", "delay")),
         *((name, _I) for name in ("nu", "i_start", "n_ctrl", "n_max", "act", "hq", "hv", "nq", "logging")),
-        *((name, _D) for name in ("q_hit", "buffer_low", "buffer_high", "limit")),
-        ("i", _I),
-        ("k", _I),
+        *((name, _I) for name in ("phase", "n_delay", "i_brake", "quantized", "settle_steps")),
+        *((name, _I) for name in ("first_step", "watching", "want_first")),
+        *((name, _D) for name in ("q_hit", "buffer_low", "buffer_high", "limit", "brake_gain")),
+        *((name, _I) for name in ("i", "k", "delay_pos", "in_buffer_after", "touching")),
         *((name, _D) for name in ("u_cmd", "q_prev", "qd_prev", "t_prev")),
         ("reason", _I),
         ("changed", _I),
@@ -102,7 +103,7 @@ def _same_layout(lib: ctypes.CDLL, which: str, struct: type[ctypes.Structure]) -
 
 def _functions() -> tuple[Any, Any, Any, Any] | tuple[None, None, None, None]:
     lib = library()
-    if lib is None or not hasattr(lib, "badminton_twin_motion_layout"):
+    if lib is None or not hasattr(lib, "badminton_twin_serve_phase"):
         return None, None, None, None
     layouts = all(
         _same_layout(lib, *pair) for pair in (("guard", _Guard), ("motion", _Motion), ("record", _Record))
@@ -118,7 +119,7 @@ def _functions() -> tuple[Any, Any, Any, Any] | tuple[None, None, None, None]:
     fn = lib.badminton_twin_guarded_step
     fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), _I, _I)
     fn.restype = _I
-    motion = lib.badminton_twin_profile_motion
+    motion = lib.badminton_twin_serve_phase
     motion.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Guard), ctypes.POINTER(_Motion))
     motion.restype = _I
     message = lib.badminton_twin_error_message
@@ -233,13 +234,21 @@ class NativeGuard:
         elif changed < 0:
             _raise_mujoco_error()
 
-    def profile_motion(
-        self, voltages: np.ndarray, rec_arrays: tuple[np.ndarray, ...], log: ContactLog, **loop: Any
+    def serve_phase(
+        self,
+        voltages: np.ndarray,
+        rec_arrays: tuple[np.ndarray, ...],
+        delay: np.ndarray,
+        log: ContactLog,
+        **loop: Any,
     ) -> _Motion:
-        """Run ``ServeRunner._motion``'s loop for an open-loop profile in C until q crosses
-        ``q_hit``, enters a buffer, the stepper logs a contact (read into ``log``) or the
-        cap; ``rec_arrays``: the recording's (qpos, qdot, u_cmd, u_applied); ``loop``: the
-        struct's other inputs. Returns the struct (the step, the reason, ...)."""
+        """Run a phase of the serve in C (``phase`` 0: ``ServeRunner._motion``'s loop for an
+        open-loop profile; 1: ``_after_hit``'s) until q crosses ``q_hit`` or enters a buffer
+        (phase 0), a contact needs Python's look, the log's rows fill, or the cap ``n_max``;
+        the call's contacts are read into ``log``. ``rec_arrays``: the recording's (qpos,
+        qdot, u_cmd, u_applied); ``delay``: the drive's delay line, a ring (float64, at least
+        ``n_delay`` long); ``loop``: the struct's other inputs. Returns the struct (the
+        step, the reason, ...)."""
         qpos, qd, ucmd, uapp = rec_arrays
         mo = _Motion(
             u=_address(voltages, 1),
@@ -247,6 +256,7 @@ class NativeGuard:
             r_qd=_address(qd, 1),
             r_ucmd=_address(ucmd, 1),
             r_uapp=_address(uapp, 1),
+            delay=_address(delay, 1),
             nu=voltages.size,
             nq=qpos.shape[1],
             logging=1,
@@ -261,6 +271,8 @@ class NativeGuard:
             ucmd.shape[0], uapp.shape[0]
         ):
             raise ValueError("the recording is shorter than the motion's cap")
+        if not 0 <= mo.delay_pos < max(mo.n_delay, 1) <= delay.size or mo.n_ctrl < 1:
+            raise ValueError("the drive's delay line is shorter than its delay")
         m, d, g = self._args
         self._sync(log)
         if self._motion(m, d, g, ctypes.byref(mo)) < 0:

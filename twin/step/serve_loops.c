@@ -1,24 +1,33 @@
 // The serve's loops around the guarded step (twin/step/stepper.c), in C: the motion phase
-// of ServeRunner._motion (twin/serve.py) for an open-loop profile, and the fall of
+// of ServeRunner._motion (twin/serve.py) for an open-loop profile and the phase after the
+// hit (_after_hit), and the fall of
 // serve_timeline.simulate_fall. twin/step/serve_loops.py drives the first and holds the
 // predicate of when a serve runs it (motion_runs_in_c); twin/step/native.py owns the
 // structs' ctypes declarations (_Motion, _Record).
+#include <math.h>
 #include <string.h>
 
 #include "stepper.h"
 
-// The motion phase of ServeRunner._motion (twin/serve.py) for an open-loop profile without
-// a drive delay: the same loop, whose controller reads no sensor. Keep in step with _Motion
-// in twin/step/native.py.
+// The serve's phases of ServeRunner (twin/serve.py) around the guarded step, one loop:
+// phase 0, _motion for an open-loop profile (its voltages read no sensor, so a noisy
+// encoder changes nothing here: Python draws its noise, twin/step/serve_loops.py); phase 1,
+// _after_hit (coast, then the proportional brake). The drive delay is a ring of n_delay
+// commands (Python's delay line from its oldest, at delay_pos). The contact log gathers over
+// the steps of one call; the loop stops where Python must look (watch_contact: the first
+// contact, or the shuttle settled after it). Keep in step with _Motion in twin/step/native.py.
 // inputs: the profile's voltages, the serve's recording (rows of nq), the loop's constants;
 // in and out: the step, the next control period, the loop's state; out: the reason it
-// stopped (0 the cap, 1 q crossed q_hit, 2 a buffer, 3 the stepper logged contacts) and
-// whether its last step logged something (then read the Guard)
-#define MOTION_FIELDS(P, I, D)                                                             \
-  P(u) P(r_qpos) P(r_qd) P(r_ucmd) P(r_uapp)                                               \
-  I(nu) I(i_start) I(n_ctrl) I(n_max) I(act) I(hq) I(hv) I(nq) I(logging)                  \
-  D(q_hit) D(buffer_low) D(buffer_high) D(limit) I(i) I(k)                                 \
-  D(u_cmd) D(q_prev) D(qd_prev) D(t_prev) I(reason) I(changed)
+// stopped (0 the cap, 1 q crossed q_hit, 2 a buffer, 3 a contact for Python to watch, 4 a
+// reading Python must take (a non-finite angle at a quantized encoder), 5 the log's rows
+// nearly full) and whether it logged something (then read the Guard)
+#define MOTION_FIELDS(P, I, D)                                                              \
+  P(u) P(r_qpos) P(r_qd) P(r_ucmd) P(r_uapp) P(delay)                                       \
+  I(nu) I(i_start) I(n_ctrl) I(n_max) I(act) I(hq) I(hv) I(nq) I(logging)                   \
+  I(phase) I(n_delay) I(i_brake) I(quantized) I(settle_steps) I(first_step) I(watching)     \
+  I(want_first) D(q_hit) D(buffer_low) D(buffer_high) D(limit) D(brake_gain) I(i) I(k)     \
+  I(delay_pos) I(in_buffer_after) I(touching) D(u_cmd) D(q_prev) D(qd_prev) D(t_prev)      \
+  I(reason) I(changed)
 
 typedef struct {
   MOTION_FIELDS(AS_PTR, AS_INT, AS_DBL)
@@ -37,54 +46,102 @@ int badminton_twin_motion_layout(int* out, int n) {
 
 int badminton_twin_motion_size(void) { return (int)sizeof(Motion); }
 
-static void profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
-  int i = mo->i, k = mo->k, changed = 0, reason = 0;
+// the command of this step: phase 0 the profile's (k-th period), phase 1 the brake's
+static double command(const mjData* d, Motion* mo, int i, int* k, double u_cmd) {
+  if (mo->phase == 0) {
+    if ((i - mo->i_start) % mo->n_ctrl == 0) {
+      u_cmd = *k < mo->nu ? mo->u[*k] : 0.0;
+      (*k)++;
+    }
+    return u_cmd;
+  }
+  if (i < mo->i_brake) return 0.0;
+  double b = -mo->brake_gain * d->qvel[mo->hv];  // min(limit, max(-limit, b)) of Python
+  b = b > -mo->limit ? b : -mo->limit;
+  return b < mo->limit ? b : mo->limit;
+}
+
+static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
+  int i = mo->i, k = mo->k, pos = mo->delay_pos, reason = 0, noted = 0;
+  int touching = mo->touching, in_after = mo->in_buffer_after;
   double u_cmd = mo->u_cmd, q_prev = mo->q_prev, qd_prev = mo->qd_prev, t_prev = mo->t_prev;
   double limit = mo->limit;
+  // a step closes at most two contacts per (sub)step noted
+  int most = g->substeps > g->feather_substeps ? g->substeps : g->feather_substeps;
+  int spare = 2 * (most > 1 ? most : 1);
+  reset_log(g);
   while (i < mo->n_max) {
-    if ((i - mo->i_start) % mo->n_ctrl == 0) {
-      u_cmd = k < mo->nu ? mo->u[k] : 0.0;
-      k++;
+    if (g->n_closed > 0 && g->n_closed + spare > MAX_CLOSED) {
+      reason = 5;
+      break;
     }
-    d->ctrl[mo->act] = u_cmd;
+    if (mo->phase == 0 && mo->quantized && (i - mo->i_start) % mo->n_ctrl == 0 &&
+        !isfinite(d->qpos[mo->hq])) {
+      reason = 4;  // Python's reading of it raises
+      break;
+    }
+    u_cmd = command(d, mo, i, &k, u_cmd);
+    double u_drive = u_cmd;
+    if (mo->n_delay > 0) {  // delay.append(u_cmd); u_drive = delay.pop(0)
+      u_drive = mo->delay[pos];
+      mo->delay[pos] = u_cmd;
+      pos = pos + 1 == mo->n_delay ? 0 : pos + 1;
+    }
+    d->ctrl[mo->act] = u_drive;
     mo->r_ucmd[i] = u_cmd;
-    mo->r_uapp[i] = u_cmd > limit ? limit : (u_cmd < -limit ? -limit : u_cmd);
-    changed = guarded_step(m, d, g, 1, mo->logging);
+    mo->r_uapp[i] = u_drive > limit ? limit : (u_drive < -limit ? -limit : u_drive);
+    g->noted = 0;
+    guarded_steps(m, d, g, 1, mo->logging);
+    if (g->noted) {
+      noted = 1;
+      touching = g->touching;
+    }
     i++;
     memcpy(mo->r_qpos + (size_t)i * mo->nq, d->qpos, sizeof(double) * mo->nq);
     double vel = d->qvel[mo->hv];
     mo->r_qd[i] = vel;
     double q = d->qpos[mo->hq];
-    if (q >= mo->q_hit && q_prev < mo->q_hit) {
-      reason = 1;
-      break;
+    int buffer = q <= mo->buffer_low || q >= mo->buffer_high;
+    if (mo->phase == 0) {
+      if (q >= mo->q_hit && q_prev < mo->q_hit) {
+        reason = 1;
+        break;
+      }
+      if (buffer) {
+        reason = 2;
+        break;
+      }
+    } else if (buffer) {
+      in_after = 1;
     }
-    if (q <= mo->buffer_low || q >= mo->buffer_high) {
-      reason = 2;
-      break;
-    }
-    if (changed) {
-      reason = 3;
-      break;
-    }
+    int look = (mo->want_first && g->has_first) ||
+               (mo->watching && !touching && i - 1 - mo->first_step >= mo->settle_steps);
     q_prev = q;
     qd_prev = vel;
     t_prev = d->time;
+    if (look) {
+      reason = 3;
+      break;
+    }
   }
+  g->noted = noted;
   mo->i = i;
   mo->k = k;
+  mo->delay_pos = pos;
+  mo->in_buffer_after = in_after;
+  mo->touching = touching;
   mo->u_cmd = u_cmd;
   mo->q_prev = q_prev;
   mo->qd_prev = qd_prev;
   mo->t_prev = t_prev;
   mo->reason = reason;
-  mo->changed = changed;
+  mo->changed = noted || g->substeps_taken;
 }
 
-// The motion phase (see profile_motion); -1 after a MuJoCo error (the serve is then given
+// A phase of the serve (see serve_phase); -1 after a MuJoCo error (the serve is then given
 // up: Python raises it).
-int badminton_twin_profile_motion(mjModel* m, mjData* d, Guard* g, Motion* mo) {
-  GUARDED(g, m, profile_motion(m, d, g, mo));
+int badminton_twin_serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
+  GUARDED(g, m, serve_phase(m, d, g, mo));
   return 0;
 }
 

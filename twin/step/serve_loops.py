@@ -1,13 +1,20 @@
-"""The serve's motion phase in C (``serve_loops.c`` beside this file, through :mod:`.native`):
-when a serve runs it (:func:`motion_runs_in_c`, the one predicate), and its driver for
-:meth:`ServeRunner._motion <badminton_twin.twin.serve.ServeRunner>` (:func:`profile_motion`):
-the same loop, run in one call until a step needs Python (a contact to watch, the hit, a
-buffer, the cap), whose end is then taken here as the Python loop takes it.
+"""The serve's phases in C (``serve_loops.c`` beside this file, through :mod:`.native`):
+when a serve's motion runs there (:func:`motion_runs_in_c`, the one predicate), and the
+drivers of :meth:`ServeRunner._motion <badminton_twin.twin.serve.ServeRunner>` for an
+open-loop profile (:func:`profile_motion`) and of ``_after_hit`` (:func:`after_hit`): the
+same loops, run in C until a step needs Python (the first contact, the shuttle's flight
+read once it settles, the hit, a buffer, the cap), whose end is then taken here as the
+Python loop takes it. The drive's delay line goes in and out as a ring.
+
+An open-loop profile reads no sensor: its voltages are the same whatever the encoder reads,
+so the C loop takes no reading, and the encoder's generator is advanced by the draws the
+readings would have made (:meth:`~badminton_twin.twin.sensors.Encoder.skip`): the serve,
+and the generator after it, are the same to the last bit.
 
 Every :class:`~badminton_twin.twin.serve.ServeConfig` field is either honoured by the C loop
 (:data:`C_HONOURS`: it acts outside the motion phase, or the loop reads it) or refused by
 the predicate (:data:`C_REFUSES`: the serve's motion then runs in Python);
-``tests/test_structure.py`` fails on a field that is in neither.
+``tests/test_step_drift.py`` fails on a field that is in neither.
 """
 
 from __future__ import annotations
@@ -15,10 +22,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, TypeGuard
 
+import numpy as np
+
 from badminton_twin.twin.controllers import Controller, OpenLoopProfile
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 from badminton_twin.twin.score import ServeRecording
+from badminton_twin.twin.sensors import Encoder
 from badminton_twin.twin.serve_contact import watch_contact
 from badminton_twin.twin.serve_timeline import Schedule
 from badminton_twin.twin.step.native import NativeGuard
@@ -27,7 +37,15 @@ from badminton_twin.twin.step.stepper import ShuttleStepper
 if TYPE_CHECKING:
     from badminton_twin.twin.serve_config import ServeConfig
 
-__all__ = ["C_HONOURS", "C_REFUSES", "LoopState", "backends_of", "motion_runs_in_c", "profile_motion"]
+__all__ = [
+    "C_HONOURS",
+    "C_REFUSES",
+    "LoopState",
+    "after_hit",
+    "backends_of",
+    "motion_runs_in_c",
+    "profile_motion",
+]
 
 #: ServeConfig fields the C motion loop honours: the fall, the schedule and the score use them
 #: alike on both paths, or the loop reads them (``task``'s hit angle is its q_hit).
@@ -48,15 +66,13 @@ C_HONOURS = frozenset(
         "reward_dt_s",
         "placement",
         "fly_to_floor",
+        "drive_delay_s",  # the delay line, a ring in C
+        "encoder",  # not read by an open-loop profile; its noise's draws are made (Encoder.skip)
     }
 )
 #: ServeConfig fields the C loop does not implement, each with the test of a value that
-#: sends the serve's motion to Python: a drive delay (its delay line), a sensor that draws
-#: noise (the Python loop reads it, drawing from the serve's generator).
-C_REFUSES: dict[str, Callable[[ServeConfig], bool]] = {
-    "drive_delay_s": lambda c: c.drive_delay_s != 0.0,
-    "encoder": lambda c: c.encoder.angle_noise_std_rad != 0.0 or c.encoder.velocity_noise_std_rad_s != 0.0,
-}
+#: sends the serve's motion to Python (none now: a new field goes here or in C_HONOURS).
+C_REFUSES: dict[str, Callable[[ServeConfig], bool]] = {}
 
 
 def motion_runs_in_c(
@@ -77,13 +93,58 @@ def motion_runs_in_c(
 def backends_of(twin: Twin) -> dict[str, Any]:
     """What an output file records beside ``twin_fingerprint``: the twin's step backend, and
     the motion loop of its open-loop serves (``"c"`` with the C step; a feedback
-    controller's, a noisy sensor's or a delayed drive's motion runs in Python)."""
+    controller's motion runs in Python)."""
     backend = twin.stepper.backend
     return {"step_backend": backend, "motion_backend": backend}
 
 
 #: The motion loop's state: i, k, u_cmd, q_prev, qd_prev, t_prev
 LoopState = tuple[int, int, float, float, float, float]
+
+
+def _ring(delay: list[float]) -> np.ndarray:
+    """The delay line as the C loop's ring, read from its oldest (position 0)."""
+    return np.array(delay, dtype=float) if delay else np.zeros(1)
+
+
+def _unring(ring: np.ndarray, pos: int, delay: list[float]) -> None:
+    """The ring back into the Python delay line (oldest first)."""
+    if delay:
+        delay[:] = ring[pos:].tolist() + ring[:pos].tolist()
+
+
+def _loop_constants(twin: Twin, plan: Schedule, n_delay: int) -> dict[str, Any]:
+    a = twin.addresses
+    return {
+        "i_start": plan.times.start_step,
+        "n_ctrl": plan.ctrl_every,
+        "act": a.ctrl_hit,
+        "hq": a.hit_qpos,
+        "hv": a.hit_qvel,
+        "limit": twin.drive_limit_v,
+        "buffer_low": LOWER_BUFFER_RAD[1],
+        "buffer_high": UPPER_BUFFER_RAD[0],
+        "settle_steps": plan.settle_steps,
+        "n_delay": n_delay,
+    }
+
+
+def _watch(twin: Twin, rec: ServeRecording, i: int, settle_steps: int, watching: bool) -> bool:
+    """The Python loop's look at the contact after step i (where it would look)."""
+    contact, log = rec.contact, twin.contacts
+    if watching or (log.first is not None and contact.first_step < 0):
+        return watch_contact(twin, contact, i, settle_steps)
+    return watching
+
+
+def _contact_inputs(twin: Twin, rec: ServeRecording, watching: bool) -> dict[str, int]:
+    log = twin.contacts
+    return {
+        "watching": int(watching),
+        "first_step": rec.contact.first_step,
+        "want_first": int(log.first is None),
+        "touching": int(log.touching),
+    }
 
 
 def profile_motion(
@@ -94,31 +155,26 @@ def profile_motion(
     plan: Schedule,
     q_hit: float,
     state: LoopState,
+    encoder: Encoder,
+    delay: list[float],
 ) -> tuple[LoopState, bool] | None:
     """Run the motion from ``state``: None when it ended (``rec`` then holds the hit or the
-    buffer, and its steps), else the loop's state to go on from in Python and whether the
-    contact is being watched."""
-    contact = rec.contact
-    d, a, log = twin.data, twin.addresses, twin.contacts
+    buffer, and its steps), else the loop's state to go on from in Python (a reading only
+    Python takes: a non-finite angle at a quantized encoder) and whether the contact is
+    being watched. ``delay``: the drive's delay line, updated in place."""
+    d, a = twin.data, twin.addresses
     i, k, u_cmd, q_prev, qd_prev, t_prev = state
-    watching = False
-    loop = {
-        "i_start": plan.times.start_step,
-        "n_ctrl": plan.ctrl_every,
-        "n_max": plan.max_steps,
-        "act": a.ctrl_hit,
-        "hq": a.hit_qpos,
-        "hv": a.hit_qvel,
-        "limit": twin.drive_limit_v,
-        "q_hit": q_hit,
-        "buffer_low": LOWER_BUFFER_RAD[1],
-        "buffer_high": UPPER_BUFFER_RAD[0],
-    }
+    watching = rec.contact.pending
+    loop = {**_loop_constants(twin, plan, len(delay)), "phase": 0, "n_max": plan.max_steps, "q_hit": q_hit}
+    loop.update(quantized=int(encoder.quantized), i_brake=0, brake_gain=0.0, in_buffer_after=0)
     arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
-    while i < plan.max_steps:
+    ring, pos = _ring(delay), 0
+    while True:
         at = {"i": i, "k": k, "u_cmd": u_cmd, "q_prev": q_prev, "qd_prev": qd_prev, "t_prev": t_prev}
-        mo = native.profile_motion(controller.voltages_v, arrays, log, **loop, **at)
-        i, k, u_cmd, q, vel = mo.i, mo.k, mo.u_cmd, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
+        at.update(delay_pos=pos, **_contact_inputs(twin, rec, watching))
+        mo = native.serve_phase(controller.voltages_v, arrays, ring, twin.contacts, **loop, **at)
+        encoder.skip(mo.k - k)  # the readings the profile did not need
+        i, k, u_cmd, pos, q, vel = mo.i, mo.k, mo.u_cmd, mo.delay_pos, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
         if mo.reason == 1:  # q crossed the hit angle
             frac = (q_hit - mo.q_prev) / (q - mo.q_prev)
             rec.cross_time_s = mo.t_prev + frac * (d.time - mo.t_prev)
@@ -126,12 +182,44 @@ def profile_motion(
         elif mo.reason == 2:  # a buffer
             rec.buffer_entered = True
             rec.buffer_time_s = d.time
-        if log.first is not None and contact.first_step < 0:
-            watching = watch_contact(twin, contact, i, plan.settle_steps)
-        if mo.reason in (1, 2):
-            rec.after_step = rec.steps = i
+        if mo.reason != 4:
+            watching = _watch(twin, rec, i, plan.settle_steps, watching)
+        q_prev, qd_prev, t_prev = mo.q_prev, mo.qd_prev, mo.t_prev
+        if mo.reason in (0, 1, 2):  # the cap, the hit, a buffer
+            _unring(ring, pos, delay)
+            rec.steps = i
+            if mo.reason:
+                rec.after_step = i
             return None
-        q_prev, qd_prev, t_prev = q, vel, d.time
-        if watching or mo.reason == 0:  # touched (watched step by step in Python), or the cap
-            break
-    return (i, k, u_cmd, q_prev, qd_prev, t_prev), watching
+        if mo.reason == 4:
+            _unring(ring, pos, delay)
+            return (i, k, u_cmd, q_prev, qd_prev, t_prev), watching
+
+
+def after_hit(
+    twin: Twin,
+    native: NativeGuard,
+    rec: ServeRecording,
+    plan: Schedule,
+    delay: list[float],
+    brake: tuple[float, int, int],
+) -> bool:
+    """``ServeRunner._after_hit``'s loop from ``rec.steps`` with ``brake`` = (its gain, the
+    step it starts, the last step): the steps, and whether q entered a buffer."""
+    brake_gain, i_brake, i_end = brake
+    i, in_buffer_after, watching = rec.steps, 0, rec.contact.pending
+    loop = {**_loop_constants(twin, plan, len(delay)), "phase": 1, "n_max": i_end, "q_hit": 0.0}
+    loop.update(quantized=0, i_brake=i_brake, brake_gain=brake_gain, k=0, u_cmd=0.0)
+    loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0)
+    arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
+    ring, pos = _ring(delay), 0
+    no_profile = np.zeros(1)
+    while i < i_end:
+        at = {"i": i, "delay_pos": pos, "in_buffer_after": in_buffer_after}
+        at.update(_contact_inputs(twin, rec, watching))
+        mo = native.serve_phase(no_profile, arrays, ring, twin.contacts, **loop, **at)
+        i, pos, in_buffer_after = mo.i, mo.delay_pos, mo.in_buffer_after
+        watching = _watch(twin, rec, i, plan.settle_steps, watching)
+    _unring(ring, pos, delay)
+    rec.steps = i
+    return bool(in_buffer_after)

@@ -210,13 +210,17 @@ static void fine_step(mjModel* m, mjData* d, int n, Guard* g, int logging) {
   g->fine_last = 1;
 }
 
-// ShuttleStepper.step for nstep steps; logging != 0: log contacts (a ContactLog is given).
-// Returns 0 when nothing was logged (the log need not be read). `touching` keeps its value
-// between calls, as ContactLog.touching does: it changes only where a (sub)step is noted.
-int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+// The log of one call zeroed (its contacts going on, ev, are kept).
+void reset_log(Guard* g) {
   g->noted = g->substeps_taken = g->coarse_contact_steps = g->parts = 0;
   g->has_first = g->has_last = 0;
   g->n_closed = g->closed_lost = 0;
+}
+
+// ShuttleStepper.step for nstep steps, adding to the call's log; logging != 0: log contacts
+// (a ContactLog is given). `touching` keeps its value between calls, as ContactLog.touching
+// does: it changes only where a (sub)step is noted.
+void guarded_steps(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
   for (int s = 0; s < nstep; s++) {
     if (g->skip > 0) {  // far from the strings
       g->skip--;
@@ -252,6 +256,13 @@ int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
       if (g->touching) g->coarse_contact_steps++;
     }
   }
+}
+
+// ShuttleStepper.step for nstep steps with a fresh log. Returns 0 when nothing was logged
+// (the log need not be read).
+int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging) {
+  reset_log(g);
+  guarded_steps(m, d, g, nstep, logging);
   return g->noted || g->substeps_taken;
 }
 

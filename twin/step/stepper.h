@@ -25,7 +25,8 @@
 // dt: the model's own step while substeps run (0 otherwise); then the contacts going on
 // (ev: per part, cork then skirt, [start, duration, end, impulse x, y, z], ContactLog.open;
 // kept between calls) and those that ended in this call (closed: rows of [part, start,
-// duration, end, impulse x, y, z], at most MAX_CLOSED; more are counted in closed_lost)
+// duration, end, impulse x, y, z], at most MAX_CLOSED; more are counted in closed_lost). The serve's loops
+// (serve_loops.c) let one log gather over many steps.
 #define GUARD_FIELDS(I, D, A)                                                               \
   I(bed) I(cork) I(skirt) I(hold) I(sweet) I(body) I(vadr) I(substeps) I(feather_substeps) \
   A(bed_half, 3) D(cork_c) D(cork_r) D(z0) D(r0) D(z1) D(r1) D(reach)                       \
@@ -34,16 +35,19 @@
   I(touching) I(noted) I(substeps_taken) I(coarse_contact_steps) I(parts) I(has_first)       \
   I(first_part) I(has_last) D(first_time) A(first_point, 3) A(first_sweet, 3)               \
   D(first_speed) D(last_time) D(dt) I(error)                                                \
-  A(ev, 12) A(ev_open, 2) I(n_closed) I(closed_lost) A(closed, 112)
+  A(ev, 12) A(ev_open, 2) I(n_closed) I(closed_lost) A(closed, 448)
 
-#define MAX_CLOSED 16  // rows of Guard.closed (7 doubles each)
+#define MAX_CLOSED 64  // rows of Guard.closed (7 doubles each)
 
 typedef struct {
   GUARD_FIELDS(AS_INT, AS_DBL, AS_ARR)
 } Guard;
 
-// ShuttleStepper.step for nstep steps, without the error handler (stepper.c)
+// ShuttleStepper.step for nstep steps, without the error handler (stepper.c): the call's log
+// zeroed first (reset_log), then the steps (guarded_steps, which add to it)
 BADMINTON_TWIN_HIDDEN int guarded_step(mjModel* m, mjData* d, Guard* g, int nstep, int logging);
+BADMINTON_TWIN_HIDDEN void reset_log(Guard* g);
+BADMINTON_TWIN_HIDDEN void guarded_steps(mjModel* m, mjData* d, Guard* g, int nstep, int logging);
 
 // MuJoCo's fatal errors inside a call: MuJoCo's default handler would end the process
 // (Python's bindings catch them only in their own calls), so the calls install one that
