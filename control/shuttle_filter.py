@@ -6,14 +6,21 @@ and its drag parameter beta (1/m) under gravity and quadratic drag,
     p' = v,     v' = g - beta |v| v,     beta' = w_beta,
 
 with white acceleration noise (``accel_noise``, ``horizontal_accel_noise``: what the
-point-mass model leaves out) and a
-slow random walk of beta. The twin's shuttle is a rigid body with its drag at the centre of
-pressure: released tilted it turns cork-down while it falls, and meanwhile its drag is
-larger and the cross-flow force pushes it sideways. Measured on the twin (a 30 deg tilt, a
-1 m drop, the aerodynamics of twin/aero.py) that is a fall 2 ms slower than the axis-aligned
-one and 2.4 mm of sideways drift of the cork: the filter takes the attitude's effect on the
-path as a larger drag (beta
-estimated) and the rest as acceleration noise, and keeps no attitude state.
+point-mass model leaves out), a side force across (``side_accel_noise``) and a slow random
+walk of beta. The twin's shuttle is a rigid body with its drag at the centre of pressure:
+released tilted it turns cork-down while it falls, and meanwhile its drag is larger and the
+cross-flow force pushes it sideways. Measured on the twin (a 30 deg tilt, a 1 m drop, the
+aerodynamics of twin/aero.py) that is a fall 2 ms slower than the axis-aligned one, and a
+sideways velocity that is nil for 100 ms (below 0.1 mm/s) and grows to about 1 cm/s while
+the shuttle turns, 200-400 ms into the fall. The filter keeps no attitude state: it takes
+the attitude's effect on the fall as a larger drag (beta estimated), and the side force as
+white noise whose intensity follows the aerodynamic force it stands for, the dynamic
+pressure: ``side_accel_noise`` at the terminal velocity, times (|v| / v_t)^2 (0.2 m/s^2
+per sqrt(s) there gives the 1 cm/s over the turn at its speed). A dropped shuttle starts
+from rest, so its horizontal velocity's prior is narrow (2 mm/s): the stereo camera's depth
+error (4 mm per frame, along the rail's axis) is then not extrapolated over the fall as a
+velocity (issue 24: 150 ms ahead the point's error along the racket fell from 2.1 mm to
+0.8 mm std on the twin's falls).
 
 The filter knows neither the release time nor the release point: it starts at the first
 frame it gets (position = the frame's, velocity 0 with ``initial_velocity_std_m_s``
@@ -56,11 +63,15 @@ class ShuttleFilterConfig:
 
     terminal_velocity_m_s: float = 6.85  #: sets the nominal beta = g / v_t^2 (twin.aero: 6.85 m/s)
     accel_noise_m_s2: float = 0.05  #: std of the unmodelled vertical acceleration, m/s^2 per sqrt(s)
-    horizontal_accel_noise_m_s2: float = 0.01  #: the same across (the attitude's drift is ~1 mm)
+    horizontal_accel_noise_m_s2: float = 0.001  #: the same across, at any speed (a floor)
+    #: the attitude's side force across, per unit mass, m/s^2 per sqrt(s) at the terminal
+    #: velocity; scaled by the dynamic pressure (|v| / v_t)^2 (module doc)
+    side_accel_noise_m_s2: float = 0.2
     drag_walk_rel: float = 0.1  #: random walk of beta, relative to nominal, per sqrt(s)
     initial_velocity_std_m_s: float = 1.0  #: the first frame's vertical velocity uncertainty
-    #: the same across: a dropped shuttle is not thrown (the twin's drift is ~3 mm/s)
-    initial_horizontal_velocity_std_m_s: float = 0.02
+    #: the same across: a dropped shuttle falls from rest, and the side force is nil at low
+    #: speed (the twin's fall: below 0.1 mm/s in its first 100 ms)
+    initial_horizontal_velocity_std_m_s: float = 0.002
     initial_drag_rel_std: float = 0.3  #: beta's initial uncertainty, relative to nominal
 
     def __post_init__(self) -> None:
@@ -74,6 +85,9 @@ class ShuttleFilterConfig:
             "initial_drag_rel_std",
         ):
             require_positive(name, getattr(self, name))
+        v = self.side_accel_noise_m_s2
+        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
+            raise ControlError(f"side_accel_noise_m_s2 must be a finite number >= 0, got {v!r}")
 
     @property
     def drag_nominal(self) -> float:
@@ -158,27 +172,37 @@ def _inverse3(m: np.ndarray) -> np.ndarray:
 
 
 class ShuttleFilter:
-    """The EKF of the module doc; :meth:`update` with each frame (in exposure order)."""
+    """The EKF of the module doc; :meth:`update` with each frame (in exposure order).
+
+    Written for a control period's budget (issue 24: estimator and re-targeting <= 0.2 ms):
+    the state is kept in floats, the transition matrix is assembled from its closed form
+    (D = -beta |v| I - (beta / |v|) v v^T, so D^2 and D b are multiples of I, v v^T and v:
+    24 numbers, no matrix products), the process noise from per-interval caches, and the
+    covariance is the one numpy array (two products per prediction, two per frame)."""
 
     def __init__(self, config: ShuttleFilterConfig | None = None) -> None:
         self.config = config if config is not None else ShuttleFilterConfig()
         c = self.config
-        qa = np.diag([c.horizontal_accel_noise_m_s2**2] * 2 + [c.accel_noise_m_s2**2])
-        shape = np.zeros((3, N_STATE, N_STATE))  # the h^3/3, h^2/2 and h parts of Q
-        shape[0, :3, :3] = qa
-        shape[1, :3, 3:6] = shape[1, 3:6, :3] = qa
-        shape[2, 3:6, 3:6] = qa
-        shape[2, 6, 6] = (c.drag_walk_rel * c.drag_nominal) ** 2
-        self._q_shape = shape
-        self._q_cache: dict[int, np.ndarray] = {}
+        self._vt2 = c.terminal_velocity_m_s**2
+        self._qa = (c.horizontal_accel_noise_m_s2**2, c.accel_noise_m_s2**2)
+        self._qs = c.side_accel_noise_m_s2**2
+        self._qb = (c.drag_walk_rel * c.drag_nominal) ** 2
+        self._q_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._eye = np.eye(N_STATE)
         self.reset()
 
     def reset(self) -> None:
         """Nothing seen yet."""
         self.x: np.ndarray | None = None
         self.p: np.ndarray | None = None
+        self._xs: list[float] = []
         self.time_s = math.nan
         self.frames = 0
+        #: the latest distinct times between two frames' exposures (frames come on the
+        #: physics grid: 150 Hz on 1 ms steps gives 6 and 7 ms)
+        self._intervals: list[float] = []
+        #: the estimate propagated ahead by each of those, from the current estimate
+        self._ahead: list[tuple[float, list[float], np.ndarray, np.ndarray]] = []
 
     @property
     def started(self) -> bool:
@@ -187,7 +211,8 @@ class ShuttleFilter:
     def _start(self, time_s: float, pos: np.ndarray, cov: np.ndarray) -> None:
         c = self.config
         b0 = c.drag_nominal
-        self.x = np.concatenate([pos, np.zeros(3), [b0]])
+        self._xs = [*pos.tolist(), 0.0, 0.0, 0.0, b0]
+        self.x = np.array(self._xs)
         p = np.zeros((N_STATE, N_STATE))
         p[:3, :3] = cov
         p[3:6, 3:6] = np.diag(
@@ -196,6 +221,19 @@ class ShuttleFilter:
         p[6, 6] = (c.initial_drag_rel_std * b0) ** 2
         self.p = p
         self.time_s = time_s
+
+    def prepare(self) -> bool:
+        """Propagate the estimate ahead to one more of the times the next frame may have
+        (the last one's plus an interval seen between frames), kept aside: a frame with that
+        time stamp then costs :meth:`update` only its correction. Called in control periods
+        without a frame, one propagation a call; the estimates are the same as without it
+        (a frame at another time, after a dropped one, is propagated as usual). Returns
+        whether there was anything left to do."""
+        if self.x is None or len(self._ahead) >= len(self._intervals):
+            return False
+        h = self._intervals[len(self._ahead)]
+        self._ahead.append((self.time_s + h, *self._propagate(h)))
+        return True
 
     def predict(self, time_s: float) -> None:
         """Propagate the estimate to ``time_s`` (no later frame may have been used)."""
@@ -206,83 +244,131 @@ class ShuttleFilter:
             raise ControlError(f"frame at {time_s:.6f} s older than the estimate ({self.time_s:.6f} s)")
         if h <= 0.0:
             return
-        x = self.x
-        f = self._transition(x, h)
-        self.x = np.array(_rk4(x.tolist(), h))
-        self.p = f @ self.p @ f.T + self._process_noise(h)
+        ahead, self._ahead = self._ahead, []
+        for t, xs, x, p in ahead:
+            if abs(t - time_s) <= 1e-12:
+                self._xs, self.x, self.p = xs, x, p
+                break
+        else:
+            self._xs, self.x, self.p = self._propagate(h)
+        seen = self._intervals  # the three newest distinct ones
+        for i, g in enumerate(seen):
+            if abs(h - g) <= 1e-9:
+                del seen[i]
+                break
+        seen.insert(0, h)
+        del seen[3:]
         self.time_s = time_s
+
+    def _propagate(self, h: float) -> tuple[list[float], np.ndarray, np.ndarray]:
+        """The state (floats and array) and covariance ``h`` after the estimate's time."""
+        assert self.p is not None
+        xs = self._xs
+        f = self._transition(xs, h)
+        q_fixed, q_side = self._process_noise(h)
+        vx, vy, vz = xs[3], xs[4], xs[5]
+        side = (vx * vx + vy * vy + vz * vz) / self._vt2  # dynamic pressure / its terminal value
+        p = f @ self.p @ f.T
+        p += q_fixed
+        if self._qs > 0.0:
+            p += (side * side) * q_side
+        xn = _rk4(xs, h)
+        return xn, np.array(xn), p
 
     def update(self, time_s: float, pos: np.ndarray, cov: np.ndarray) -> None:
         """One frame: its exposure time, triangulated point and covariance."""
         self.frames += 1
+        pos = np.asarray(pos, dtype=float)
+        cov = np.asarray(cov, dtype=float)
         if self.x is None:
-            self._start(time_s, np.asarray(pos, dtype=float), np.asarray(cov, dtype=float))
+            self._start(time_s, pos, cov)
             return
         self.predict(time_s)
         assert self.p is not None
-        innov = np.asarray(pos, dtype=float) - self.x[:3]
-        ph = self.p[:, :3]  # P H^T
+        p = self.p  # the prediction's own array (never handed out): updated in place
+        ph = p[:, :3]  # P H^T
         gain = ph @ _inverse3(ph[:3] + cov)
-        self.x = self.x + gain @ innov
-        p = self.p - gain @ ph.T
-        self.p = 0.5 * (p + p.T)
-        if self.x[6] < 1e-6:
-            self.x[6] = 1e-6
+        x = self.x + gain @ (pos - self.x[:3])
+        p -= gain @ ph.T
+        p += p.T  # symmetric again (numpy buffers the overlapping transpose)
+        p *= 0.5
+        if x[6] < 1e-6:
+            x[6] = 1e-6
+        self.x, self._xs = x, x.tolist()
 
     def crossing(self, plane_z_m: float) -> Crossing | None:
         """The predicted crossing of ``z = plane_z_m`` (None: no estimate yet)."""
         if self.x is None or self.p is None:
             return None
-        px, py, pz, vx, vy, vz, beta = self.x.tolist()
+        px, py, pz, vx, vy, vz, beta = self._xs
         t0, f0 = _time_and_reach(pz, vz, beta, plane_z_m)
         # t and f depend on (z, v_z, beta) only: three differences, the rest in closed form
-        jac = np.zeros((3, N_STATE))
-        jac[1, 0] = jac[2, 1] = 1.0
-        jac[1, 3] = jac[2, 4] = f0
-        for i, d in ((2, 1e-6), (5, 1e-6), (6, 1e-6 * beta)):
-            args = [pz, vz, beta]
-            args[(2, 5, 6).index(i)] += d
-            t1, f1 = _time_and_reach(args[0], args[1], args[2], plane_z_m)
-            jac[0, i] = (t1 - t0) / d
-            jac[1, i] = vx * (f1 - f0) / d
-            jac[2, i] = vy * (f1 - f0) / d
+        dz, dv, db = 1e-6, 1e-6, 1e-6 * beta
+        tz, fz = _time_and_reach(pz + dz, vz, beta, plane_z_m)
+        tv, fv = _time_and_reach(pz, vz + dv, beta, plane_z_m)
+        tb, fb = _time_and_reach(pz, vz, beta + db, plane_z_m)
+        gz, gv, gb = (fz - f0) / dz, (fv - f0) / dv, (fb - f0) / db
+        jac = np.array(
+            [
+                [0.0, 0.0, (tz - t0) / dz, 0.0, 0.0, (tv - t0) / dv, (tb - t0) / db],
+                [1.0, 0.0, vx * gz, f0, 0.0, vx * gv, vx * gb],
+                [0.0, 1.0, vy * gz, 0.0, f0, vy * gv, vy * gb],
+            ]
+        )
         cov = jac @ self.p @ jac.T
         return Crossing(self.time_s + t0, np.array([px + vx * f0, py + vy * f0, plane_z_m]), cov)
 
     # ------------------------------------------------------------------ model
-    def _transition(self, x: np.ndarray, h: float) -> np.ndarray:
+    def _transition(self, xs: list[float], h: float) -> np.ndarray:
         """I + A h + A^2 h^2 / 2, A = [[0, I, 0], [0, D, b], [0, 0, 0]] the Jacobian of the
-        flight model at ``x`` (D = dv'/dv, b = dv'/dbeta), by blocks in plain floats (a few
-        dozen products: cheaper than as many small numpy calls)."""
-        v = x[3:6].tolist()
-        beta = float(x[6])
-        sp = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        flight model at ``xs`` (D = dv'/dv, b = dv'/dbeta). With s = |v|,
+        D = -beta s I - (beta / s) v v^T, b = -s v, so D^2 = (beta s)^2 I + 3 beta^2 v v^T and
+        D b = 2 beta s^2 v: every block is a I + c v v^T or e v."""
+        vx, vy, vz, beta = xs[3], xs[4], xs[5], xs[6]
+        sp = math.sqrt(vx * vx + vy * vy + vz * vz)
         k = -beta / sp if sp > 1e-9 else 0.0
-        d = [[k * v[i] * v[j] - (beta * sp if i == j else 0.0) for j in range(3)] for i in range(3)]
-        b = [-sp * v[i] for i in range(3)]
+        bs = beta * sp
         hh = 0.5 * h * h
-        dd = [[d[i][0] * d[0][j] + d[i][1] * d[1][j] + d[i][2] * d[2][j] for j in range(3)] for i in range(3)]
-        db = [d[i][0] * b[0] + d[i][1] * b[1] + d[i][2] * b[2] for i in range(3)]
-        rows = []
-        for i in range(3):
-            top = [1.0 if j == i else 0.0 for j in range(3)]
-            top += [d[i][j] * hh + (h if j == i else 0.0) for j in range(3)]
-            rows.append([*top, b[i] * hh])
-        for i in range(3):
-            mid = [0.0, 0.0, 0.0]
-            mid += [d[i][j] * h + dd[i][j] * hh + (1.0 if j == i else 0.0) for j in range(3)]
-            rows.append([*mid, b[i] * h + db[i] * hh])
-        rows.append([0.0] * 6 + [1.0])
-        return np.array(rows)
+        a1, c1, e1 = h - hh * bs, hh * k, -hh * sp  # position rows: h I + hh D, hh b
+        a2 = 1.0 - h * bs + hh * bs * bs  # velocity rows: I + h D + hh D^2, h b + hh D b
+        c2 = h * k + 3.0 * hh * beta * beta
+        e2 = -h * sp + 2.0 * hh * beta * sp * sp
+        cx, cy, cz = c1 * vx, c1 * vy, c1 * vz
+        dx, dy, dz = c2 * vx, c2 * vy, c2 * vz
+        return np.array(
+            [
+                [1.0, 0.0, 0.0, a1 + cx * vx, cx * vy, cx * vz, e1 * vx],
+                [0.0, 1.0, 0.0, cy * vx, a1 + cy * vy, cy * vz, e1 * vy],
+                [0.0, 0.0, 1.0, cz * vx, cz * vy, a1 + cz * vz, e1 * vz],
+                [0.0, 0.0, 0.0, a2 + dx * vx, dx * vy, dx * vz, e2 * vx],
+                [0.0, 0.0, 0.0, dy * vx, a2 + dy * vy, dy * vz, e2 * vy],
+                [0.0, 0.0, 0.0, dz * vx, dz * vy, a2 + dz * vz, e2 * vz],
+                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            ]
+        )
 
-    def _process_noise(self, h: float) -> np.ndarray:
-        """The white-acceleration and drag-walk noise over ``h`` (from its unit-time shape;
-        kept per interval, the frames' intervals being a few multiples of the physics step)."""
+    def _process_noise(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """Over ``h``: the white-acceleration and drag-walk noise, and the side force's part at
+        terminal dynamic pressure (scaled by the caller). Kept per interval: the frames'
+        intervals are a few multiples of the physics step."""
         key = round(h * 1e7)
-        q = self._q_cache.get(key)
-        if q is None:
-            shape = self._q_shape
-            q = shape[0] * (h**3 / 3.0) + shape[1] * (h**2 / 2.0) + shape[2] * h
-            if len(self._q_cache) < 256:
-                self._q_cache[key] = q
-        return q
+        hit = self._q_cache.get(key)
+        if hit is not None:
+            return hit
+        h3, h2 = h**3 / 3.0, h**2 / 2.0
+        fixed = np.zeros((N_STATE, N_STATE))
+        side = np.zeros((N_STATE, N_STATE))
+        for i, qa in enumerate((self._qa[0], self._qa[0], self._qa[1])):
+            fixed[i, i], fixed[i, i + 3], fixed[i + 3, i], fixed[i + 3, i + 3] = (
+                qa * h3,
+                qa * h2,
+                qa * h2,
+                qa * h,
+            )
+        for i in (0, 1):
+            q = self._qs
+            side[i, i], side[i, i + 3], side[i + 3, i], side[i + 3, i + 3] = q * h3, q * h2, q * h2, q * h
+        fixed[6, 6] = self._qb * h
+        if len(self._q_cache) < 256:
+            self._q_cache[key] = (fixed, side)
+        return fixed, side

@@ -23,9 +23,16 @@ crossing of the sweep's plane (time t_c, point c):
 * **the hit time** t_c. The motion starts when t_c - t <= T (1 + stretch) + ``start_lead_s``,
   T the MPC's horizon at the task's hit angle, stretched by sqrt(distance / the task's
   distance) when q* lies further; from then the MPC solves, every period, the remaining
-  fixed-end-time problem to (q*, the hit velocity, the racket head at rest) at t_c;
+  fixed-end-time problem to (q*, the hit velocity, the racket head at rest) at t_c. Its
+  horizon ends on the 1 ms sample grid, at the first sample at or after t_c, and its
+  terminal angle lies past q* by the hit velocity times that sample's lead on t_c, so the
+  racket passes q* at t_c itself (:meth:`VisionMpc._aim_between_steps`);
 * both are re-targeted with every frame until ``commit_s`` before the predicted hit, and
   then kept (the last milliseconds of a shrinking horizon cannot absorb a new target).
+
+In a control period without a frame the filter propagates its estimate ahead to the next
+frame's possible exposure times (:meth:`.ShuttleFilter.prepare`), so the period a frame
+arrives in pays only its correction and the crossing.
 
 Every prediction is logged (:meth:`VisionMpc.prediction_before`) so the serve can score
 the one made 150 ms before the first contact; ``record_timings`` records the thread CPU
@@ -150,6 +157,7 @@ class VisionMpc:
         self.n_steps = n_steps
         self.motion_time_s = n_steps * ts  #: T at the task's hit angle (the motion is re-timed)
         self.q0, self.q_task = spec.start_angle_rad, spec.target_angle_rad
+        self._hit_speed = spec.target_velocity_rad_s
         y0 = np.array([spec.target_angle_rad, spec.target_velocity_rad_s])
         _, _, y_t0 = terminal_conditions(mpc.model, y0, spec.head_at_rest)
         _, _, y_t1 = terminal_conditions(mpc.model, y0 + np.array([1.0, 0.0]), spec.head_at_rest)
@@ -169,7 +177,7 @@ class VisionMpc:
         self._k_start: int | None = None
         self.motion_start_s: float | None = None
         self._hit_time: float | None = None
-        self._hit_angle = self.q_task
+        self._hit_angle = self._aim_angle = self.q_task
         self.mpc.y_t = self._y_t0
         self._committed = False
         self._rail_target = 0.0
@@ -192,7 +200,9 @@ class VisionMpc:
         for fr in frames:
             filt.update(fr.time_s, fr.position_m, fr.covariance_m2)
             self._frames.append((fr.time_s, fr.position_m, fr.covariance_m2))
-        if frames and filt.x is not None and filt.p is not None:
+        if not frames:
+            filt.prepare()  # the next frame's prediction, ahead of it (one a period)
+        elif filt.x is not None and filt.p is not None:
             self._estimates.append((filt.time_s, filt.x, filt.p))  # new arrays each update: kept as they are
         if frames and self.filter.frames >= self.config.min_frames:
             cross = self.filter.crossing(self.geometry.cork_hit_m[2])
@@ -264,9 +274,7 @@ class VisionMpc:
         lo, hi = self.angle_limits
         angle = min(max(g.angle_for(cross.point_m, self._rail_target), lo), hi)
         self._hit_time = cross.time_s
-        if angle != self._hit_angle:
-            self._hit_angle = angle
-            self.mpc.y_t = self._y_t0 + (angle - self.q_task) * self._dy
+        self._hit_angle = angle
 
     def _start_lead_s(self) -> float:
         """How long before the hit the motion starts, for the current hit angle."""
@@ -289,6 +297,28 @@ class VisionMpc:
         self._rail_v += a * ts
         self._rail += self._rail_v * ts
 
+    def _aim_between_steps(self) -> int:
+        """The horizon n (samples) ending at the first sample at or after the hit time, and
+        the terminal angle moved past q* by the hit velocity times the time from the hit to
+        that sample: the racket then passes q* at the hit time itself, not on the 1 ms grid
+        (a rounded horizon misses the cork's height by up to 0.5 ms x 4.3 m/s)."""
+        mpc, ts = self.mpc, self.control_dt_s
+        assert self._hit_time is not None
+        togo = (self._hit_time - self._now) / ts
+        if togo <= 1e-9:  # past the hit time, q* not reached: the overrun horizon to q* itself
+            lead = 0.0
+            n = mpc.overrun_steps
+        else:
+            n = math.ceil(togo - 1e-9)
+            lead = (n - togo) * ts
+            if n > mpc.n_steps:
+                n, lead = mpc.n_steps, 0.0
+        angle = self._hit_angle + self._hit_speed * lead
+        if angle != self._aim_angle:
+            self._aim_angle = angle
+            mpc.y_t = self._y_t0 + (angle - self.q_task) * self._dy
+        return n
+
     def voltage(self, k: int, q: float, qdot: float) -> float:
         mpc = self.mpc
         if self._k_start is None:
@@ -301,9 +331,7 @@ class VisionMpc:
             mpc.filter.predict(self._u_prev)
         x = mpc.filter.update(q, qdot)
         assert self._hit_time is not None
-        n = round((self._hit_time - self._now) / self.control_dt_s)
-        n = n if n >= 1 else mpc.overrun_steps
-        n = min(n, mpc.n_steps)
+        n = self._aim_between_steps()
         tail = self._plan[1:] if self._plan.size == n + 1 else None
         self._plan = mpc.solve(x, n, tail)
         u = float(self._plan[0])

@@ -157,10 +157,19 @@ def test_noise_free_frames_recover_the_crossing(falls, which) -> None:
 def test_crossing_covariance_is_consistent(falls) -> None:
     """NEES of the crossing (time, x, y) predicted 150 ms ahead, over 100 noisy camera runs of
     the axis-aligned fall (the filter's process noise set to that fall's, almost none), lies
-    in its two-sided 95 % chi-square band."""
+    in its two-sided 95 % chi-square band. The prior on the horizontal velocity is the loose
+    0.02 m/s: repeating one fall repeats its velocity (0, the prior's mean), so a prior that
+    dominates the estimate (the default 2 mm/s) would show a covariance larger than the
+    errors (x: 0.49 of its chi-square mean) without being wrong across falls."""
     fall = falls["straight"]
     _, _, tc, pc, _ = fall
-    cfg = ShuttleFilterConfig(accel_noise_m_s2=1e-4, horizontal_accel_noise_m_s2=1e-4, drag_walk_rel=1e-4)
+    cfg = ShuttleFilterConfig(
+        accel_noise_m_s2=1e-4,
+        horizontal_accel_noise_m_s2=1e-4,
+        side_accel_noise_m_s2=0.0,
+        drag_walk_rel=1e-4,
+        initial_horizontal_velocity_std_m_s=0.02,
+    )
     runs = 100
     nees = []
     for seed in range(runs):

@@ -336,7 +336,7 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         u_applied = max(-self._limit, min(self._limit, u))  # the drive's saturation
         d = self._d
         d.ctrl[self._act] = u_applied
-        mujoco.mj_step(self._m, d, nstep=self._nsub)
+        self.advance()
         q = float(d.qpos[self._hq])
         v = float(d.qvel[self._hv])
         self._q, self._v = q, v
@@ -382,6 +382,10 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         del info["reward_state"]
         info.update(terms)
         return sum(terms.values())
+
+    def advance(self) -> None:
+        """One step's physics, ``control_dt_s`` of MuJoCo steps (a subclass may watch each)."""
+        mujoco.mj_step(self._m, self._d, nstep=self._nsub)
 
     def render(self) -> np.ndarray | None:
         """The frame of the current state ("rgb_array"), or draw it in the window ("human")."""
