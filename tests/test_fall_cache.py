@@ -44,9 +44,14 @@ def _same(a, b) -> None:
     assert a.score.to_dict() == b.score.to_dict()
 
 
-@pytest.mark.parametrize("feedback", [False, True], ids=["open-loop", "feedback"])
-def test_cached_falls_give_bit_identical_serves(feedback: bool) -> None:
-    variations = VARIATIONS if not feedback else VARIATIONS[:3]
+@pytest.mark.parametrize(
+    ("feedback", "alone"),
+    [(False, False), (True, False), (False, True)],
+    ids=["open-loop", "feedback", "alone"],
+)
+def test_cached_falls_give_bit_identical_serves(feedback: bool, alone: bool) -> None:
+    """``alone``: the shuttle's fall alone (a study's, ServeRunner.fall_alone), cached and fresh."""
+    variations = VARIATIONS if not feedback and not alone else VARIATIONS[:3]
     twin = Twin()
     task = ServeConfig().task
     ctrl = nominal_bang_bang(twin, task)
@@ -55,10 +60,12 @@ def test_cached_falls_give_bit_identical_serves(feedback: bool) -> None:
         ctrl = StateFeedback(lambda q, qd, s=samples: 0.0, ctrl.control_dt_s, ctrl.motion_time_s)
     runner = ServeRunner(twin, CONFIGS[0])
     runner.fall_to_start = True
+    runner.fall_alone = alone
     applier = VariationApplier(twin.model)
     falls = 0
     for variation in variations:
         reference = ServeRunner(Twin(variation=variation))  # its own twin; a fall for every serve
+        reference.fall_alone = alone
         for config in CONFIGS:
             applier.apply(variation)
             before = runner._fall

@@ -96,6 +96,13 @@ class ServeRunner:
         #: simulate a new fall only up to the serve's start, not on to the hit (where runs rarely
         #: share a fall: a study's scenarios); the serves are the same to the last bit either way
         self.fall_to_start = False
+        #: after the release, freeze the robot and let the shuttle fall alone (a model of the
+        #: shuttle alone at the twin's step): where nearly every serve has its own fall (a
+        #: study's, validation's). The shuttle's coordinates are the full twin's to the last
+        #: bit; the robot's rest, which wanders by about 1e-9 rad in the full twin, is not
+        #: simulated (docs/speed.md: the serves within a stated tolerance, the same verdicts)
+        self.fall_alone = False
+        self._alone: tuple[mujoco.MjModel, mujoco.MjData] | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
         self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config, shape=twin.stepper.shape)
 
@@ -226,6 +233,14 @@ class ServeRunner:
         n = max(plan.hit_step, plan.times.start_step) if last_step is None else last_step
         if self.fall_to_start and compiled and last_step is None:
             n = plan.times.start_step
+        alone = None
+        if self.fall_alone and compiled:
+            if self._alone is None:
+                shuttle = FreeFlight(
+                    twin.model, twin.stepper.aero.config, twin.timestep_s, twin.stepper.shape
+                )
+                self._alone = (shuttle.model, shuttle.data)
+            alone = self._alone
         self._fall = simulate_fall(
             twin,
             n,
@@ -237,6 +252,7 @@ class ServeRunner:
             + np.array([0.0, 0.0, drop_raise_m(twin, cfg.drop_height_m) + cfg.drop_height_error_m]),
             cfg.release_tilt_deg,
             key,
+            alone,
         )
         return self._fall
 
@@ -254,6 +270,7 @@ class ServeRunner:
             cfg.drop_height_error_m,
             None if twin.stepper.aero.compiled else cfg.follow_through_s,
             twin.physics_fingerprint(),
+            self.fall_alone,
         )
 
     def _motion(

@@ -41,6 +41,10 @@ from badminton_twin.twin.court import DEFAULT_PLACEMENT, CourtPlacement
 from badminton_twin.twin.design import SCENE_FACE_ANGLE_DEG, RobotDesign
 from badminton_twin.twin.model import load_model
 
+#: Studies' and validation's falls: the shuttle alone after the release, the robot frozen
+#: (``ServeRunner.fall_alone``; docs/speed.md states the tolerance and shows the same verdicts)
+FALL_ALONE = True
+
 #: A factory for a controller not nameable in a file (tests, scripts): (nominal twin, task) -> Controller.
 ControllerFactory = Callable[[Any, Any], Any]
 
@@ -229,6 +233,7 @@ class WorkerState:
         if self._runner is None:
             self._runner = ServeRunner(self.twin, config)
             self._runner.fall_to_start = True  # a scenario's fall is rarely another's
+            self._runner.fall_alone = FALL_ALONE  # ... so the shuttle falls alone (docs/speed.md)
         else:
             self._runner.config = config
         return self._runner
