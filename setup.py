@@ -1,10 +1,13 @@
-"""The compiled part of the package: the shuttle's aerodynamics as a MuJoCo plugin.
+"""The compiled parts of the package: the shuttle's aerodynamics as a MuJoCo plugin, and
+the MPC's remaining problem.
 
 Everything else is in ``pyproject.toml``. The plugin (``twin/step/plugin.c``) is built
 against the headers and library of the ``mujoco`` package in the build environment; it is
 optional: where it cannot be built (no C compiler, a platform whose MuJoCo library is named
 differently), the package installs without it and the twin applies the same force law from
-Python (``badminton_twin.twin.step.plugin``).
+Python (``badminton_twin.twin.step.plugin``). The MPC's solve (``control/mpc_solve.c``)
+needs only Python's headers; it is optional too (without it the MPC solves with numpy,
+``badminton_twin.control.mpc_solver``).
 """
 
 from __future__ import annotations
@@ -25,13 +28,14 @@ class BuildMujocoPlugin(build_ext):
 
         root = Path(mujoco.__file__).resolve().parent
         library = f"libmujoco.so.{mujoco.__version__}"
+        aero = [ext for ext in self.extensions if ext.name.endswith("_shuttle_aero")]
         if sys.platform.startswith("linux") and (root / library).is_file():
-            for ext in self.extensions:
+            for ext in aero:
                 ext.include_dirs.append(str(root / "include"))
                 ext.library_dirs.append(str(root))
                 ext.extra_link_args.append(f"-l:{library}")
         else:  # optional: a warning, and the pure-Python force law
-            self.extensions = []
+            self.extensions = [ext for ext in self.extensions if ext not in aero]
             warnings.warn(f"no {library} in {root}: the aerodynamics plugin is not built", stacklevel=1)
         super().build_extensions()
 
@@ -45,7 +49,14 @@ setup(
             # no FMA contraction: the C guard decides as twin/step/stepper.py does, to the last bit
             extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
             optional=True,
-        )
+        ),
+        Extension(
+            "badminton_twin.control._mpc_solve",
+            sources=["control/mpc_solve.c"],
+            # the sums in a fixed order, no FMA: the same inputs on every build (to round-off of numpy's)
+            extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
+            optional=True,
+        ),
     ],
     cmdclass={"build_ext": BuildMujocoPlugin},
 )

@@ -56,10 +56,10 @@ from badminton_twin.control.errors import ControlError, require_positive
 from badminton_twin.control.kalman import FilterConfig, KalmanFilter
 from badminton_twin.control.lti import LtiModel, model_from_json_dict
 from badminton_twin.control.mpc_problem import reference_step, soft_box_solve
+from badminton_twin.control.mpc_solver import solver_class
 from badminton_twin.control.planner_fast import (
     TerminalMap,
     discretize_zoh,
-    energy_box_solve,
     initial_state,
     terminal_conditions,
 )
@@ -133,6 +133,7 @@ class MpcController:
         plan_steps: int | None = None,
         gain: np.ndarray | None = None,
         name: str = "mpc",
+        solver: str | None = None,
     ) -> None:
         self.model, self.spec, self.config = model, spec, config if config is not None else MpcConfig()
         self.name = name
@@ -154,17 +155,26 @@ class MpcController:
         n_max = n_steps + self.overrun_steps + 1
         self.terminal = TerminalMap(self.ad, self.bd, self.c_t, self.d_t, self.x0, n_max, self.offset_v)
         gen = self.terminal.generators
-        self._gen_rev = np.ascontiguousarray(gen[:, ::-1])  # column n_max - 1 - j is g_j
-        self._n_max = n_max
-        self._cum = np.concatenate([np.zeros((gen.shape[0], 1)), np.cumsum(gen, axis=1)], axis=1)
+        cum = np.concatenate([np.zeros((gen.shape[0], 1)), np.cumsum(gen, axis=1)], axis=1)
         free = np.empty((n_max + 1, self.c_t.shape[0], self.ad.shape[0]))  # C_T Ad^n
         free[0] = self.c_t
         for n in range(n_max):
             free[n + 1] = free[n] @ self.ad
-        self._free = free
         rows = self.c_t.shape[0]
         self.soft = np.array(
             [self.config.soft_q_rad, self.config.soft_qdot_rad_s] + [self.config.soft_head_rad] * (rows - 2)
+        )
+        #: the remaining problem's solver, "c" or "python" (:mod:`.mpc_solver`: the choice)
+        self.solver = solver_class(solver, rows)(
+            np.ascontiguousarray(gen[:, ::-1]),  # column n_max - 1 - j is g_j
+            free,
+            cum,
+            self.y_t,
+            self.soft,
+            limit_v=self.limit_v,
+            offset_v=self.offset_v,
+            hard_max_iter=self.config.hard_max_iter,
+            soft_max_iter=self.config.soft_max_iter,
         )
         self.filter = KalmanFilter(
             self.ad,
@@ -182,12 +192,10 @@ class MpcController:
     def reset(self) -> None:
         """A new serve: the filter at the start (at rest), no plan, statistics cleared."""
         self.filter.reset(self.x0)
+        self.solver.reset()
         self._u_prev: float | None = None
         self._plan = np.zeros(0)
         self._plan_k = 0
-        self._lam: np.ndarray | None = None
-        self._lam_soft: np.ndarray | None = None
-        self._soft_mode = False
         self.stats = {"solves": 0, "soft_solves": 0}
         self.timings_s: list[float] = []  #: wall time of each call (when record_timings)
         self.cpu_timings_s: list[float] = []  #: thread CPU time of each call
@@ -216,36 +224,18 @@ class MpcController:
     def remaining(self, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(G_n, r_n) of the remaining problem from state ``x`` with ``n`` samples to go:
         G_n u = r_n meets the terminal rows (columns in natural time order)."""
-        if not 1 <= n <= self._n_max:
-            raise ControlError(f"remaining horizon {n} outside [1, {self._n_max}]")
-        g = self._gen_rev[:, self._n_max - n :]
-        r = self.y_t - self._free[n] @ x + self.offset_v * self._cum[:, n]
-        return g, r
+        return self.solver.remaining(x, n)
 
     def solve(self, x: np.ndarray, n: int, tail: np.ndarray | None = None) -> np.ndarray:
         """The inputs u_0..u_{n-1} (|u| <= u_max) from state ``x``: exact when feasible, else soft.
 
         With fewer inputs left than terminal rows the exact problem is solvable only on the
         previous solution's path: its ``tail`` is kept when it still meets the rows (it is
-        then optimal, by the principle of optimality), else the soft problem is solved."""
-        g, r = self.remaining(x, n)
+        then optimal, by the principle of optimality), else the soft problem is solved.
+        Solved by :attr:`solver` (:mod:`.mpc_solver`: numpy, or its mirror in C)."""
+        u, soft = self.solver.solve(x, n, tail)
         self.stats["solves"] += 1
-        m = g.shape[0]
-        if n < m and tail is not None and tail.size == n:
-            tol = 1e-9 * (np.abs(r) + self.limit_v * np.abs(g).sum(axis=1))
-            if np.all(np.abs(g @ tail - r) <= tol):
-                return tail
-        if not self._soft_mode and n >= m:
-            status, u, lam = energy_box_solve(g, r, self.limit_v, self.config.hard_max_iter, lam0=self._lam)
-            if status == "feasible" and u is not None:
-                self._lam = lam
-                return u
-        self.stats["soft_solves"] += 1
-        u, lam = soft_box_solve(g, r, self.limit_v, self.soft, self._lam_soft, self.config.soft_max_iter)
-        self._lam_soft = lam
-        miss = np.abs(g @ u - r) / self.soft
-        # in the fallback while the miss is large; near feasibility try the exact problem again
-        self._soft_mode = bool(np.max(miss) > 1.0)
+        self.stats["soft_solves"] += int(soft)
         return u
 
     # ------------------------------------------------------------------ export
@@ -359,16 +349,21 @@ def horizon_steps(plan_steps: int, margin: float) -> int:
 
 
 def mpc_for_model(
-    model: LtiModel, spec: PlanSpec, config: MpcConfig | None = None, name: str = "mpc"
+    model: LtiModel,
+    spec: PlanSpec,
+    config: MpcConfig | None = None,
+    name: str = "mpc",
+    *,
+    solver: str | None = None,
 ) -> MpcController:
-    """Plan T* on ``model`` (the default plan), then the MPC with T = (1 + margin) T*."""
+    """Plan T* on ``model`` (the default plan), then the MPC with T = (1 + margin) T*
+    (``solver``: see :mod:`.mpc_solver`)."""
     from badminton_twin.control.planner import plan_time_optimal
 
     config = config if config is not None else MpcConfig()
     plan = plan_time_optimal(model, spec)
-    return MpcController(
-        model, spec, horizon_steps(plan.n_steps, config.margin), config, plan_steps=plan.n_steps, name=name
-    )
+    n_steps = horizon_steps(plan.n_steps, config.margin)
+    return MpcController(model, spec, n_steps, config, plan_steps=plan.n_steps, name=name, solver=solver)
 
 
 def mpc_controller(

@@ -261,8 +261,19 @@ class TerminalMap:
         return math.inf if dual <= 0.0 else 1.0 / dual
 
 
+#: The dual's round-off, relative (``energy_box_solve(flat_steps=True)``): sums of a few
+#: hundred terms, n eps ~ 5e-14.
+FLAT_REL = 1e-13
+
+
 def energy_box_solve(
-    g_n: np.ndarray, r_n: np.ndarray, limit_v: float, max_iter: int = 100, lam0: np.ndarray | None = None
+    g_n: np.ndarray,
+    r_n: np.ndarray,
+    limit_v: float,
+    max_iter: int = 100,
+    lam0: np.ndarray | None = None,
+    *,
+    flat_steps: bool = False,
 ) -> tuple[BoxStatus, np.ndarray | None, np.ndarray | None]:
     """min sum u^2 s.t. G_N u = r_N, |u| <= u_max, exactly, through its dual (m rows).
 
@@ -275,6 +286,12 @@ def energy_box_solve(
     ("feasible", u, lambda), ("infeasible", None, None) or ("unknown", None, None) when
     neither is reached. ``lam0`` warm-starts the multipliers (e.g. from a neighbouring
     horizon: the columns of G in time-to-go order do not depend on N).
+
+    ``flat_steps`` (the MPC's choice): near the optimum a warm-started Newton step can change
+    D by less than its round-off, and the backtracking then halves the step on noise until
+    the iterations run out ("unknown", where the residual was ~1e-10). With it a step is
+    accepted when D falls by no more than ``FLAT_REL`` (|D| + 2 |lambda' r|), a bound on
+    D's round-off (phi >= 0); convergence is still decided on the residual G u - r alone.
     """
 
     def dual(lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
@@ -318,10 +335,11 @@ def energy_box_solve(
         if info != 0:
             return "unknown", None, None
         t, slope = 1.0, 1e-4 * float(grad @ step)
+        flat = FLAT_REL * (abs(val) + 2.0 * abs(float(lam @ r_n))) if flat_steps else 0.0
         while t > 1e-12:
             new = lam + t * step
             new_val, new_z, new_u = dual(new)
-            if new_val >= val + t * slope:
+            if new_val >= val + t * slope - flat:
                 break
             t *= 0.5
         else:
