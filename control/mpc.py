@@ -151,7 +151,7 @@ class MpcController:
             float(model.friction.coulomb_v) if spec.coulomb and model.friction is not None else 0.0
         )
         self.limit_v = spec.drive_limit_v
-        self.c_t, self.d_t, self.y_t = terminal_conditions(model, spec.y_target, spec.head_at_rest)
+        self.c_t, self.d_t, y_t = terminal_conditions(model, spec.y_target, spec.head_at_rest)
         n_max = n_steps + self.overrun_steps + 1
         self.terminal = TerminalMap(self.ad, self.bd, self.c_t, self.d_t, self.x0, n_max, self.offset_v)
         gen = self.terminal.generators
@@ -169,7 +169,7 @@ class MpcController:
             np.ascontiguousarray(gen[:, ::-1]),  # column n_max - 1 - j is g_j
             free,
             cum,
-            self.y_t,
+            y_t,
             self.soft,
             limit_v=self.limit_v,
             offset_v=self.offset_v,
@@ -187,6 +187,15 @@ class MpcController:
         )
         self.record_timings = False
         self.reset()
+
+    @property
+    def y_t(self) -> np.ndarray:
+        """y_T, the terminal rows' target (settable: the vision MPC turns the hit angle)."""
+        return self.solver.y_t
+
+    @y_t.setter
+    def y_t(self, value: np.ndarray) -> None:
+        self.solver.set_target(value)
 
     # ------------------------------------------------------------------ the controller
     def reset(self) -> None:

@@ -119,6 +119,13 @@ class PythonSolver:
     def _prepare(self) -> None:
         """What the solver needs beyond the problem's arrays (none in numpy)."""
 
+    def set_target(self, y_t: np.ndarray) -> None:
+        """A new target y_T of the terminal rows (the vision MPC turns the hit angle)."""
+        y = np.array(y_t, dtype=float)
+        if y.shape != self.y_t.shape:
+            raise ControlError(f"the target must have {self.y_t.size} rows, got shape {y.shape}")
+        self.y_t = y
+
     def reset(self) -> None:
         """A new serve: no warm start, the exact problem first."""
         self._lam: np.ndarray | None = None
@@ -178,6 +185,10 @@ class NativeSolver(PythonSolver):
             self.free,
         ]
         self._consts = np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=np.float64)
+
+    def set_target(self, y_t: np.ndarray) -> None:
+        super().set_target(y_t)
+        self._consts[2 : 2 + self.y_t.size] = self.y_t  # the layout of mpc_solve.c
 
     def reset(self) -> None:
         super().reset()

@@ -176,6 +176,27 @@ def test_twin_serves_agree_between_the_solvers(twin, runner, variation, encoder)
     np.testing.assert_allclose(tb.qpos, ta.qpos, rtol=0, atol=1e-9)
 
 
+def test_a_new_target_reaches_both_solvers() -> None:
+    """The vision MPC turns the hit angle by setting ``y_t``: both solvers solve for the new
+    target (the C solver's copy of the problem included), and differ from the old one."""
+    model, spec = flexible_model(), PlanSpec()
+    base = mpc_for_model(model, spec, MpcConfig(margin=0.02))
+    _, path = run_on_plant(base, 100, base.x0)
+    out = {}
+    for solver in ("python", "c"):
+        mpc = MpcController(model, spec, base.n_steps, base.config, solver=solver)
+        before = mpc.solve(path[100], base.n_steps - 100).copy()
+        mpc.reset()
+        mpc.y_t = mpc.y_t + np.r_[0.02, 0.0, np.zeros(mpc.y_t.size - 2)]  # 20 mrad further on
+        out[solver] = mpc.solve(path[100], base.n_steps - 100)
+        assert np.max(np.abs(out[solver] - before)) > 1e-3
+        g, r = mpc.remaining(path[100], base.n_steps - 100)
+        np.testing.assert_allclose(g @ out[solver], r, atol=1e-9)  # the new rows are met
+    np.testing.assert_allclose(out["c"], out["python"], rtol=0, atol=U_TOL_V)
+    with pytest.raises(ControlError, match="rows"):
+        mpc.y_t = np.zeros(2)
+
+
 def test_the_choice_rule(monkeypatch) -> None:
     monkeypatch.delenv(SOLVER_ENV, raising=False)
     assert choose_solver(None, 4) == "c"
