@@ -38,12 +38,42 @@ in U[0.4, 0.8], 16 of 18. The candidates of a generation share the draws of each
 (common random numbers, ``draw_scope``), and CMA-ES's mean moves half way each generation
 (``mean_learning_rate``), averaging over the generations' draws.
 
-**The returned policy is checked** (``check_episodes`` C = 4): the last C episodes of the
-budget run the last mean and the incumbent (the best-scoring other evaluated mean), C / 2
-perturbed episodes each under the same draws; the learned policy is the one whose worst
-score (over those and its own evaluation) is higher. Why: the last mean is one sample of
-a moving distribution; on development seed 13 it had drifted to T = 0.224 s while earlier
-means had been within 5 % of T*. A **hit-velocity margin** (``hit_margin_weight``
+**The returned policy is checked** (``final_check="shifted"``, ``check_episodes`` C = 15,
+:mod:`badminton_twin.learn.switching_check`): the last C episodes of the budget run C / 3 = 5
+candidates, the incumbent (the best-scoring other evaluated mean) and the last mean with its
+v_c moved by -1, 0, +1, +2 ``check_shift_rad_s`` (0.1), three deterministic episodes each:
+nominal, the velocity read as the backward difference of the angle readings over the control
+period (the environment's ``dt``), and the command weakened by 1 - d. The returned policy is
+the one with the best nominal return among those whose largest |hit velocity error| of the
+three is within ``check_margin_rad_s`` (0.2), else the one whose largest error is least. Why:
+
+* on the first fresh draw of 40 seeds (``scripts/seeds/model_free_20261221-230547.json``) the
+  first robust release passed ``badminton validate`` on 35; the five failing seeds failed only
+  the backward-difference sweep, hitting 0.08-0.12 rad/s slow at nominal. The search's worst
+  stratum is mostly the weakened one, because its motion is slower (seed 22940, last 40
+  exploring episodes: 217.6 ms weakened, 211.3 ms lagging), so the worst-stratum rule centres
+  on the weak drive's error and not between the two;
+* the search's lag (half a step, noisy) is an estimate of the backward difference; the check's
+  difference is the same computation as the twin's encoder: on seed 22940's policy both give
+  -0.352 rad/s (the search's noiseless half-step lag -0.398; with its noise -0.214 on average);
+* v_c moves the hit almost one to one (seed 22940: v_c +0, +0.1, +0.2 rad/s hit -0.112,
+  +0.054, +0.108 at nominal and -0.352, -0.240, -0.124 read by difference), so the shifted
+  candidates bracket a policy that is centred; after the change the five seeds pass (5/5);
+* the margin: on development seeds 5000-5039 (training only, the choice re-derived from the
+  logged check episodes) 27 of 40 were within 2 % of T* with a margin of 0.15, 32 with 0.2;
+  with 0.2 the largest backward-difference error was -0.248 rad/s (the first release: 4 of
+  those 40 beyond -0.3). Fully validated, seeds 5000-5024 passed 23 of 25 with 0.2; choosing
+  by motion time with a margin of 0.25 was faster (34 of 40 within 2 %) but passed 22 of 25.
+  The failures left (5000, 5004) fail sweeps the check does not emulate (a stronger drive, a
+  noisy reading): their hit velocity jumps by about one control step of braking (0.3 rad/s)
+  when a small mismatch moves the hit across a step;
+* a check with two more noisy episodes per candidate (25 episodes) caught neither and passed
+  26 of 30 (seeds 5000-5029).
+
+``final_check="pair"`` (the first release's check: the last mean and the incumbent, C / 2
+perturbed episodes each, the one whose worst score is higher) is kept for its checkpoints:
+on development seed 13 the last mean had drifted to T = 0.224 s while earlier means had been
+within 5 % of T*. A **hit-velocity margin** on the exploring episodes (``hit_margin_weight``
 (|e| - ``hit_margin_rad_s``)^2 off a perturbed episode's score) is available but off: with
 it (0.15-0.2 rad/s, weights 2000-3000) the search settled on slow, low-gain policies (T up
 to 0.246 s, 3 of 18 development seeds within 2 % of T* against 13 without).
@@ -89,9 +119,9 @@ from badminton_twin.learn.envs import episode_step_limit
 from badminton_twin.learn.errors import LearnError
 from badminton_twin.learn.rollout import Episode, run_episode
 from badminton_twin.learn.state import EpisodeCallback
+from badminton_twin.learn.switching_check import final_check, shifted_check
 from badminton_twin.learn.switching_config import (
     CHECK,
-    CHECK_KEY,
     DRAW_SCOPES,
     EXPLORE,
     LEGACY_VALUES,
@@ -99,7 +129,7 @@ from badminton_twin.learn.switching_config import (
     STRATA_LAYOUTS,
     SwitchingConfig,
 )
-from badminton_twin.learn.switching_explore import Actor, Perturbation, exploring_actor
+from badminton_twin.learn.switching_explore import Actor, Perturbation, check_actor, exploring_actor
 from badminton_twin.learn.switching_policy import SwitchingPolicy, action_bounds
 from badminton_twin.learn.switching_state import SwitchingState
 
@@ -219,6 +249,8 @@ class _Episodes:
         self.max_steps = episode_step_limit(env, config.max_episode_steps)
         p0 = make_policy(config.x0())
         self.m = config.episodes_per_candidate
+        dt = getattr(env.unwrapped, "dt", None)  # the control period h, for the check's difference
+        self.dt_s = float(dt) if isinstance(dt, int | float) and math.isfinite(dt) and dt > 0 else None
         self.perturbation = Perturbation(
             action_noise_v=config.action_noise * 0.5 * (p0.u_high - p0.u_low),
             action_gain_spread=config.action_gain_spread,
@@ -240,8 +272,16 @@ class _Episodes:
         return self.run_kind(i, x, sigma, stratum, MEAN if stratum is None else EXPLORE)
 
     def run_kind(
-        self, i: int, x: np.ndarray, sigma: float, stratum: tuple[int, int, int] | None, kind: float
+        self,
+        i: int,
+        x: np.ndarray,
+        sigma: float,
+        stratum: tuple[int, int, int] | None,
+        kind: float,
+        condition: str | None = None,
     ) -> float:
+        """Episode i as :meth:`run`; ``condition``: a final-check episode of that condition
+        (:func:`~badminton_twin.learn.switching_explore.check_actor`) instead of ``stratum``."""
         st = self.state
         if i < self.logged:  # replay: the checkpoint's episode must come out again
             if not np.array_equal(x, np.array(st.candidates[i])) or st.kinds[i] != kind:
@@ -252,7 +292,10 @@ class _Episodes:
             return self.score(i) if kind != MEAN else st.returns[i]
         pol = self.make_policy(x)
         act: Actor = pol.action
-        if stratum is not None:
+        if condition is not None:
+            c = self.config
+            act = check_actor(pol, condition, 1.0 - c.action_gain_spread, self.dt_s, c.velocity_lag_steps)
+        elif stratum is not None:
             key, j, m = stratum
             act = exploring_actor(pol, self.perturbation, st.seed, key, (j, m))
         ep = run_episode(self.env, act, self.max_steps, episode_seed(st.seed, i))
@@ -324,33 +367,7 @@ def train_switching(
         generation += 1
     if C:
         first = max(search, i)  # the episodes of a cut generation are spent (counted), not told
-        final_check(runner, state, first, C, float(es.sigma))
+        check = shifted_check if config.final_check == "shifted" else final_check
+        check(runner, state, first, C, float(es.sigma))
     x_policy = state.policy_x
     return SwitchingResult(state=state, policy=make_policy(config.x0() if x_policy is None else x_policy))
-
-
-def final_check(runner: _Episodes, state: SwitchingState, first: int, C: int, sigma: float) -> None:
-    """Episodes ``first`` .. ``first + C - 1``: the last evaluated mean and the incumbent (the
-    best-scoring other evaluated mean), C / 2 perturbed episodes each, stratum j of C / 2 under
-    the same draws for both; the learned policy is the one whose worst score (its check episodes
-    and its own evaluation) is the higher (a tie: the last mean)."""
-    means = [k for k in range(first) if state.kinds[k] == MEAN]
-    if not means:
-        return
-    last = means[-1]
-    others = [k for k in means if state.candidates[k] != state.candidates[last]]
-    picks = [last, max(others, key=runner.score) if others else last]
-    worst = []
-    i, n = first, C // 2
-    for k in picks:
-        x = np.array(state.candidates[k])
-        scores = [runner.score(k)]
-        for j in range(n):
-            scores.append(runner.run_kind(i, x, sigma, (CHECK_KEY + j, j, n), CHECK))
-            i += 1
-        worst.append(min(scores))
-    chosen = picks[int(np.argmax(worst))]
-    state.policy_index = chosen
-    h = state.history
-    for key in ("total_reward", "motion_time_s", "hit_velocity_rad_s"):
-        h[f"policy_{key}"][-1] = h[key][chosen]

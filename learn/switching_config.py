@@ -24,9 +24,11 @@ LEGACY_VALUES: dict[str, Any] = {
     "hit_margin_weight": 0.0,
     "check_episodes": 0,
     "strata_layout": "crossed",
+    "final_check": "pair",
 }
 STRATA_LAYOUTS = ("crossed", "split")
 DRAW_SCOPES = ("episode", "generation")
+FINAL_CHECKS = ("pair", "shifted")
 EXPLORE, MEAN, CHECK = 0.0, 1.0, 2.0  #: the kinds of episode (``SwitchingState.kinds``)
 CHECK_KEY = 2**30  #: the final check's draws are keyed CHECK_KEY + j (apart from the search's)
 
@@ -76,10 +78,19 @@ class SwitchingConfig:
     #: w_v, in [0, inf), per (velocity unit)^2: the weight of that margin (0, the default: off;
     #: 2000: 0.1 rad/s beyond the margin costs as much as 2 ms of motion)
     hit_margin_weight: float = 0.0
-    #: C, 0 or an even number in [2, 40]: the last C episodes of the budget check the final
-    #: mean and the incumbent (the best other evaluated mean) under the strata's perturbations;
-    #: the learned policy is the one whose worst episode scores best (0: the last mean)
-    check_episodes: int = 4
+    #: C: the last C episodes of the budget choose the learned policy (0: the last mean).
+    #: "shifted": C a multiple of 3 in [6, 60], C / 3 candidates (the incumbent and the last mean
+    #: with v_c shifted), each nominal, read by backward difference and weakened; "pair": C even
+    #: in [2, 40], the last mean and the incumbent under the strata's perturbations, C / 2 each
+    check_episodes: int = 15
+    #: how the final check chooses: "shifted" (issue 25's second release) or "pair" (its first)
+    final_check: str = "shifted"
+    #: the shifted check's step of v_c (the velocity's unit): the last mean's v_c - 1, 0, +1, ...
+    #: steps (0.1 rad/s: a third of validate's hit-velocity tolerance, a figure of the task)
+    check_shift_rad_s: float = 0.1
+    #: the shifted check's margin: the candidates whose largest |hit velocity error| over
+    #: their three episodes is within it compete on nominal return (2/3 of validate's 0.3 rad/s)
+    check_margin_rad_s: float = 0.2
     max_episode_steps: int = 1000  #: used only if the environment has no TimeLimit
 
     def __post_init__(self) -> None:
@@ -135,6 +146,8 @@ def _check_exploration(c: SwitchingConfig) -> None:
         "velocity_noise_rad_s": (0.0, 10.0, True),
         "hit_margin_rad_s": (0.0, 20.0, True),
         "hit_margin_weight": (0.0, 1e6, True),
+        "check_shift_rad_s": (0.0, 20.0, True),
+        "check_margin_rad_s": (0.0, 20.0, True),
     }
     for name, (lo, hi, closed) in bounded.items():
         v = getattr(c, name)
@@ -152,9 +165,15 @@ def _check_exploration(c: SwitchingConfig) -> None:
         raise LearnError(f"draw_scope must be one of {', '.join(DRAW_SCOPES)}, got {c.draw_scope!r}")
     if not isinstance(c.worst_stratum, bool):
         raise LearnError(f"worst_stratum must be true or false, got {c.worst_stratum!r}")
+    if c.final_check not in FINAL_CHECKS:
+        raise LearnError(f"final_check must be one of {', '.join(FINAL_CHECKS)}, got {c.final_check!r}")
     C = c.check_episodes
-    if isinstance(C, bool) or not isinstance(C, int) or not (C == 0 or (2 <= C <= 40 and C % 2 == 0)):
-        raise LearnError(f"check_episodes must be 0 or an even integer in [2, 40], got {C}")
+    lo, hi, k = (6, 60, 3) if c.final_check == "shifted" else (2, 40, 2)
+    if isinstance(C, bool) or not isinstance(C, int) or not (C == 0 or (lo <= C <= hi and C % k == 0)):
+        what = "a multiple of 3" if k == 3 else "an even integer"
+        raise LearnError(
+            f"check_episodes must be 0 or {what} in [{lo}, {hi}] ({c.final_check} check), got {C}"
+        )
     r = c.mean_learning_rate
     if not (isinstance(r, int | float) and 0.0 < r <= 1.0):
         raise LearnError(f"mean_learning_rate must be in (0, 1], got {r}")

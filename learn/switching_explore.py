@@ -99,3 +99,29 @@ def exploring_actor(
         return min(hi, max(lo, gain * u))
 
     return act
+
+
+def check_actor(
+    policy: SwitchingPolicy, condition: str, gain: float, dt_s: float | None, lag_steps: float
+) -> Actor:
+    """The deterministic actor of a final-check episode (no noise, as ``badminton validate``'s
+    sweeps): ``"nominal"``; ``"difference"``, the velocity read as the backward difference
+    (q_k - q_{k-1}) / h of the angle readings over the control period h = ``dt_s`` (the first
+    step: the reading as is; no h: the reading lagged ``lag_steps`` as in the search); or
+    ``"weak"``, the command scaled by ``gain``."""
+    lo, hi, iq, iv = policy.u_low, policy.u_high, policy.angle_index, policy.velocity_index
+    if condition == "weak":
+        return lambda obs: min(hi, max(lo, gain * policy.action(obs)))
+    if condition != "difference":
+        return policy.action
+    previous: list[float] = []  # the angle and velocity of the step before
+
+    def act(obs: np.ndarray) -> float:
+        obs = np.array(obs, dtype=np.float64)
+        q, v = float(obs[iq]), float(obs[iv])
+        if previous:
+            obs[iv] = (q - previous[0]) / dt_s if dt_s else v - lag_steps * (v - previous[1])
+        previous[:] = [q, v]
+        return policy.action(obs)
+
+    return act

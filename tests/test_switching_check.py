@@ -56,7 +56,7 @@ def test_crossed_strata_are_the_first_releases_draws() -> None:
 
 
 def test_the_check_spends_the_last_episodes_and_returns_a_checked_mean() -> None:
-    cfg = SwitchingConfig(**SLIDER, check_episodes=6)
+    cfg = SwitchingConfig(**SLIDER, check_episodes=6, final_check="pair")
     res = train_switching(Slider(), cfg, 60, seed=3)
     st = res.state
     assert st.episode == 60  # every rollout counted, the check's too
@@ -76,7 +76,7 @@ def test_the_check_spends_the_last_episodes_and_returns_a_checked_mean() -> None
 def test_the_check_prefers_the_policy_whose_worst_episode_scores_best() -> None:
     """Re-derive the choice from the logged episodes: the mean whose minimum over its own
     evaluation and its check episodes is the larger wins."""
-    cfg = SwitchingConfig(**SLIDER, check_episodes=4, hit_margin_weight=0.0)
+    cfg = SwitchingConfig(**SLIDER, check_episodes=4, hit_margin_weight=0.0, final_check="pair")
     st = train_switching(Slider(), cfg, 50, seed=8).state
     first = 46
     means = [k for k in range(first) if st.kinds[k] == MEAN]
@@ -104,8 +104,10 @@ def test_the_margin_scores_a_miss_beyond_it_lower() -> None:
     )
 
 
-def test_a_run_interrupted_in_its_check_resumes_to_the_uninterrupted_result(tmp_path) -> None:
-    cfg = SwitchingConfig(**SLIDER, check_episodes=6)
+@pytest.mark.parametrize("final_check", ["pair", "shifted"])
+def test_a_run_interrupted_in_its_check_resumes_to_the_uninterrupted_result(tmp_path, final_check) -> None:
+    C = 6 if final_check == "pair" else 9
+    cfg = SwitchingConfig(**SLIDER, check_episodes=C, final_check=final_check)
     full = train_switching(ErrSlider(), cfg, 50, seed=11)
     ckpt = tmp_path / "c.npz"
 
@@ -113,7 +115,7 @@ def test_a_run_interrupted_in_its_check_resumes_to_the_uninterrupted_result(tmp_
         pass
 
     def crash(st, row):
-        if st.episode == 47:  # inside the check (episodes 44..49)
+        if st.episode == 47:  # inside the check (episodes 50 - C .. 49)
             save_switching_checkpoint(ckpt, st, config=cfg.to_dict())
             raise Stop
 
@@ -134,8 +136,8 @@ def test_a_run_interrupted_in_its_check_resumes_to_the_uninterrupted_result(tmp_
     longer = train_switching(ErrSlider(), cfg, 80, state=load_switching_checkpoint(done)[0])
     assert longer.state.episode == 80
     assert longer.state.candidates[:50] == full.state.candidates
-    assert longer.state.kinds[-6:] == [CHECK] * 6
-    assert MEAN in longer.state.kinds[50:74]  # the search went on after the first check
+    assert longer.state.kinds[-C:] == [CHECK] * C
+    assert MEAN in longer.state.kinds[50 : 80 - C]  # the search went on after the first check
     again = train_switching(ErrSlider(), cfg, 80, state=load_switching_checkpoint(done)[0])
     assert again.state.returns == longer.state.returns
     with pytest.raises(LearnError, match="extended by at least"):
@@ -147,15 +149,20 @@ def test_a_run_interrupted_in_its_check_resumes_to_the_uninterrupted_result(tmp_
     [
         ("check_episodes", 3),
         ("check_episodes", -2),
-        ("check_episodes", 42),
+        ("check_episodes", 42),  # with the pair check (even, in [2, 40])
+        ("check_episodes", 63),
+        ("check_margin_rad_s", -0.1),
+        ("check_shift_rad_s", float("inf")),
+        ("final_check", "triple"),
         ("hit_margin_rad_s", -0.1),
         ("hit_margin_weight", float("nan")),
         ("strata_layout", "diagonal"),
     ],
 )
 def test_bad_settings_of_the_check_and_margin_are_refused_in_one_line(field: str, value: object) -> None:
+    kw = {"final_check": "pair"} if (field, value) == ("check_episodes", 42) else {}
     with pytest.raises(LearnError) as err:
-        SwitchingConfig(**{field: value})
+        SwitchingConfig(**{field: value, **kw})
     assert field in str(err.value)
     assert "\n" not in str(err.value)
 

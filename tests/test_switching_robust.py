@@ -96,7 +96,7 @@ def test_without_perturbations_the_exploring_actor_is_the_policy() -> None:
 
 def test_the_learned_policy_episodes_are_unperturbed() -> None:
     cfg = SwitchingConfig(**SLIDER, popsize=4)
-    res = train_switching(Slider(), cfg, 40, seed=2)
+    res = train_switching(Slider(), cfg, 60, seed=2)
     st = res.state
     means = [i for i, kind in enumerate(st.kinds) if kind == 1.0]
     assert len(means) >= 3
