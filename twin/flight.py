@@ -25,11 +25,13 @@ centre of mass crosses the net's plane (both interpolated between steps).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
@@ -40,6 +42,9 @@ if TYPE_CHECKING:
     from badminton_twin.twin.model import Twin
 
 __all__ = ["FlightPath", "FreeFlight", "ShuttleShape", "fly_in_mujoco"]
+
+#: MuJoCo's rollout objects, one per thread (FreeFlight.roll)
+_ROLLERS = threading.local()
 
 #: A flight is given up after this long (a shuttle balanced on the net cannot hang forever).
 MAX_FLIGHT_S = 10.0
@@ -116,6 +121,24 @@ class FreeFlight:
         self.aero = ShuttleAero(self.model, aero)
         self.shape = shape if shape is not None else ShuttleShape.of(model)
         self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
+
+    def roll(self, state: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+        """``nstep`` steps of MuJoCo from ``state`` (its full physics, ``mjSTATE_FULLPHYSICS``),
+        by ``rollout`` on this thread (the shuttle's fall alone, ``twin/serve_timeline.py``):
+        the states after each step, (nstep, n), and the sensors (none)."""
+        m = self.model
+        states = np.empty((1, nstep, state.size))
+        sensed = np.empty((1, nstep, m.nsensordata))
+        start = np.ascontiguousarray(state, dtype=float).reshape(1, -1)
+        if start.shape[1] != mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS) or nstep < 1:
+            raise ValueError("a rollout needs the model's full physics state and a step")
+        roller = getattr(_ROLLERS, "roller", None)
+        if roller is None:  # one per thread, running on it (no pool)
+            roller = _ROLLERS.roller = rollout.Rollout(nthread=0)
+        control = int(mujoco.mjtState.mjSTATE_CTRL)
+        roller.rollout([m], [self.data], start, None, control_spec=control, skip_checks=True,
+                       nstep=nstep, state=states, sensordata=sensed)  # fmt: skip
+        return states[0], sensed[0]
 
     def fly(
         self,

@@ -102,7 +102,7 @@ class ServeRunner:
         #: bit; the robot's rest, which wanders by about 1e-9 rad in the full twin, is not
         #: simulated (docs/speed.md: the serves within a stated tolerance, the same verdicts)
         self.fall_alone = False
-        self._alone: tuple[mujoco.MjModel, mujoco.MjData] | None = None
+        self._alone: FreeFlight | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
         self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config, shape=twin.stepper.shape)
 
@@ -236,10 +236,8 @@ class ServeRunner:
         alone = None
         if self.fall_alone and compiled:
             if self._alone is None:
-                shuttle = FreeFlight(
-                    twin.model, twin.stepper.aero.config, twin.timestep_s, twin.stepper.shape
-                )
-                self._alone = (shuttle.model, shuttle.data)
+                aero, shape = twin.stepper.aero.config, twin.stepper.shape
+                self._alone = FreeFlight(twin.model, aero, twin.timestep_s, shape)
             alone = self._alone
         self._fall = simulate_fall(
             twin,

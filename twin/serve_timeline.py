@@ -7,9 +7,9 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.score import ServeTimes
 
@@ -77,9 +77,7 @@ def _offsets(m: mujoco.MjModel, spec: int) -> dict[int, int]:
     return out
 
 
-def _fall_alone(
-    twin: Twin, alone: tuple[mujoco.MjModel, mujoco.MjData], arrays: tuple[np.ndarray, ...], r: int
-) -> None:
+def _fall_alone(twin: Twin, alone: FreeFlight, arrays: tuple[np.ndarray, ...], r: int) -> None:
     """States r+1..n of the fall with the robot frozen at its state after the release (state
     r) and the shuttle flown alone (``alone``: a model of the shuttle alone at the twin's
     step, the flight's, :class:`~badminton_twin.twin.flight.FreeFlight`). Its coordinates
@@ -94,14 +92,14 @@ def _fall_alone(
     sq, sv = a.shuttle_qpos, a.shuttle_qvel
     full = np.empty(states.shape[1])
     mujoco.mj_getState(m, d, full, FALL_STATE)
-    ma, da = alone
+    ma, da = alone.model, alone.data
     da.time = d.time
     da.qpos[:] = d.qpos[sq : sq + 7]
     da.qvel[:] = d.qvel[sv : sv + 6]
     physics = mujoco.mjtState.mjSTATE_FULLPHYSICS
     first = np.empty(mujoco.mj_stateSize(ma, physics))
     mujoco.mj_getState(ma, da, first, physics)
-    small = rollout.rollout(ma, da, first, nstep=n - r)[0][0]  # the shuttle alone, in MuJoCo
+    small = alone.roll(first, n - r)[0]  # the shuttle alone, in MuJoCo
     mine, its = _offsets(m, int(FALL_STATE)), _offsets(ma, int(physics))
     S = mujoco.mjtState
     rows = states[r + 1 :]
@@ -134,7 +132,7 @@ def simulate_fall(
     release_offset_m: np.ndarray,
     release_tilt_deg: float,
     key: tuple[Any, ...],
-    alone: tuple[mujoco.MjModel, mujoco.MjData] | None = None,
+    alone: FreeFlight | None = None,
 ) -> Fall:
     """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
     locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
