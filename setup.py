@@ -52,7 +52,8 @@ setup(
         ),
         Extension(
             "badminton_twin.control._mpc_solve",
-            sources=["control/mpc_solve.c"],
+            sources=["control/mpc_module.c", "control/mpc_solve.c", "control/mpc_filter.c"],
+            depends=["control/mpc_native.h"],
             # the sums in a fixed order, no FMA: the same inputs on every build (to round-off of numpy's)
             extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
             optional=True,

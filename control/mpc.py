@@ -53,10 +53,10 @@ from typing import Any
 import numpy as np
 
 from badminton_twin.control.errors import ControlError, require_positive
-from badminton_twin.control.kalman import FilterConfig, KalmanFilter
+from badminton_twin.control.kalman import FilterConfig
 from badminton_twin.control.lti import LtiModel, model_from_json_dict
 from badminton_twin.control.mpc_problem import reference_step, soft_box_solve
-from badminton_twin.control.mpc_solver import solver_class
+from badminton_twin.control.mpc_solver import filter_class, solver_class
 from badminton_twin.control.planner_fast import (
     TerminalMap,
     discretize_zoh,
@@ -176,7 +176,7 @@ class MpcController:
             hard_max_iter=self.config.hard_max_iter,
             soft_max_iter=self.config.soft_max_iter,
         )
-        self.filter = KalmanFilter(
+        self.filter = filter_class(self.solver.name)(
             self.ad,
             self.bd,
             model.c,

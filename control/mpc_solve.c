@@ -15,16 +15,14 @@
 //   state  = [has_lam, has_lam_soft, soft_mode, lam (m), lam_soft (m)]   (read and written)
 // gen_rev's column n_max - 1 - j is the generator g_j = C_T Ad^j Bd (+ D_T for j = 0), so
 // G_n is its last n columns in time order; free[n] = C_T Ad^n; cum[:, n] = sum_{j<n} g_j.
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_ROWS 8      // terminal rows (the twin's model has 4: q, qdot, one flex mode's pair)
+#include "mpc_native.h"
+
 #define FLAT_REL 1e-13  // planner_fast.FLAT_REL: the dual's round-off (energy_box_solve(flat_steps=True))
 
-enum { KEPT_TAIL = 0, EXACT = 1, SOFT = 2, FAILED = -1 };
 enum { FEASIBLE = 0, INFEASIBLE = 1, UNKNOWN = 2 };
 
 typedef struct {
@@ -331,7 +329,7 @@ static int tail_meets(const Problem* p, const double* tail) {
   return 1;
 }
 
-// PythonSolver.solve: returns KEPT_TAIL (u untouched), EXACT or SOFT (u written), FAILED
+// PythonSolver.solve (mpc_native.h)
 int badminton_twin_mpc_solve(int m, int ns, int n_max, int hard_iter, int soft_iter, const double* consts,
                              double* state, const double* x, int n, const double* tail, double* u) {
   if (m < 1 || m > MAX_ROWS || n < 1 || n > n_max) return FAILED;
@@ -377,76 +375,4 @@ int badminton_twin_mpc_solve(int m, int ns, int n_max, int hard_iter, int soft_i
   }
   free(work);
   return out;
-}
-
-// ------------------------------------------------------------------ the Python module
-
-static int float64_buffer(PyObject* obj, Py_buffer* view, Py_ssize_t need, int writable, const char* what) {
-  if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) != 0)
-    return -1;
-  if (view->itemsize != 8 || view->format == NULL || strcmp(view->format, "d") != 0 ||
-      view->len != need * 8) {
-    PyBuffer_Release(view);
-    PyErr_Format(PyExc_ValueError, "solve: %s must be %zd contiguous float64 values", what, need);
-    return -1;
-  }
-  return 0;
-}
-
-static PyObject* py_solve(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
-  (void)self;
-  if (nargs != 11) {
-    PyErr_SetString(PyExc_TypeError,
-                    "solve(m, ns, n_max, hard_iter, soft_iter, consts, state, x, n, tail | None, u)");
-    return NULL;
-  }
-  long dims[5];
-  for (int i = 0; i < 5; i++) dims[i] = PyLong_AsLong(args[i]);
-  const long n = PyLong_AsLong(args[8]);
-  if (PyErr_Occurred()) return NULL;
-  const long m = dims[0], ns = dims[1], n_max = dims[2];
-  if (m < 1 || m > MAX_ROWS || ns < 1 || n_max < 1 || n < 1 || n > n_max || dims[3] < 1 || dims[4] < 1) {
-    PyErr_SetString(PyExc_ValueError, "solve: dimensions out of range");
-    return NULL;
-  }
-  const Py_ssize_t n_consts = 2 + 2 * m + m * n_max + m * (n_max + 1) + (n_max + 1) * m * ns;
-  Py_buffer bc, bs, bx, bt, bu;
-  int code = FAILED, have_tail = args[9] != Py_None;
-  if (float64_buffer(args[5], &bc, n_consts, 0, "consts") != 0) return NULL;
-  if (float64_buffer(args[6], &bs, 3 + 2 * m, 1, "state") != 0) goto release_c;
-  if (float64_buffer(args[7], &bx, ns, 0, "x") != 0) goto release_s;
-  if (have_tail && float64_buffer(args[9], &bt, n, 0, "tail") != 0) goto release_x;
-  if (float64_buffer(args[10], &bu, n, 1, "u") != 0) goto release_t;
-  code = badminton_twin_mpc_solve((int)m, (int)ns, (int)n_max, (int)dims[3], (int)dims[4], bc.buf, bs.buf,
-                                  bx.buf, (int)n, have_tail ? bt.buf : NULL, bu.buf);
-  PyBuffer_Release(&bu);
-release_t:
-  if (have_tail) PyBuffer_Release(&bt);
-release_x:
-  PyBuffer_Release(&bx);
-release_s:
-  PyBuffer_Release(&bs);
-release_c:
-  PyBuffer_Release(&bc);
-  if (PyErr_Occurred()) return NULL;
-  return PyLong_FromLong(code);
-}
-
-static PyMethodDef mpc_methods[] = {
-    {"solve", (PyCFunction)(void (*)(void))py_solve, METH_FASTCALL,
-     "One control period's remaining problem (control/mpc_solver.py's PythonSolver.solve, in C)."},
-    {NULL, NULL, 0, NULL}};
-
-static struct PyModuleDef mpc_module = {
-    PyModuleDef_HEAD_INIT, "_mpc_solve",
-    "The MPC's remaining problem in C (see badminton_twin.control.mpc_solver).", -1, mpc_methods,
-    NULL, NULL, NULL, NULL};
-
-PyMODINIT_FUNC PyInit__mpc_solve(void) {
-  PyObject* mod = PyModule_Create(&mpc_module);
-  if (mod != NULL && PyModule_AddIntConstant(mod, "MAX_ROWS", MAX_ROWS) != 0) {
-    Py_DECREF(mod);
-    return NULL;
-  }
-  return mod;
 }

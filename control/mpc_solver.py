@@ -9,7 +9,9 @@ do the same, chosen once per controller:
   :func:`soft_box_solve`, through LAPACK's ``dposv``);
 * ``"c"``, :class:`NativeSolver`: the mirror in C (``control/mpc_solve.c``, the module
   ``badminton_twin.control._mpc_solve``), the same steps, branches, tolerances and
-  iteration limits in one call per period (about a tenth of the numpy solve's time).
+  iteration limits in one call per period (about a tenth of the numpy solve's time); with
+  it the Kalman filter's predict and update run in C as well (:class:`NativeFilter`,
+  ``control/mpc_filter.c``).
 
 They agree to round-off, not to the bit: numpy's BLAS sums in its own order, the C code in
 a fixed one. ``tests/test_mpc_solver.py`` holds them together on random problems (inputs to
@@ -27,20 +29,23 @@ from __future__ import annotations
 import importlib
 import os
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from badminton_twin.control.errors import ControlError
+from badminton_twin.control.kalman import KalmanFilter
 from badminton_twin.control.mpc_problem import soft_box_solve
 from badminton_twin.control.planner_fast import energy_box_solve
 
 __all__ = [
     "SOLVERS",
     "SOLVER_ENV",
+    "NativeFilter",
     "NativeSolver",
     "PythonSolver",
     "choose_solver",
+    "filter_class",
     "native_rows",
     "solver_class",
 ]
@@ -53,11 +58,11 @@ SOLVERS: tuple[Solver, ...] = ("c", "python")
 _KEPT, _EXACT, _SOFT = 0, 1, 2
 
 
-def _native() -> tuple[Callable[..., int], int] | None:
-    """(solve, MAX_ROWS) of the compiled module; None where it is not installed."""
+def _native() -> tuple[Callable[..., int], int, Callable[..., None], Callable[..., None]] | None:
+    """(solve, MAX_ROWS, predict, update) of the compiled module; None where it is not installed."""
     try:
         mod = importlib.import_module("badminton_twin.control._mpc_solve")
-        return mod.solve, int(mod.MAX_ROWS)
+        return mod.solve, int(mod.MAX_ROWS), mod.predict, mod.update
     except (ImportError, AttributeError):
         return None
 
@@ -87,6 +92,38 @@ def choose_solver(asked: str | None, rows: int) -> Solver:
     if raw is not None:
         return "c" if raw == "c" else "python"
     return "c" if possible else "python"
+
+
+class NativeFilter(KalmanFilter):
+    """The Kalman filter of an MPC whose solver is ``"c"``: predict and update in C
+    (``control/mpc_filter.c``), the same operations as :class:`KalmanFilter`'s (to round-off).
+    The estimate is a new array after every step, as in numpy."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if _NATIVE is None:
+            raise ControlError("the compiled MPC solve is not installed")
+        super().__init__(*args, **kwargs)
+        _, _, self._c_predict, self._c_update = _NATIVE
+        # filt = [limit, coulomb, stick, Ad, Bd, C, L] (the layout of mpc_native.h)
+        head = [self.drive_limit_v, self.coulomb_v, float(self.config.stick_velocity_rad_s)]
+        parts = [np.array(head), self.ad, self.bd, self.c, self.gain]
+        self._filt = np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=np.float64)
+
+    def predict(self, u_v: float) -> None:
+        out = np.empty(self.x.size)
+        self._c_predict(self._filt, self.x, float(u_v), out)
+        self.x = out
+
+    def update(self, q_rad: float, qdot_rad_s: float) -> np.ndarray:
+        out = np.empty(self.x.size)
+        self._c_update(self._filt, self.x, float(q_rad), float(qdot_rad_s), out)
+        self.x = out
+        return out
+
+
+def filter_class(solver: Solver) -> type[KalmanFilter]:
+    """The Kalman filter that goes with ``solver``: in C with the C solve, else numpy's."""
+    return NativeFilter if solver == "c" else KalmanFilter
 
 
 class PythonSolver:

@@ -15,9 +15,11 @@ import pytest
 from test_mpc import flexible_model, run_on_plant  # tests/ is on sys.path (pytest's prepend import mode)
 
 from badminton_twin.control.errors import ControlError
+from badminton_twin.control.kalman import KalmanFilter
 from badminton_twin.control.mpc import MpcConfig, MpcController, mpc_for_model
 from badminton_twin.control.mpc_solver import (
     SOLVER_ENV,
+    NativeFilter,
     NativeSolver,
     PythonSolver,
     choose_solver,
@@ -174,6 +176,45 @@ def test_twin_serves_agree_between_the_solvers(twin, runner, variation, encoder)
     assert abs(a.hit_velocity_rad_s - b.hit_velocity_rad_s) < 1e-6
     assert abs(a.contact_offset_m - b.contact_offset_m) < 1e-6
     np.testing.assert_allclose(tb.qpos, ta.qpos, rtol=0, atol=1e-9)
+
+
+def test_the_filter_in_c_follows_numpy_through_every_friction_branch() -> None:
+    """The Kalman filter's predict and update in C (the MPC's with the C solve) against
+    numpy's on random commands and readings: moving, held by friction and breaking away."""
+    mpc = mpc_for_model(flexible_model(coulomb_v=0.004), PlanSpec(), MpcConfig(margin=0.02), solver="python")
+    py = mpc.filter
+    assert type(py) is KalmanFilter
+    c = NativeFilter(
+        mpc.ad,
+        mpc.bd,
+        mpc.model.c,
+        drive_limit_v=mpc.limit_v,
+        coulomb_v=mpc.offset_v,
+        config=py.config,
+        gain=py.gain,
+    )
+    assert type(mpc_for_model(flexible_model(), PlanSpec(), solver="c").filter) is NativeFilter
+    rng = np.random.default_rng(2614)
+    branches = {"moving": 0, "held": 0, "breaking away": 0}
+    for step in range(3000):
+        if step % 50 == 0:  # at rest again: the stick branches
+            py.reset(mpc.x0)
+            c.reset(mpc.x0)
+        u = float(rng.choice([rng.uniform(-0.3, 0.3), rng.uniform(-0.004, 0.004), 0.0]))
+        v = float(py.c[1] @ py.x)
+        sat = min(max(u, -mpc.limit_v), mpc.limit_v)
+        moving = abs(v) > py.config.stick_velocity_rad_s
+        branches["moving" if moving else ("held" if abs(sat) <= mpc.offset_v else "breaking away")] += 1
+        py.predict(u)
+        c.predict(u)
+        scale = 1.0 + float(np.abs(py.x).max())
+        np.testing.assert_allclose(c.x, py.x, rtol=0, atol=1e-12 * scale, err_msg=f"predict, step {step}")
+        y = py.c @ py.x + np.array([5e-4, 0.05]) * rng.standard_normal(2) * float(rng.choice([0.0, 1.0]))
+        out_py = py.update(float(y[0]), float(y[1]))
+        out_c = c.update(float(y[0]), float(y[1]))
+        assert out_c is c.x
+        np.testing.assert_allclose(out_c, out_py, rtol=0, atol=1e-12 * scale, err_msg=f"update, step {step}")
+    assert min(branches.values()) > 50, branches
 
 
 def test_a_new_target_reaches_both_solvers() -> None:
