@@ -44,6 +44,7 @@ from badminton_twin.learn import (
 )
 from badminton_twin.learn.actor import build_policy
 from badminton_twin.learn.perturbed_env import with_switching_perturbations
+from badminton_twin.learn.policy_io import task_record
 from badminton_twin.reports.compare_report import COLUMNS
 from badminton_twin.study import ControllerSpec
 from badminton_twin.training import TrainingRun, run_training
@@ -113,6 +114,7 @@ def mnac_min_column(out: Path, seed: int, episodes: int = MNAC_MIN_EPISODES) -> 
         control_dt_s=0.01,
         algorithm="mnac",
         env_id=MIN_TIME_ENV,
+        **task_record(env),
         motion_time_s=T,
     )
     env.close()

@@ -52,6 +52,7 @@ from badminton_twin.learn import (
 )
 from badminton_twin.learn.envs import control_period_s, episode_step_limit
 from badminton_twin.learn.file_checks import check_config_dict
+from badminton_twin.learn.policy_io import task_record
 from badminton_twin.learn.state import initial_state
 from badminton_twin.learners import ALGORITHMS, DEFAULT_ENV, DEFAULT_ENVS, LEARNERS
 from badminton_twin.outputs import Output, check_outputs, exclusive
@@ -235,6 +236,7 @@ def _train_and_write(
     import time
 
     meta = {"config": config.to_dict(), "env_id": env_id, "seed": seed, "control_dt_s": control_period_s(env)}
+    meta.update(task_record(env))
     if run.algo != "switching":
         policy0, phi = build_policy(env, config)
         meta["features"] = policy0.features.to_dict()
@@ -383,6 +385,7 @@ def _write_outputs(
         algorithm=run.algo,
         env_id=env_id,
         **twin_record(env),
+        **task_record(env),
         control_dt_s=h,
         episodes=st.episode,
         seed=seed,

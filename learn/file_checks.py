@@ -136,3 +136,29 @@ def check_rng_state(state: Any, where: str) -> dict[str, Any]:
 def no_constant(name: str) -> float:
     """``json.loads(parse_constant=...)``: NaN and Infinity are refused."""
     raise ValueError(f"non-finite number {name}")
+
+
+#: The task a policy file records (``"task"``): the start and target it was trained for
+#: (required) and the reward weights of eq. (9) (optional): the fields of ``twin.ServeTask``.
+TASK_TARGET_KEYS = ("start_angle_rad", "start_velocity_rad_s", "hit_angle_rad", "hit_velocity_rad_s")
+TASK_WEIGHT_KEYS = ("q_weight", "qdot_weight", "u_weight")
+
+
+def check_task_record(d: Any, where: str) -> dict[str, float] | None:
+    """The ``"task"`` a policy or checkpoint records, its numbers checked (None: it records
+    none, a file written before policy files recorded their task)."""
+    task = d.get("task") if isinstance(d, dict) else None
+    if task is None:
+        return None
+    if not isinstance(task, dict):
+        raise LearnError(f"{where}: 'task' must be an object of the task's fields")
+    unknown = sorted(set(task) - set(TASK_TARGET_KEYS) - set(TASK_WEIGHT_KEYS))
+    if unknown:
+        raise LearnError(f"{where}: 'task' has unknown field {unknown[0]!r:.60}")
+    for key in TASK_TARGET_KEYS:
+        if key not in task:
+            raise LearnError(f"{where}: 'task' lacks {key!r}")
+    for key, v in task.items():
+        if not (is_number(v) and abs(float(v)) < 1e6):
+            raise LearnError(f"{where}: task.{key} must be a finite number, got {v!r:.60}")
+    return {k: float(v) for k, v in task.items()}

@@ -16,6 +16,12 @@ training environment (null if it never reached the target).
 ``twin_fingerprint`` (written by ``badminton train`` when the environment is the twin) is
 the training twin's ``physics_fingerprint()``.
 
+``task`` (written by ``badminton train`` and compare's trainings since issue 28) is the task
+the policy was trained for: ``start_angle_rad``, ``start_velocity_rad_s``, ``hit_angle_rad``,
+``hit_velocity_rad_s`` (and the eq. (9) weights); a serve refuses a policy of another start or
+target (``badminton_twin.controllers.policy``). A file without it (written before) loads with
+one warning. Checkpoints record the same ``task`` in their meta.
+
 Switching policy file (JSON, ``--algo switching``): the same envelope with
 ``"format": "badminton-twin/switching-policy"`` and, instead of features and theta,
 ``"policy": {"accel_rad_s2", "velocity_rad_s", "gain_per_rad_s", "u_low", "u_high",
@@ -41,6 +47,7 @@ from badminton_twin.learn.file_checks import (
     SWITCHING_POLICY_FORMAT,
     VERSION,
     check_feature_dict,
+    check_task_record,
     finite_float,
     is_number,
     no_constant,
@@ -91,6 +98,18 @@ def save_policy(path: Path, policy: GaussianPolicy | SwitchingPolicy, **meta: An
     return Path(path)
 
 
+def task_record(env: Any) -> dict[str, dict[str, float]]:
+    """``{"task": ...}``: the task a gymnasium ``env`` trains for (its ``config.task``, every
+    field of the dataclass), which the policy file records and a serve checks; empty for an
+    environment without one."""
+    import dataclasses
+
+    task = getattr(getattr(getattr(env, "unwrapped", env), "config", None), "task", None)
+    if task is None or not dataclasses.is_dataclass(task) or isinstance(task, type):
+        return {}
+    return {"task": {k: float(v) for k, v in dataclasses.asdict(task).items()}}
+
+
 def _check_meta(d: dict[str, Any], where: str) -> None:
     """The motion time and control period a policy file records: numbers in range, or null."""
     mt = d.get("motion_time_s")
@@ -99,6 +118,7 @@ def _check_meta(d: dict[str, Any], where: str) -> None:
     dt = d.get("control_dt_s")
     if dt is not None and not (is_number(dt) and 0 < dt <= 1):
         raise LearnError(f"{where}: 'control_dt_s' must be a number in (0, 1] s or null, got {dt!r:.80}")
+    check_task_record(d, where)
 
 
 def switching_policy_from_dict(d: dict[str, Any], where: str) -> PolicyFile:
@@ -168,7 +188,9 @@ def load_policy(path: Path) -> PolicyFile:
             float(cfg.get("sigma_max", 0.0667)),
             cfg.get("sigma_rule", "natural-gradient") == "natural-gradient",
         )
-        return PolicyFile(pol, {k: meta.get(k) for k in ("algo", "env_id", "control_dt_s", "seed")})
+        kept = {k: meta.get(k) for k in ("algo", "env_id", "control_dt_s", "seed")}
+        task = check_task_record(meta, f"checkpoint {path}")
+        return PolicyFile(pol, kept if task is None else {**kept, "task": task})
     if data[:1] == b"\x80":
         raise LearnError(f"policy file {path} looks like a Python pickle; refused (use JSON or npz files)")
     try:

@@ -154,6 +154,69 @@ def test_a_plan_file_outside_the_twin_or_task_is_refused(case, tmp_path, capsys)
     assert_refused(capsys, ["serve", "--controller", "plan", "--plan", str(plan), "--json"], work)
 
 
+def _policy_doc(tmp_path: Path, change) -> Path:
+    """A policy file as ``badminton train`` writes it (the task it was trained for recorded),
+    changed by ``change``: a constant 0.1 V, which reaches the hit angle on the nominal twin."""
+    import math
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from badminton_twin.learn import GaussianPolicy, NormalizedRBF, save_policy
+    from badminton_twin.twin import ServeTask
+
+    feats = NormalizedRBF([-math.pi / 2, -5 * math.pi], [math.pi / 4, 5 * math.pi], (3, 3))
+    pol = GaussianPolicy(feats, np.full(9, 0.1), 0.0, 0.02, 0.0667)
+    p = save_policy(tmp_path / "policy.json", pol, control_dt_s=0.01, task=asdict(ServeTask()))
+    doc = json.loads(p.read_text())
+    change(doc)
+    p.write_text(json.dumps(doc))
+    return p
+
+
+POLICY_TASK_CASES = {  # class 1: a policy file is matched against the task, as plan files are
+    "trained-for-5-rad-s": (lambda d: d["task"].update(hit_velocity_rad_s=5.0), "made for target"),
+    "trained-for-another-hit-angle": (lambda d: d["task"].update(hit_angle_rad=0.1), "made for target"),
+    "trained-from-another-start": (lambda d: d["task"].update(start_angle_rad=-0.5), "made for start"),
+    "task-not-an-object": (lambda d: d.update(task=[0.0, 3.0]), "'task' must be an object"),
+    "task-without-target": (lambda d: d["task"].pop("hit_velocity_rad_s"), "lacks"),
+    "task-string": (lambda d: d["task"].update(hit_velocity_rad_s="3"), "finite number"),
+    "task-unknown-field": (lambda d: d["task"].update(gravity=9.81), "unknown field"),
+}
+
+
+@pytest.mark.parametrize("case", list(POLICY_TASK_CASES))
+def test_a_policy_of_another_task_is_refused(case, tmp_path, capsys) -> None:
+    work = tmp_path / "w"
+    work.mkdir()
+    change, message = POLICY_TASK_CASES[case]
+    policy = _policy_doc(tmp_path, change)
+    line = assert_refused(capsys, ["serve", "--controller", "policy", "--policy", str(policy)], work)
+    assert message in line
+    assert str(policy) in line
+
+
+def test_a_3_rad_s_policy_is_refused_by_a_5_rad_s_serve_and_study(tmp_path, capsys) -> None:
+    policy = _policy_doc(tmp_path, lambda d: None)
+    work = tmp_path / "w"
+    work.mkdir()
+    argv = ["serve", "--controller", "policy", "--policy", str(policy), "--hit-velocity", "5"]
+    assert "the serve asks (0, 5)" in assert_refused(capsys, argv, work)
+    study = work / "s.toml"
+    study.write_text(
+        'name = "s"\nserves = 2\n[task]\nhit_velocity_rad_s = 5.0\n'
+        f'[[controllers]]\nkind = "policy"\nfile = "{policy}"\n'
+    )
+    line = assert_refused(capsys, ["study", str(study), "--out", str(work / "so"), "--no-progress"], work)
+    assert "made for target" in line
+
+
+def test_the_policy_of_the_task_is_served(tmp_path, capsys) -> None:
+    policy = _policy_doc(tmp_path, lambda d: None)
+    assert main(["serve", "--controller", "policy", "--policy", str(policy), "--json"]) == 0
+    assert capsys.readouterr().err == ""  # no warning: the file records the task it was made for
+
+
 # ------------------------------------------------------------------ CLI families (classes 2-5 and the new surfaces)
 def _study(text: str) -> list[str]:
     return ["STUDY", 'name = "s"\nserves = 2\ncontrollers = ["bangbang"]\n' + text]

@@ -124,7 +124,9 @@ def test_the_cli_prints_a_warning_as_one_line(short_run, tmp_path: Path, capsys)
     )
 
 
-def test_policy_files_of_earlier_releases_serve_silently(tmp_path: Path, capsys) -> None:
+def test_policy_files_of_earlier_releases_serve_after_one_warning(tmp_path: Path, capsys) -> None:
+    """A file without the task it was trained for (written before policy files recorded it) is
+    served; its start and target cannot be checked, which one warning line says."""
     feats = NormalizedRBF([-math.pi / 2, -5 * math.pi], [math.pi / 4, 5 * math.pi], (3, 3))
     path = save_policy(
         tmp_path / "old.json",
@@ -136,7 +138,10 @@ def test_policy_files_of_earlier_releases_serve_silently(tmp_path: Path, capsys)
     assert main(["serve", "--controller", "policy", "--policy", str(path), "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["intercepted"] is True
-    assert captured.err == ""
+    assert captured.err == (
+        f"badminton: warning: policy file {path} records no task (written before policy files "
+        "recorded theirs): its start and target are not checked against the serve's\n"
+    )
 
 
 def test_training_run_refuses_bad_settings(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from badminton_twin.learn import SwitchingConfig, make_env, save_policy, train_switching
+from badminton_twin.learn.policy_io import task_record
 from badminton_twin.study import ControllerSpec
 from badminton_twin.study.parameters import Values
 from badminton_twin.validation import ValidationSettings, validate_controller
@@ -41,7 +42,9 @@ def test_a_fresh_seed_learns_a_serve_that_validates(seed: int, tmp_path: Path) -
     res = train_switching(env, SwitchingConfig(), 200, seed=seed)
     env.close()
     assert res.state.episode == 200  # every rollout counted, the final check's too
-    path = save_policy(tmp_path / "policy.json", res.policy, control_dt_s=0.01, algorithm="switching")
+    path = save_policy(
+        tmp_path / "policy.json", res.policy, control_dt_s=0.01, algorithm="switching", **task_record(env)
+    )
     rep = validate_controller(
         ControllerSpec("policy", "policy", str(path)), REDUCED, workers=1, keep_worst=False
     )

@@ -216,7 +216,11 @@ def test_bad_input_gives_one_line_and_status_2(tmp_path: Path, capsys, argv, mes
 def _constant_policy(tmp_path: Path, u_v: float) -> Path:
     feats = NormalizedRBF([-math.pi / 2, -5 * math.pi], [math.pi / 4, 5 * math.pi], (3, 3))
     pol = GaussianPolicy(feats, np.full(9, u_v), 0.0, 0.02, 0.0667)
-    return save_policy(tmp_path / "const.json", pol, control_dt_s=0.01)
+    from dataclasses import asdict
+
+    from badminton_twin.twin import ServeTask
+
+    return save_policy(tmp_path / "const.json", pol, control_dt_s=0.01, task=asdict(ServeTask()))
 
 
 def test_policy_controller_serves_with_the_nominal_motion_time(tmp_path: Path, capsys) -> None:

@@ -8,17 +8,24 @@ nominal twin (the default scene, no model variation) for the serve's task.
 A policy file that records the ``twin_fingerprint`` of the twin it was trained on gets a
 one-line warning on stderr when the twin it serves on has other physics; files without it
 load silently.
+
+A policy file records the ``task`` it was trained for (since issue 28): one of another start
+or target (q, qdot) than the serve's is refused in one line, by the check of every file that
+drives the robot (:func:`badminton_twin.control.robot_file.check_for_twin`), as plan files
+are. A file without it (written before) is served after one warning naming the file.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from badminton_twin.atomic import read_json, write_text_atomic
+from badminton_twin.control.robot_file import check_for_twin
 from badminton_twin.learn import (
     GaussianPolicy,
     LearnError,
@@ -26,7 +33,7 @@ from badminton_twin.learn import (
     evaluate_deterministic,
     load_policy,
 )
-from badminton_twin.twin import HitEnvConfig, StateFeedback, Twin, TwinError, make_env
+from badminton_twin.twin import HitEnvConfig, StateFeedback, Twin, TwinError, TwinWarning, make_env
 
 EXPORT_KIND = "state_feedback_policy"
 
@@ -47,6 +54,31 @@ def measure_motion_time(
     return float(ep.info["motion_time_s"]), ep.info
 
 
+_WARNED_NO_TASK: set[str] = set()
+
+
+def check_policy_task(policy_file: str | Path, recorded: dict[str, float] | None, task: Any) -> None:
+    """Refuse a policy trained for another start or target than ``task``'s (one line naming
+    the file and both); a file that records no task warns once (TwinWarning) and is served."""
+    if recorded is None:
+        if str(policy_file) not in _WARNED_NO_TASK:
+            _WARNED_NO_TASK.add(str(policy_file))
+            warnings.warn(
+                f"policy file {policy_file} records no task (written before policy files recorded "
+                "theirs): its start and target are not checked against the serve's",
+                TwinWarning,
+                stacklevel=2,
+            )
+        return
+    check_for_twin(
+        f"policy file {policy_file}",
+        None,
+        task,
+        start=(recorded["start_angle_rad"], recorded["start_velocity_rad_s"]),
+        target=(recorded["hit_angle_rad"], recorded["hit_velocity_rad_s"]),
+    )
+
+
 def policy_controller(twin, task, *, policy_file: Path):
     """A :class:`twin.StateFeedback` running the policy in ``policy_file`` (JSON or checkpoint npz):
     a Gaussian RBF policy (mNAC, eNAC) or a switching-curve policy (``--algo switching``).
@@ -57,6 +89,7 @@ def policy_controller(twin, task, *, policy_file: Path):
     the drive respects its bound.
     """
     pf = load_policy(Path(policy_file))
+    check_policy_task(policy_file, pf.meta.get("task"), task)
     twin.warn_if_other_physics(policy_file, pf.meta.get("twin_fingerprint"), made="trained")
     policy = pf.policy
     h = pf.control_dt_s if pf.control_dt_s is not None else 0.01
