@@ -27,7 +27,6 @@ the registry (:func:`badminton_twin.controllers.build_controller`), the plan's f
 
 from __future__ import annotations
 
-import json
 import shutil
 import sys
 from dataclasses import dataclass
@@ -36,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from badminton_twin.atomic import write_text_atomic
 from badminton_twin.background import Background
+from badminton_twin.control.calibration_file import load_calibration
 from badminton_twin.control.identify import IdentifyConfig, identify_twin
 from badminton_twin.control.lti import save_model_file
 from badminton_twin.control.plan_file import save_profile
@@ -53,10 +52,24 @@ from badminton_twin.open_question import (
     train_switching_column,
 )
 from badminton_twin.reports import compare_figures as figs
-from badminton_twin.reports.compare_report import COLUMNS, PAPER, markdown_table, table_row, write_readme
+from badminton_twin.reports.compare_report import (
+    COLUMNS,
+    PAPER,
+    markdown_table,
+    table_row,
+    write_readme,
+    write_summary,
+)
 from badminton_twin.reports.video import check_video_possible, render_side_by_side_video
 from badminton_twin.training import TrainingRun, run_training
-from badminton_twin.twin import ServeRunner, Twin, TwinError, backends_of, bang_bang_double_integrator
+from badminton_twin.twin import (
+    ServeConfig,
+    ServeRunner,
+    Twin,
+    TwinError,
+    backends_of,
+    bang_bang_double_integrator,
+)
 
 __all__ = ["COLUMNS", "PAPER", "CompareConfig", "markdown_table", "run_compare"]
 
@@ -74,6 +87,8 @@ class CompareConfig:
     switching_episodes: int = 200  #: the switching learner's episodes (open_question.SWITCHING_EPISODES)
     verdicts: bool = True  #: give every column a shortened validation verdict (open_question.verdict)
     parallel_figures: bool = True  #: draw the figures in a worker process (reports/drawing.py)
+    #: run the whole chain on the calibrated twin of this file (``badminton calibrate --out``)
+    calibration: Path | None = None
 
 
 #: The steps :func:`run_compare` shows progress for (each takes about a second or more).
@@ -142,10 +157,11 @@ def _chain(
         raise TwinError(f"--episodes must be >= 1, got {config.episodes}")
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    twin = Twin()
+    cal = None if config.calibration is None else load_calibration(config.calibration)
+    twin = Twin() if cal is None else cal.twin()  # (warns when fitted on other physics)
     if config.video:  # refused now, not after the whole chain: no GL, no video extra
         check_video_possible(twin)
-    runner = ServeRunner(twin)
+    runner = ServeRunner(twin, ServeConfig(drive_delay_s=0.0 if cal is None else cal.drive_delay_s))
     task = runner.config.task
     rng = np.random.default_rng(config.seed)
 
@@ -178,6 +194,7 @@ def _chain(
             model_source=str(out / "model.json"),
             twin_fingerprint=twin.physics_fingerprint(),
             backends=backends_of(twin),
+            calibration=None if cal is None else cal.record(),  # the plan leads by the dead time
         )
         ctrls[key] = build_controller("plan", twin, task, file=out / f"{key}.json")
     plan = plans["plan"]
@@ -205,14 +222,21 @@ def _chain(
 
     steps.step("train switching")
     sw_summary = train_switching_column(
-        out / "switching", config.seed, config.switching_episodes, progress=progress, drawer=drawer
+        out / "switching",
+        config.seed,
+        config.switching_episodes,
+        progress=progress,
+        drawer=drawer,
+        calibration=config.calibration,
     )
     ctrls["switching"] = build_controller("policy", twin, task, file=Path(sw_summary["policy_file"]))
     ctrls["switching"].name = "switching"
     # 4c. the paper's mNAC on the same time-optimal task, as many episodes (the open question's table)
     steps.step("train mNAC (time-optimal)")
-    mm_summary = mnac_min_column(out / "mnac_min", config.seed, config.switching_episodes)
-    _mm_ctrl, mm_score = serve_policy_column(twin, task, Path(mm_summary["policy_file"]), config.seed)
+    mm_summary = mnac_min_column(out / "mnac_min", config.seed, config.switching_episodes, config.calibration)
+    _mm_ctrl, mm_score = serve_policy_column(
+        twin, task, Path(mm_summary["policy_file"]), config.seed, runner.config
+    )
     steps.step("serve")
     serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
 
@@ -243,11 +267,12 @@ def _chain(
         learning_episodes=sw_summary["episodes"], converged_episode=sw_summary["converged_episode"]
     )
     figures += ["fig4_frf.png"] + [dst.name for _, dst in copies]
-    summary = _summary(
+    summary = write_summary(
         config, out, policy_path, rows, plans, ident, train_summary, scores, ctrls["mpc"], sorted(figures)
     )
     if video_note is not None:
         summary["video"] = video_note
+    summary["calibration"] = None if cal is None else cal.record()  # the twin every column ran on
     rigid = bang_bang_double_integrator(
         twin.nominal_acceleration_rad_s2(),
         task.start_angle_rad,
@@ -285,7 +310,14 @@ def _chain(
     if config.verdicts:
         steps.step("verdicts")
     summary = add_to_report(
-        out, summary, optimum=optimum, task=task, columns=columns, verdicts=config.verdicts, curves=curves
+        out,
+        summary,
+        optimum=optimum,
+        task=task,
+        columns=columns,
+        verdicts=config.verdicts,
+        curves=curves,
+        calibration=cal,
     )
     steps.step("figures, recording")
     return summary, copies
@@ -304,6 +336,7 @@ def _train(config: CompareConfig, out: Path, progress: bool, drawer: Any) -> dic
         out_dir=train_dir,
         interrupt_hint="badminton compare trains afresh when run again",
         drawer=drawer,
+        calibration=config.calibration,
     )
     return run_training(run, progress=progress).summary
 
@@ -376,64 +409,6 @@ def _figures(drawer, out, twin, task, plan, serves, ctrls, policy_path: Path) ->
         limit_v=limit,
     )
     return [*motions, "fig_motions.png", "fig8_rewards.png", "fig9_policy_plan.png", "fig10_policy_mnac.png"]
-
-
-def _summary(
-    config: CompareConfig,
-    out: Path,
-    policy_path: Path,
-    rows: dict[str, dict[str, Any]],
-    plans: dict[str, Any],
-    ident: Any,
-    train_summary: dict[str, Any] | None,
-    scores: dict[str, dict[str, Any]],
-    mpc: Any,
-    figures: list[str],
-) -> dict[str, Any]:
-    """The numbers of the report, written to ``out/summary.json``."""
-
-    def plan_part(p: Any) -> dict[str, Any]:
-        return {k: v for k, v in p.summary().items() if k not in ("bisection", "timings_s")}
-
-    summary = {
-        "seed": config.seed,
-        "episodes": None if train_summary is None else train_summary["episodes"],
-        "policy_file": str(policy_path),
-        "columns": list(rows),
-        "table": rows,
-        "paper": PAPER,
-        "plan": plan_part(plans["plan"]),
-        "plan_paper": plan_part(plans["plan_paper"]),
-        "mpc": {
-            "margin": mpc.config.margin,
-            "replan_period_s": mpc.config.replan_period_s,
-            "motion_time_s": mpc.motion_time_s,
-            "plan_time_s": plans["plan"].motion_time_s,
-            "solves": mpc.stats["solves"],
-            "soft_solves": mpc.stats["soft_solves"],
-        },
-        "identification": {
-            "relative_rms_error": ident.fit.relative_rms_error,
-            "band_hz": list(ident.fit.band_hz),
-            "order": ident.fit.order,
-            "poles_hz": ident.fit.poles_hz,
-            "zeros_hz": ident.fit.zeros_hz,
-        },
-        "training": None
-        if train_summary is None
-        else {k: v for k, v in train_summary.items() if k not in ("wall_s",) and not k.endswith("_file")},
-        "scores": scores,
-        "files": {
-            "report": "README.md",
-            "rerun": "serves.rrd",
-            "figures": figures,
-            **({"video": "serves.mp4"} if (out / "serves.mp4").is_file() and config.video else {}),
-        },
-    }
-    write_text_atomic(
-        out / "summary.json", json.dumps(summary, indent=1, default=float, sort_keys=True) + "\n"
-    )
-    return summary
 
 
 def _video(out: Path, twin: Any, serves: dict[str, Any]) -> str:

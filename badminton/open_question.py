@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -80,15 +81,19 @@ def switching_curve(out: Path, hit_velocity: float) -> tuple[list[int], list[flo
     )
 
 
-def mnac_min_column(out: Path, seed: int, episodes: int = MNAC_MIN_EPISODES) -> dict[str, Any]:
+def mnac_min_column(
+    out: Path, seed: int, episodes: int = MNAC_MIN_EPISODES, calibration: Path | None = None
+) -> dict[str, Any]:
     """mNAC (the paper's settings) on the time-optimal task, its episodes perturbed as the
-    switching learner's; its policy file in ``out`` and its learning curve (every 10 episodes)."""
+    switching learner's; its policy file in ``out`` and its learning curve (every 10 episodes).
+    ``calibration``: on the calibrated twin of that file (the environment's option)."""
 
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    env = with_switching_perturbations(make_env(MIN_TIME_ENV))
-    probe = make_env(MIN_TIME_ENV)
+    cal = {} if calibration is None else {"calibration": str(calibration)}
+    env = with_switching_perturbations(make_env(MIN_TIME_ENV, **cal))
+    probe = make_env(MIN_TIME_ENV, **cal)
     curve: tuple[list[int], list[float], list[float]] = ([], [], [])
 
     def measure(st: Any, row: dict[str, Any]) -> None:
@@ -123,37 +128,54 @@ def mnac_min_column(out: Path, seed: int, episodes: int = MNAC_MIN_EPISODES) -> 
 
 
 def train_switching_column(
-    out: Path, seed: int, episodes: int = SWITCHING_EPISODES, *, progress: bool = False, drawer: Any = None
+    out: Path,
+    seed: int,
+    episodes: int = SWITCHING_EPISODES,
+    *,
+    progress: bool = False,
+    drawer: Any = None,
+    calibration: Path | None = None,
 ) -> dict[str, Any]:
     """Train the switching learner into ``out`` (from scratch) on the time-optimal task; its
-    summary. ``drawer``: draws its figures (reports/drawing.py), else drawn here."""
+    summary. ``drawer``: draws its figures (reports/drawing.py), else drawn here.
+    ``calibration``: on the calibrated twin of that file."""
 
     if out.exists():
         shutil.rmtree(out)
-    run = TrainingRun(algo="switching", episodes=episodes, seed=seed, out_dir=out, drawer=drawer)
+    run = TrainingRun(
+        algo="switching", episodes=episodes, seed=seed, out_dir=out, drawer=drawer, calibration=calibration
+    )
     return run_training(run, progress=progress).summary
 
 
-def serve_policy_column(twin: Any, task: Any, file: Path, seed: int) -> tuple[Any, dict[str, Any]]:
+def serve_policy_column(
+    twin: Any, task: Any, file: Path, seed: int, config: Any = None
+) -> tuple[Any, dict[str, Any]]:
     """(controller or None, serve score) of a policy file; a policy too slow to be scheduled
-    (or that never hits) cannot serve: its score says why, with the motion time it learned."""
+    (or that never hits) cannot serve: its score says why, with the motion time it learned.
+    ``config``: the ServeConfig (default: the nominal serve)."""
 
     try:
         ctrl = build_controller("policy", twin, task, file=file)
-        score = ServeRunner(twin).run(ctrl, np.random.default_rng(seed)).score.to_dict()
+        score = ServeRunner(twin, config).run(ctrl, np.random.default_rng(seed)).score.to_dict()
     except (TwinError, ValueError) as exc:
         T = load_policy(file).motion_time_s
         return None, {"intercepted": False, "unservable": str(exc), "motion_time_s": T}
     return ctrl, score
 
 
-def verdict(label: str, kind: str, file: Path | None) -> dict[str, Any]:
-    """A shortened validation of one controller: passed, the success rate, the failed checks."""
+def verdict(label: str, kind: str, file: Path | None, calibration: Any = None) -> dict[str, Any]:
+    """A shortened validation of one controller: passed, the success rate, the failed checks.
+    ``calibration`` (a loaded calibration file): validated around the calibrated twin, the
+    stated mismatch (``validate --calibration FILE``)."""
 
     spec = ControllerSpec(label, kind, None if file is None else str(file))
-    rep = validate_controller(
-        spec, ValidationSettings(random_serves=VERDICT_SERVES), workers=2, keep_worst=False
-    )
+    settings = ValidationSettings(random_serves=VERDICT_SERVES)
+    if calibration is not None:
+        from badminton_twin.validation.calibrated import CalibratedMismatch
+
+        settings = replace(settings, calibrated=CalibratedMismatch.of(calibration, "stated"))
+    rep = validate_controller(spec, settings, workers=2, keep_worst=False)
     return {
         "passed": rep.passed,
         "success_rate": rep.success_rate,
@@ -272,6 +294,7 @@ def add_to_report(
     columns: dict[str, tuple[str, Path | None, dict[str, Any], int | None]],
     verdicts: bool = True,
     curves: dict[str, tuple[list[int], list[float], list[float]]] | None = None,
+    calibration: Any = None,
 ) -> dict[str, Any]:
     """Give every column a verdict, append the section to ``out/README.md`` and the numbers
     to ``out/summary.json`` (and ``summary``).
@@ -281,7 +304,8 @@ def add_to_report(
     the plan, whose motion time is T*). ``optimum``: the future of :func:`reward_optimum_summary`
     (computed meanwhile, badminton/background.py). ``verdicts=False`` (``compare --quick``): no
     column is validated; the section says so. ``curves``: key -> (episodes, T, hit velocity
-    error) of the learned policies, for the episodes to within 5 % of T*.
+    error) of the learned policies, for the episodes to within 5 % of T*. ``calibration``: the
+    verdicts validate around the calibrated twin of that (loaded) file.
     """
     import json
 
@@ -293,7 +317,7 @@ def add_to_report(
         if "unservable" in sc:  # its serve cannot run: that is its verdict
             v = {"passed": False, "success_rate": None, "failed_checks": [sc["unservable"]]}
         elif verdicts and not controller_kind(kind).slow:
-            v = verdict(key, kind, file)
+            v = verdict(key, kind, file, calibration)
         curve = (curves or {}).get(key)
         to_band = None if curve is None else first_in_band(*curve, t_star)
         table[headers.get(key, key)] = {"score": sc, "episodes": n, "verdict": v, "to_band": to_band}

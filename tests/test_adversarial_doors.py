@@ -357,6 +357,20 @@ CLI_CASES: dict[str, dict[str, list[str]]] = {
         "presentation-number": _study("[parameters]\nshuttle_presentation = 3\n"),
         "coulomb-scale-zero": _study("[parameters]\ncoulomb_friction_scale = 0\n"),
         "viscous-scale-huge": _study("[parameters]\nviscous_friction_scale = 1e9\n"),
+        "study-calibration-missing": _study('calibration = "nope.json"\n'),
+        "study-calibration-not-a-calibration": _study('calibration = "p.json"\n'),
+        "study-calibration-folder": _study('calibration = "."\n'),
+        "study-calibration-number": _study("calibration = 3\n"),
+        "compare-calibration-missing": ["compare", "--calibration", "nope.json", "--out", "cmp"],
+        "compare-calibration-not-a-calibration": ["compare", "--calibration", "p.json", "--out", "cmp"],
+        "compare-calibration-inside-out": [
+            "compare",
+            "--calibration",
+            "cmp/c.json",
+            "--out",
+            "cmp",
+            "--force",
+        ],
     },
 }
 

@@ -134,14 +134,30 @@ def test_same_seed_same_table(quick_report, tmp_path):
     assert a == b
 
 
-def test_reusing_a_policy_skips_training(quick_report, tmp_path, capsys):
+def test_reusing_a_policy_skips_training_and_a_calibration_is_recorded(quick_report, tmp_path, capsys):
+    """``--policy`` skips mNAC's training; ``--calibration`` (here the base twin's factors with a
+    1 ms dead time, so the given policy's physics is the twin's) runs the chain on the calibrated
+    twin: the plans lead by the dead time, the summary and README name the calibration."""
+    from test_study_calibration import calibration_doc
+
+    cal = tmp_path / "cal.json"
+    cal.write_text(json.dumps(calibration_doc(rotor=1.0, delay_s=0.001)))
     policy = quick_report / "train" / "policy.json"
     out = tmp_path / "reuse"
-    assert main(["compare", "--out", str(out), "--policy", str(policy), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    argv = ["compare", "--out", str(out), "--policy", str(policy), "--calibration", str(cal), "--json"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
     assert summary["training"] is None
     assert not (out / "fig6_learning_curve.png").exists()
-    assert "policy was given" in (out / "README.md").read_text()
+    readme = (out / "README.md").read_text()
+    assert "policy was given" in readme
+    assert summary["calibration"]["file"] == str(cal)
+    assert summary["calibration"]["drive_delay_s"] == 0.001
+    assert json.loads((out / "summary.json").read_text())["calibration"] == summary["calibration"]
+    assert f"calibrated by `{cal}`" in readme and f"--calibration {cal}" in readme
+    assert json.loads((out / "plan.json").read_text())["lead_s"] == 0.001
+    assert "warning" not in captured.err  # the same physics as the policy's: no warning
 
 
 @pytest.mark.parametrize(

@@ -38,6 +38,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help=f"smoke run of a few seconds: mNAC {QUICK_EPISODES} episodes, the switching learner "
         f"{QUICK_SWITCHING_EPISODES} (200 each without it), no validation verdicts",
     )
+    p.add_argument(
+        "--calibration",
+        type=Path,
+        help="run the whole chain on the calibrated twin (`badminton calibrate --out`): its factors and dead time",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
         "--video",
@@ -66,7 +71,16 @@ def run(args: argparse.Namespace) -> int:
     from badminton_twin.atomic import atomic_folder
     from badminton_twin.outputs import gate, output, relocate_text_paths
 
-    gate(args, [output("--out", args.out, "compare")], [("--policy", args.policy)])
+    gate(
+        args,
+        [output("--out", args.out, "compare")],
+        [("--policy", args.policy), ("--calibration", args.calibration)],
+    )
+    calibration = None if args.calibration is None else args.calibration.resolve()
+    if calibration is not None:  # checked before anything is identified, planned or written
+        from badminton_twin.control.calibration_file import load_calibration
+
+        load_calibration(calibration)
     policy = None if args.policy is None else args.policy.resolve()
     if policy is not None:  # refused before anything is identified, planned or written
         from badminton_twin.learn import load_policy
@@ -74,7 +88,13 @@ def run(args: argparse.Namespace) -> int:
         load_policy(policy)
     quick = {"switching_episodes": QUICK_SWITCHING_EPISODES, "verdicts": False} if args.quick else {}
     cfg = CompareConfig(
-        out_dir=args.out, seed=args.seed, episodes=episodes, policy_file=policy, video=args.video, **quick
+        out_dir=args.out,
+        seed=args.seed,
+        episodes=episodes,
+        policy_file=policy,
+        video=args.video,
+        calibration=calibration,
+        **quick,
     )
     with atomic_folder(args.out) as tmp:  # the report appears complete, or not at all
         summary = run_compare(replace(cfg, out_dir=tmp), progress=not args.json and sys.stderr.isatty())

@@ -122,7 +122,12 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("runs") / "study" / spec.name
     from badminton_twin.outputs import gate, output
 
-    gate(args, [output("--out", out, "study")], [("FILE", args.file)], resume=args.resume)
+    gate(
+        args,
+        [output("--out", out, "study")],
+        [("FILE", args.file), ("calibration", spec.calibration)],
+        resume=args.resume,
+    )
     res = run_study(
         spec,
         out,

@@ -204,7 +204,6 @@ def motions_overlay(
     axes[2].set_xlabel("time to t_h (the shuttle at the hit point) [s]")
     axes[0].set_title(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
+    path = save_figure(fig, path, dpi=120)  # atomic: a failed save leaves no half PNG
     plt.close(fig)
     return path

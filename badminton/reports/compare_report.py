@@ -6,6 +6,7 @@ are labelled.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -227,6 +228,16 @@ def model_caption(model: Any) -> str:
     return f"the {n}-state fit as fitted"
 
 
+def calibration_line(file: Any) -> str:
+    """The settings' line naming the twin every column ran on (``compare --calibration``)."""
+    if file is None:
+        return "- twin: the default twin (no calibration)"
+    return (
+        f"- twin: calibrated by `{file}` (its factors applied, its drive dead time in every serve; "
+        "the plans lead by it); the factors are in summary.json's `calibration`"
+    )
+
+
 def write_readme(
     out: Path,
     config: Any,
@@ -265,6 +276,8 @@ def write_readme(
         ("fig_motions.png", "Every controller's hit motion, aligned at t_h"),
     ]
     repeat = f"badminton compare --out {out} --seed {config.seed}"
+    if getattr(config, "calibration", None) is not None:
+        repeat += f" --calibration {config.calibration}"
     if config.policy_file is not None:
         repeat += f" --policy {config.policy_file}"
     elif not getattr(config, "verdicts", True):  # only --quick turns them off
@@ -308,6 +321,7 @@ def write_readme(
         "",
         f"- repeat with: `{repeat}` (the same seed gives the same table)",
         f"- seed {config.seed} (identification excitation and training)",
+        calibration_line(getattr(config, "calibration", None)),
         f"- identification: closed-loop multisine, three-signal FRF, order-{ident.fit.order} fit over "
         f"{ident.fit.band_hz[0]:g}-{ident.fit.band_hz[1]:g} Hz, "
         f"relative RMS error {ident.fit.relative_rms_error:.4f}; "
@@ -347,3 +361,61 @@ def write_readme(
         "",
     ]
     return write_text_atomic(out / "README.md", "\n".join(text))
+
+
+def write_summary(
+    config: Any,
+    out: Path,
+    policy_path: Path,
+    rows: dict[str, dict[str, Any]],
+    plans: dict[str, Any],
+    ident: Any,
+    train_summary: dict[str, Any] | None,
+    scores: dict[str, dict[str, Any]],
+    mpc: Any,
+    figures: list[str],
+) -> dict[str, Any]:
+    """The numbers of the report (``config``: the CompareConfig), written to ``out/summary.json``."""
+
+    def plan_part(p: Any) -> dict[str, Any]:
+        return {k: v for k, v in p.summary().items() if k not in ("bisection", "timings_s")}
+
+    summary = {
+        "seed": config.seed,
+        "episodes": None if train_summary is None else train_summary["episodes"],
+        "policy_file": str(policy_path),
+        "columns": list(rows),
+        "table": rows,
+        "paper": PAPER,
+        "plan": plan_part(plans["plan"]),
+        "plan_paper": plan_part(plans["plan_paper"]),
+        "mpc": {
+            "margin": mpc.config.margin,
+            "replan_period_s": mpc.config.replan_period_s,
+            "motion_time_s": mpc.motion_time_s,
+            "plan_time_s": plans["plan"].motion_time_s,
+            "solves": mpc.stats["solves"],
+            "soft_solves": mpc.stats["soft_solves"],
+        },
+        "identification": {
+            "relative_rms_error": ident.fit.relative_rms_error,
+            "band_hz": list(ident.fit.band_hz),
+            "order": ident.fit.order,
+            "poles_hz": ident.fit.poles_hz,
+            "zeros_hz": ident.fit.zeros_hz,
+        },
+        "training": None
+        if train_summary is None
+        else {k: v for k, v in train_summary.items() if k not in ("wall_s",) and not k.endswith("_file")},
+        "scores": scores,
+        "files": {
+            "report": "README.md",
+            "rerun": "serves.rrd",
+            "figures": figures,
+            **({"video": "serves.mp4"} if (out / "serves.mp4").is_file() and config.video else {}),
+        },
+    }
+    write_text_atomic(
+        out / "summary.json", json.dumps(summary, indent=1, default=float, sort_keys=True) + "\n"
+    )
+    return summary

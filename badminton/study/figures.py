@@ -80,7 +80,7 @@ def plot_study(rows: list[dict[str, Any]], out_dir: str | Path, spec: Any) -> li
     # ---- landing points on the court, legal fraction
     fig = _landing(plt, by_ctrl, spec, exact)
     p = out / "landing.png"
-    fig.savefig(p, dpi=110, bbox_inches="tight")
+    save_figure(fig, p, dpi=110, bbox_inches="tight")  # atomic, as every figure
     plt.close(fig)
     paths.append(p)
     return paths

@@ -91,6 +91,11 @@ class StudyFile(BaseModel):
     repeats: int | None = Field(None, description="grid: serves per grid point (default 1)")
     chunk_size: int = Field(50, description="serves per checkpointed part, in [1, 100000]")
     scene: str | None = Field(None, description="MJCF scene instead of the default twin")
+    calibration: str | None = Field(
+        None,
+        description="calibration file (badminton calibrate --out), relative to the study file: every "
+        "serve runs on the calibrated twin (its factors and dead time)",
+    )
     controllers: list[Controller] = Field(description="at least one; distinct names")
     parameters: dict[str, Any] = _table(
         {name: {**_DISTRIBUTION, "description": p.doc} for name, p in PARAMETERS.items()},

@@ -64,9 +64,11 @@ def check_controllers_serve(spec: StudySpec, factories: dict[str, Any]) -> None:
     A controller that can never serve (a file that does not load, a motion time longer than
     the drop) is refused up front instead of filling the study with error rows.
     """
-    twin = Twin(scene_path=spec.scene)
+    cal = spec.calibrated
+    twin = Twin(scene_path=spec.scene) if cal is None else cal.twin(spec.scene)  # (warns: other physics)
     task = spec.task.build()
-    runner = ServeRunner(twin, ServeConfig(task=task))
+    delay = 0.0 if cal is None else cal.drive_delay_s
+    runner = ServeRunner(twin, ServeConfig(task=task, drive_delay_s=delay))
     for c in spec.controllers:
         if c.label in factories:
             continue
@@ -74,6 +76,15 @@ def check_controllers_serve(spec: StudySpec, factories: dict[str, Any]) -> None:
             runner.run(build_from_spec(c, twin, task))
         except CONTROLLER_ERRORS as exc:
             raise StudyError(f"controllers.{c.label}: cannot serve on the nominal twin: {exc}") from None
+
+
+def calibration_factors(spec: StudySpec) -> tuple[tuple[str, float], ...]:
+    """The calibrated twin's factors of ``spec`` (RunContext.calibration; empty: the base twin)."""
+    if spec.calibrated is None:
+        return ()
+    from badminton_twin.twin import ModelVariation
+
+    return tuple(zip(ModelVariation.KEYS, spec.calibrated.variation.as_tuple(), strict=True))
 
 
 def run_study(
@@ -109,10 +120,19 @@ def run_study(
     jobs = make_jobs(spec)
     all_chunks = dict(enumerate(chunks(jobs, spec.chunk_size)))
     new_manifest = manifest(spec.name, spec.digest(), len(jobs), spec.chunk_size, len(all_chunks))
+    if spec.calibrated is not None:  # what the rows ran on
+        new_manifest["calibration"] = spec.calibrated.record()
 
     with exclusive(out, "--out"):  # a second study writing into the same folder is refused
         done = finished_parts(out, new_manifest, resume, force=force)
-        ctx = RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene, tuple(factories.items()))
+        ctx = RunContext(
+            spec.controllers,
+            spec.task,
+            spec.tolerances,
+            spec.scene,
+            tuple(factories.items()),
+            calibration_factors(spec),
+        )
         preflight(ctx)
         start_folder(out, new_manifest, spec.source_text)
 

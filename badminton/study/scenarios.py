@@ -56,7 +56,10 @@ def scenarios(spec: StudySpec) -> list[dict[str, float | int | str]]:
 def make_jobs(spec: StudySpec) -> list[ServeJob]:
     """Scenario-major: each scenario with every controller (a paired comparison)."""
     jobs = []
+    cal = spec.calibrated
     for i, sc in enumerate(scenarios(spec)):
+        if cal is not None:  # the calibrated twin's dead time under every serve (as validate does)
+            sc = {**sc, "drive_delay_s": round(float(sc["drive_delay_s"]) + cal.drive_delay_s, 6)}
         items = tuple(sc.items())
         for c in spec.controllers:
             jobs.append(ServeJob(i, c.label, items, spec.seed))

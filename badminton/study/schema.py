@@ -35,6 +35,9 @@ class StudySpec:
     tolerances: Tolerances = field(default_factory=Tolerances)
     task: TaskSpec = field(default_factory=TaskSpec)
     scene: str | None = None
+    #: ``calibration = "FILE"``: its path, and the checked file (control.calibration_file.Calibration)
+    calibration: str | None = None
+    calibrated: Any = field(default=None, compare=False, repr=False)
     chunk_size: int = 50
     output_format: str = "csv"
     plot_x: str | None = None
@@ -112,6 +115,23 @@ def _chunk_and_scene(data: dict[str, Any], base_dir: Path) -> tuple[int, str | N
         if not Path(scene).is_file():
             raise StudyError(f"scene: file not found: {scene}")
     return chunk, scene
+
+
+def _calibration(data: dict[str, Any], base_dir: Path) -> tuple[str | None, Any]:
+    """``calibration = "FILE"`` (relative to the study file): its path and the file, checked by
+    the loader every command shares (one line naming the file and the problem)."""
+    raw = data.get("calibration")
+    if raw is None:
+        return None, None
+    from badminton_twin.control.calibration_file import CalibrationFileError, load_calibration
+
+    path = (base_dir / str(raw)).resolve()
+    if not path.is_file():
+        raise StudyError(f"calibration: file not found: {path}")
+    try:
+        return str(path), load_calibration(path)
+    except CalibrationFileError as exc:
+        raise StudyError(f"calibration: {exc}") from None
 
 
 def _controller(i: int, c: str | dict[str, Any], base_dir: Path) -> ControllerSpec:
@@ -210,6 +230,8 @@ def parse_study(data: dict[str, Any], base_dir: Path, source_text: str = "") -> 
     serves = _serves(data, sampling)
     raise_first(errors, "chunk_size", "scene")
     chunk, scene = _chunk_and_scene(data, base_dir)
+    raise_first(errors, "calibration")
+    calibration, calibrated = _calibration(data, base_dir)
     raise_first(errors, "controllers")
     ctrls = _controllers(data, base_dir)
     raise_first(errors, "parameters")
@@ -230,12 +252,14 @@ def parse_study(data: dict[str, Any], base_dir: Path, source_text: str = "") -> 
         tolerances=tol,
         task=task,
         scene=scene,
+        calibration=calibration,
+        calibrated=calibrated,
         chunk_size=chunk,
         output_format=_output_format(raw_out),
         criterion=str(raw_out.get("criterion", "interception")),
         description=str(data.get("description", "")),
         source_text=source_text,
-        fingerprint=_fingerprint(data, ctrls),
+        fingerprint=_fingerprint(data, ctrls, calibration),
     )
     px, py = _plot_axes(raw_out, spec.varied(), sampling)
     if spec.n_serves > MAX_SERVES:
@@ -243,9 +267,13 @@ def parse_study(data: dict[str, Any], base_dir: Path, source_text: str = "") -> 
     return replace(spec, plot_x=px, plot_y=py)
 
 
-def _fingerprint(data: dict[str, Any], ctrls: Sequence[ControllerSpec]) -> str:
+def _fingerprint(
+    data: dict[str, Any], ctrls: Sequence[ControllerSpec], calibration: str | None = None
+) -> str:
     settings = {k: v for k, v in data.items() if k not in ("description", "output")}
     files = {}
+    if calibration is not None:  # the rows depend on the calibration's content, not its name
+        files["calibration"] = hashlib.sha256(Path(calibration).read_bytes()).hexdigest()
     for c in ctrls:
         if c.file is None:
             continue

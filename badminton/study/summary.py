@@ -31,6 +31,8 @@ def summarize(spec: StudySpec, res: StudyRun) -> dict[str, Any]:
         "criterion": spec.criterion,
         "controllers": {},
     }
+    if spec.calibrated is not None:  # the calibrated twin the serves ran on
+        summary["calibration"] = spec.calibrated.record()
     for c in spec.controllers:
         rs = [r for r in rows if r["controller"] == c.label]
         ok = sum(bool(r["success"]) for r in rs)
@@ -118,6 +120,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"study {summary['study']!r}: {summary['n_serves']} serves ({summary['n_run']} run now, "
         f"{summary['n_skipped']} resumed), {summary['elapsed_s']:.1f} s, {rate}"
     ]
+    if summary.get("calibration"):
+        lines.append(f"on the calibrated twin of {summary['calibration']['file']}")
     for label, s in summary["controllers"].items():
         lo, hi = s["success_interval_95"]
         status = ", ".join(f"{k} {v}" for k, v in sorted(s["status"].items()))

@@ -1,0 +1,82 @@
+"""``calibration = "FILE"`` in a study and ``compare --calibration``: the calibrated twin, checked
+before use, recorded by every output (issue 22)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from badminton_twin.cli import main
+from badminton_twin.twin import ModelVariation
+
+
+def calibration_doc(rotor: float = 1.05, delay_s: float = 0.002, fingerprint: str | None = None) -> dict:
+    params = {k: {"value": 1.0, "ci_low": 1.0, "ci_high": 1.0} for k in ModelVariation.KEYS}
+    params["rotor_inertia_scale"] = {"value": rotor, "ci_low": rotor * 0.98, "ci_high": rotor * 1.02}
+    params["drive_delay_s"] = {"value": delay_s, "ci_low": delay_s, "ci_high": delay_s}
+    return {
+        "format": "badminton-twin/calibration",
+        "version": 1,
+        "twin_fingerprint": fingerprint,
+        "parameters": params,
+        "covariance": {"keys": ["rotor_inertia_scale"], "log_factors": [[1e-4]]},
+    }
+
+
+def _study(tmp_path: Path, extra: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "s"\nserves = 2\ncontrollers = ["bangbang"]\n{extra}')
+    return p
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with (out / "serves.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_study_runs_on_the_calibrated_twin_and_records_it(tmp_path, capsys):
+    (tmp_path / "cal").mkdir()
+    cal = tmp_path / "cal" / "c.json"
+    cal.write_text(json.dumps(calibration_doc()))
+    study = _study(tmp_path, 'calibration = "cal/c.json"\n')  # relative to the study file
+    out = tmp_path / "so"
+    assert main(["study", str(study), "--out", str(out), "--workers", "1", "--no-progress", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["calibration"]["file"] == str(cal.resolve())
+    assert summary["calibration"]["factors"]["rotor_inertia_scale"] == 1.05
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["calibration"] == summary["calibration"]
+    rows = _rows(out)
+    assert [float(r["drive_delay_s"]) for r in rows] == [0.002, 0.002]  # the dead time under each serve
+    # the same serve as `serve --calibration` (the same physics), not the base twin's
+    assert main(["serve", "--calibration", str(cal), "--json"]) == 0
+    served = json.loads(capsys.readouterr().out)
+    assert float(rows[0]["hit_velocity_rad_s"]) == pytest.approx(served["hit_velocity_rad_s"], abs=1e-9)
+    assert main(["serve", "--json"]) == 0
+    base = json.loads(capsys.readouterr().out)
+    assert abs(base["hit_velocity_rad_s"] - served["hit_velocity_rad_s"]) > 1e-3
+
+
+def test_a_calibration_made_on_other_physics_warns_once_and_runs(tmp_path, capsys):
+    cal = tmp_path / "c.json"
+    cal.write_text(json.dumps(calibration_doc(fingerprint="0123456789abcdef")))
+    study = _study(tmp_path, 'calibration = "c.json"\n')
+    assert main(["study", str(study), "--out", str(tmp_path / "so"), "--workers", "1", "--no-progress"]) == 0
+    warned = [ln for ln in capsys.readouterr().err.splitlines() if "other physics" in ln]
+    assert len(warned) == 1
+    assert warned[0].startswith(f"badminton: warning: {cal}")
+
+
+def test_changing_the_calibration_is_another_study_for_resume(tmp_path, capsys):
+    cal = tmp_path / "c.json"
+    cal.write_text(json.dumps(calibration_doc()))
+    study = _study(tmp_path, 'calibration = "c.json"\n')
+    out = tmp_path / "so"
+    argv = ["study", str(study), "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(argv) == 0
+    cal.write_text(json.dumps(calibration_doc(rotor=1.1)))
+    assert main([*argv, "--resume"]) == 2
+    assert "different study file" in capsys.readouterr().err
