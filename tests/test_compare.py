@@ -155,7 +155,8 @@ def test_reusing_a_policy_skips_training_and_a_calibration_is_recorded(quick_rep
     assert summary["calibration"]["file"] == str(cal)
     assert summary["calibration"]["drive_delay_s"] == 0.001
     assert json.loads((out / "summary.json").read_text())["calibration"] == summary["calibration"]
-    assert f"calibrated by `{cal}`" in readme and f"--calibration {cal}" in readme
+    assert f"calibrated by `{cal}`" in readme
+    assert f"--calibration {cal}" in readme
     assert json.loads((out / "plan.json").read_text())["lead_s"] == 0.001
     assert "warning" not in captured.err  # the same physics as the policy's: no warning
 
