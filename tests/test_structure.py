@@ -255,6 +255,12 @@ INNER_IMPORTS: dict[tuple[str, str], str] = {
     ("badminton_twin.open_question", "badminton_twin.control.reward_optimum"): (
         "scipy (signal, stats, optimize) loads in compare's worker process only"
     ),
+    ("badminton_twin.open_question", "badminton_twin.validation.calibrated"): (
+        "scipy.stats loads only when compare's verdicts run on a calibration"
+    ),
+    ("badminton_twin.study.schema", "badminton_twin.control.calibration_file"): (
+        "MuJoCo loads only when a study file names a calibration (serve imports the study package)"
+    ),
 }
 MAX_INNER_IMPORTS = 15
 

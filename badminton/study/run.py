@@ -21,7 +21,7 @@ from badminton_twin.study.scenarios import chunks, make_jobs
 from badminton_twin.study.schema import StudySpec
 from badminton_twin.study.store import finished_parts, manifest, start_folder, write_part, write_rows
 from badminton_twin.study.worker import ControllerFactory, RunContext, preflight
-from badminton_twin.twin import ServeConfig, ServeRunner, Twin, TwinError
+from badminton_twin.twin import ModelVariation, ServeConfig, ServeRunner, Twin, TwinError
 
 #: What building or serving a controller raises on bad input: a file that does not load, a
 #: motion longer than the drop (the layers' errors; the CLI's whole list is badminton_twin.errors').
@@ -82,8 +82,6 @@ def calibration_factors(spec: StudySpec) -> tuple[tuple[str, float], ...]:
     """The calibrated twin's factors of ``spec`` (RunContext.calibration; empty: the base twin)."""
     if spec.calibrated is None:
         return ()
-    from badminton_twin.twin import ModelVariation
-
     return tuple(zip(ModelVariation.KEYS, spec.calibrated.variation.as_tuple(), strict=True))
 
 
