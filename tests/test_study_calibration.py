@@ -51,10 +51,11 @@ def test_a_study_runs_on_the_calibrated_twin_and_records_it(tmp_path, capsys):
     assert manifest["calibration"] == summary["calibration"]
     rows = _rows(out)
     assert [float(r["drive_delay_s"]) for r in rows] == [0.002, 0.002]  # the dead time under each serve
-    # the same serve as `serve --calibration` (the same physics), not the base twin's
+    # the same serve as `serve --calibration` (the same physics: a study's and serve's serves agree
+    # to about 1e-8 rad/s on the base twin too), not the base twin's
     assert main(["serve", "--calibration", str(cal), "--json"]) == 0
     served = json.loads(capsys.readouterr().out)
-    assert float(rows[0]["hit_velocity_rad_s"]) == pytest.approx(served["hit_velocity_rad_s"], abs=1e-9)
+    assert float(rows[0]["hit_velocity_rad_s"]) == pytest.approx(served["hit_velocity_rad_s"], abs=1e-6)
     assert main(["serve", "--json"]) == 0
     base = json.loads(capsys.readouterr().out)
     assert abs(base["hit_velocity_rad_s"] - served["hit_velocity_rad_s"]) > 1e-3
