@@ -38,7 +38,7 @@ terminal velocity v_t = sqrt(g / beta), phi = atanh(w0 / v_t) and u = g t / v_t 
 gd the Gudermannian (exact for a vertical fall; the horizontal drag taken with |v| ~ w,
 right to 1e-4 relative while the horizontal speed is below a few cm/s). The crossing's
 covariance (time, x, y) is the filter's covariance mapped through that prediction's
-Jacobian (finite differences). Tests: ``tests/test_vision.py`` (against the twin's falls).
+Jacobian (in closed form too). Tests: ``tests/test_vision.py`` (against the twin's falls).
 """
 
 from __future__ import annotations
@@ -144,6 +144,45 @@ def _time_and_reach(pz: float, vz: float, beta: float, plane_z_m: float) -> tupl
     tau = vt / GRAVITY_M_S2
     gd = math.atan(math.sinh(uc)) - math.atan(math.sinh(phi))
     return (uc - phi) * tau, cphi * tau * gd
+
+
+def time_and_reach_jacobian(
+    pz: float, vz: float, beta: float, plane_z_m: float
+) -> tuple[float, float, tuple[float, float, float], tuple[float, float, float]]:
+    """:func:`_time_and_reach` and the derivatives of t and f by (p_z, v_z, beta), from the
+    same closed form (y = cosh phi e^(s beta), u_c = acosh y: du_c/ds = beta coth u_c,
+    du_c/dphi = r coth u_c with r = tanh phi = w0 / v_t, dphi/dw0 = cosh^2 phi / v_t; v_t
+    and tau scale as beta^-1/2). Where r is clamped its derivatives are nil."""
+    s = pz - plane_z_m
+    if s <= 0.0:
+        return 0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    beta = max(beta, 1e-6)
+    vt = math.sqrt(GRAVITY_M_S2 / beta)
+    r_raw = -vz / vt
+    r = min(max(r_raw, 0.0), 0.999999)
+    free = r == r_raw
+    phi = math.atanh(r)
+    c = math.cosh(phi)
+    uc = math.acosh(c * math.exp(s * beta))
+    tau = vt / GRAVITY_M_S2
+    su, cu = math.sinh(uc), math.cosh(uc)
+    coth = cu / su
+    gd = math.atan(su) - math.atan(math.sinh(phi))
+    t, f = (uc - phi) * tau, c * tau * gd
+    dphi_w = c * c / vt if free else 0.0  # dphi / dw0, w0 = -v_z
+    dphi_b = c * c * r / (2.0 * beta) if free else 0.0
+    duc_b = coth * (r * dphi_b + s)
+    dt = (
+        tau * beta * coth,
+        -tau * (r * coth - 1.0) * dphi_w,
+        tau * (duc_b - dphi_b) - t / (2.0 * beta),
+    )
+    df = (
+        c * tau * beta / su,
+        -tau * (c * r * gd + c * r / su - 1.0) * dphi_w,
+        c * r * dphi_b * tau * gd - f / (2.0 * beta) + c * tau * (duc_b / cu - dphi_b / c),
+    )
+    return t, f, dt, df
 
 
 def fall_crossing(x: np.ndarray | list[float], plane_z_m: float) -> tuple[float, float, float]:
@@ -301,16 +340,11 @@ class ShuttleFilter:
         if self.x is None or self.p is None:
             return None
         px, py, pz, vx, vy, vz, beta = self._xs
-        t0, f0 = _time_and_reach(pz, vz, beta, plane_z_m)
-        # t and f depend on (z, v_z, beta) only: three differences, the rest in closed form
-        dz, dv, db = 1e-6, 1e-6, 1e-6 * beta
-        tz, fz = _time_and_reach(pz + dz, vz, beta, plane_z_m)
-        tv, fv = _time_and_reach(pz, vz + dv, beta, plane_z_m)
-        tb, fb = _time_and_reach(pz, vz, beta + db, plane_z_m)
-        gz, gv, gb = (fz - f0) / dz, (fv - f0) / dv, (fb - f0) / db
+        # t and f depend on (z, v_z, beta) only: their derivatives in closed form
+        t0, f0, (tz, tv, tb), (gz, gv, gb) = time_and_reach_jacobian(pz, vz, beta, plane_z_m)
         jac = np.array(
             [
-                [0.0, 0.0, (tz - t0) / dz, 0.0, 0.0, (tv - t0) / dv, (tb - t0) / db],
+                [0.0, 0.0, tz, 0.0, 0.0, tv, tb],
                 [1.0, 0.0, vx * gz, f0, 0.0, vx * gv, vx * gb],
                 [0.0, 1.0, vy * gz, 0.0, f0, vy * gv, vy * gb],
             ]

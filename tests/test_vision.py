@@ -118,6 +118,57 @@ def test_bad_camera_settings(kw) -> None:
 
 
 # ---------------------------------------------------------------------------- the filter
+@pytest.mark.parametrize(
+    "state", [(2.0, -0.05, 0.209), (1.6, -3.0, 0.2), (1.3, -4.0, 0.25), (2.1, 0.01, 0.21)]
+)
+def test_crossing_jacobian_is_the_closed_forms_derivative(state) -> None:
+    """The crossing's Jacobian (closed form) against central differences of the crossing time
+    and reach (early in the fall, mid-fall, late, and rising: v_z > 0 clamps phi at 0)."""
+    from badminton_twin.control.shuttle_filter import time_and_reach_jacobian
+
+    pz, vz, beta = state
+    _, _, dt, df = time_and_reach_jacobian(pz, vz, beta, 1.15)
+    for i, d in enumerate((1e-6, 1e-6, 1e-6 * beta)):
+        hi, lo = [pz, vz, beta], [pz, vz, beta]
+        hi[i] += d
+        lo[i] -= d
+        x_hi = np.array([0.0, 0.0, hi[0], 1.0, 0.0, hi[1], hi[2]])
+        x_lo = np.array([0.0, 0.0, lo[0], 1.0, 0.0, lo[1], lo[2]])
+        (t1, f1, _), (t0, f0, _) = fall_crossing(x_hi, 1.15), fall_crossing(x_lo, 1.15)
+        if vz > 0 and i == 1:
+            continue  # at the clamp: one-sided
+        assert dt[i] == pytest.approx((t1 - t0) / (2 * d), rel=1e-5, abs=1e-8)
+        assert df[i] == pytest.approx((f1 - f0) / (2 * d), rel=1e-5, abs=1e-8)
+
+
+def test_prepared_prediction_is_the_same_estimate(falls) -> None:
+    """``prepare()`` in the periods between frames (the prediction to the next frame's possible
+    times, computed ahead) leaves the estimates as they are without it, to rounding, also
+    across dropped frames (20 % here) and the camera's 6 and 7 ms intervals on the 1 ms grid."""
+    ts, ps, _, _, zp = falls["tilted"]
+    cam_a = StereoCamera(CameraConfig(dropout=0.2), np.random.default_rng(8))
+    cam_b = StereoCamera(CameraConfig(dropout=0.2), np.random.default_rng(8))
+    a, b = ShuttleFilter(), ShuttleFilter()
+    prepared = 0
+    for t, p in zip(ts[:480], ps[:480], strict=True):
+        for cam, filt in ((cam_a, a), (cam_b, b)):
+            if cam.due(t):
+                cam.expose(t, p)
+            frames = cam.available(t)
+            for fr in frames:
+                filt.update(fr.time_s, fr.position_m, fr.covariance_m2)
+            if filt is b and not frames:
+                prepared += b.prepare()
+    assert prepared > 40
+    assert a.frames == b.frames > 40
+    assert b.x == pytest.approx(a.x, rel=1e-9, abs=1e-12)
+    assert b.p == pytest.approx(a.p, rel=1e-6, abs=1e-15)
+    ca, cb = a.crossing(zp), b.crossing(zp)
+    assert ca is not None
+    assert cb is not None
+    assert cb.time_s == pytest.approx(ca.time_s, abs=1e-12)
+
+
 def test_closed_form_crossing_matches_integrated_fall() -> None:
     """The closed-form crossing against a fine RK4 integration of the same flight model."""
     beta = 9.81 / 6.85**2
