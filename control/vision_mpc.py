@@ -30,9 +30,11 @@ crossing of the sweep's plane (time t_c, point c):
 * both are re-targeted with every frame until ``commit_s`` before the predicted hit, and
   then kept (the last milliseconds of a shrinking horizon cannot absorb a new target).
 
-In a control period without a frame the filter propagates its estimate ahead to the next
-frame's possible exposure times (:meth:`.ShuttleFilter.prepare`), so the period a frame
-arrives in pays only its correction and the crossing.
+The work is spread over the periods between frames, each within the control period's
+budget: the period a frame arrives in pays the filter's correction only; the crossing and
+the re-targeting follow in the next period (1 ms later; the frame is 10 ms old already);
+the periods after that propagate the estimate ahead to the next frame's possible exposure
+times (:meth:`.ShuttleFilter.prepare`, one a period).
 
 Every prediction is logged (:meth:`VisionMpc.prediction_before`) so the serve can score
 the one made 150 ms before the first contact; ``record_timings`` records the thread CPU
@@ -184,6 +186,7 @@ class VisionMpc:
         self._rail_frozen = False
         self._rail, self._rail_v = 0.0, 0.0
         self._u_prev: float | None = None
+        self._crossing_due = False  # a frame's crossing, for the period after it arrived
         self._plan = np.zeros(0)
         self._log_t: list[float] = []
         self._log: list[tuple[float, np.ndarray, float]] = []
@@ -197,19 +200,22 @@ class VisionMpc:
         c0 = time.thread_time() if self.record_timings else 0.0
         self._now = time_s
         filt = self.filter
+        pending = self._crossing_due
         for fr in frames:
             filt.update(fr.time_s, fr.position_m, fr.covariance_m2)
             self._frames.append((fr.time_s, fr.position_m, fr.covariance_m2))
-        if not frames:
-            filt.prepare()  # the next frame's prediction, ahead of it (one a period)
-        elif filt.x is not None and filt.p is not None:
+        if frames and filt.x is not None and filt.p is not None:
             self._estimates.append((filt.time_s, filt.x, filt.p))  # new arrays each update: kept as they are
-        if frames and self.filter.frames >= self.config.min_frames:
-            cross = self.filter.crossing(self.geometry.cork_hit_m[2])
+            self._crossing_due = filt.frames >= self.config.min_frames
+        if pending:  # the last frame's (or this one's, if frames come in successive periods)
+            self._crossing_due = False
+            cross = filt.crossing(self.geometry.cork_hit_m[2])
             if cross is not None:
                 self._log_t.append(time_s)
                 self._log.append((cross.time_s, cross.point_m, cross.time_std_s))
                 self._retarget(cross)
+        elif not frames:
+            filt.prepare()  # the next frame's prediction, ahead of it (one a period)
         self._drive_rail()
         if self.record_timings:
             self.cpu_timings_s.append(time.thread_time() - c0)
