@@ -211,6 +211,33 @@ def test_a_3_rad_s_policy_is_refused_by_a_5_rad_s_serve_and_study(tmp_path, caps
     assert "made for target" in line
 
 
+def test_an_exported_policy_of_another_task_is_refused_by_a_study(tmp_path, capsys) -> None:
+    """``validate --export`` copies the policy file, its task with it: the export of a policy
+    trained for 5 rad/s is refused in a 3 rad/s study, as the policy file is."""
+    from types import SimpleNamespace
+
+    from badminton_twin.controllers.exported import EXPORT_FORMAT
+    from badminton_twin.controllers.policy import export, policy_controller
+    from badminton_twin.twin import ServeTask, Twin
+
+    policy = _policy_doc(tmp_path, lambda d: None)
+    d = tmp_path / "export"
+    d.mkdir()
+    meta, _ = export(
+        d, policy_controller(Twin(), ServeTask(), policy_file=policy), SimpleNamespace(file=policy)
+    )
+    (d / "controller.json").write_text(json.dumps({"format": EXPORT_FORMAT, "name": "policy", **meta}))
+    doc = json.loads((d / "policy.json").read_text())
+    doc["task"]["hit_velocity_rad_s"] = 5.0
+    (d / "policy.json").write_text(json.dumps(doc))
+    study = tmp_path / "s.toml"
+    study.write_text(f'name = "s"\nserves = 2\n[[controllers]]\nkind = "exported"\nfile = "{d}"\n')
+    line = assert_refused(
+        capsys, ["study", str(study), "--out", str(tmp_path / "so"), "--no-progress"], tmp_path
+    )
+    assert "made for target (q, qdot) = (0, 5)" in line
+
+
 def test_the_policy_of_the_task_is_served(tmp_path, capsys) -> None:
     policy = _policy_doc(tmp_path, lambda d: None)
     assert main(["serve", "--controller", "policy", "--policy", str(policy), "--json"]) == 0

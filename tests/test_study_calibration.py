@@ -81,3 +81,34 @@ def test_changing_the_calibration_is_another_study_for_resume(tmp_path, capsys):
     cal.write_text(json.dumps(calibration_doc(rotor=1.1)))
     assert main([*argv, "--resume"]) == 2
     assert "different study file" in capsys.readouterr().err
+
+
+def _bad_calibrations() -> dict[str, dict]:
+    from test_adversarial_logs import CALIBRATIONS  # the bad contents serve, plan and validate refuse
+
+    return CALIBRATIONS
+
+
+@pytest.mark.parametrize("case", sorted(_bad_calibrations()))
+@pytest.mark.parametrize("command", ["study", "compare"])
+def test_a_bad_calibration_is_refused_before_any_work(command, case, tmp_path, capsys):
+    cal = tmp_path / "c.json"
+    cal.write_text(json.dumps(_bad_calibrations()[case]))
+    out = tmp_path / "out"
+    if command == "study":
+        argv = [
+            "study",
+            str(_study(tmp_path, 'calibration = "c.json"\n')),
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    else:
+        argv = ["compare", "--quick", "--calibration", str(cal), "--out", str(out)]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(argv) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1, err
+    assert err[0].startswith("badminton: error: calibration")
+    assert str(cal) in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
