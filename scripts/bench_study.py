@@ -17,8 +17,9 @@ other processes on the machine. Also checks that all configurations give identic
 Beside them, in CPU time and interleaved with the study configurations: a *benchmark serve*
 (the study's first controller, bang-bang by default, on the nominal twin, the fall cached as
 in ``scripts/bench_twin.py``), a study serve's cost against it (issue 26's target: at most
-1.25 x), and the raw-physics limit of a study serve: its MuJoCo steps (the fall to the start,
-the motion, the contact substeps) at the raw ``mj_step`` rate of the same run.
+1.25 x), and the raw-physics limit of a study serve: its MuJoCo steps (the motion, the contact substeps and the fall to the release
+at the raw ``mj_step`` rate of the same run; the fall on to the start, the shuttle alone, at
+the raw rate of its own model).
 
     python scripts/bench_study.py [--serves 2000] [--study studies/hardware_mismatch.toml]
 """
@@ -46,9 +47,12 @@ def _cpu_s() -> float:
     return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
-def _bench_serves(n: int) -> tuple[float, int, int, float]:
+def _bench_serves(n: int) -> tuple[float, int, int, float, int, float]:
     """(CPU s per benchmark serve, its simulated steps from the start, its fall's steps to
-    the start, raw mj_step steps per CPU-s) on the nominal twin (bang-bang, cached fall)."""
+    the start, raw mj_step steps per CPU-s, the fall's steps before the release, raw steps
+    per CPU-s of the shuttle alone) on the nominal twin (bang-bang, cached fall). A study
+    serve's fall is the whole twin to the release, then the shuttle alone
+    (``ServeRunner.fall_alone``)."""
     import time
 
     import mujoco
@@ -71,7 +75,16 @@ def _bench_serves(n: int) -> tuple[float, int, int, float]:
     for _ in range(200):
         mujoco.mj_step(tw.model, tw.data, nstep=10)
     raw = 2000 / (time.process_time() - c0)
-    return per_serve, steps, start, raw
+    from badminton_twin.twin.flight import FreeFlight
+
+    alone = FreeFlight(tw.model, tw.stepper.aero.config, tw.timestep_s)
+    alone.data.qpos[2], alone.data.qpos[3] = 1e6, 1.0  # far up: a fall that never ends here
+    c0 = time.process_time()
+    for _ in range(200):
+        mujoco.mj_step(alone.model, alone.data, nstep=10)
+    raw_alone = 2000 / (time.process_time() - c0)
+    release = round(runner.config.release_time_s / tw.timestep_s)
+    return per_serve, steps, start, raw, release, raw_alone
 
 
 def main() -> int:
@@ -96,7 +109,7 @@ def main() -> int:
     results = {}
     reference = None
     load_before = os.getloadavg()
-    bench: list[tuple[float, int, int, float]] = []
+    bench: list[tuple[float, int, int, float, int, float]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, backend, workers, mode in configs:
             bench.append(_bench_serves(100))  # interleaved: before each configuration
@@ -125,6 +138,8 @@ def main() -> int:
             }
     bench_cpu = sorted(b[0] for b in bench)[len(bench) // 2]
     steps, fall_steps, raw = bench[0][1], bench[0][2], sorted(b[3] for b in bench)[len(bench) // 2]
+    release, raw_alone = bench[0][4], sorted(b[5] for b in bench)[len(bench) // 2]
+    study_limit_s = (steps + release) / raw + (fall_steps - release) / raw_alone
     serial_cpu = results["serial"]["cpu_s"] / results["serial"]["serves"]
     s1 = results["local x1"]["serves_per_s"]
     s2 = results["local x2"]["serves_per_s"]
@@ -141,7 +156,8 @@ def main() -> int:
         "study_over_benchmark_serve": round(serial_cpu / bench_cpu, 3),
         "raw_mj_steps_per_cpu_s": round(raw),
         "benchmark_serve_raw_physics_limit_per_cpu_s": round(raw / steps, 1),
-        "study_serve_raw_physics_limit_per_cpu_s": round(raw / (steps + fall_steps), 1),
+        "study_serve_raw_physics_limit_per_cpu_s": round(1.0 / study_limit_s, 1),
+        "raw_shuttle_alone_steps_per_cpu_s": round(raw_alone),
     }
     if args.json:
         print(json.dumps(summary))

@@ -56,6 +56,68 @@ def raw_steps_per_s(env: twin.HitMotionEnv, n_calls: int) -> float:
     return 10 * n_calls / (time.process_time() - t0)
 
 
+class StepCount:
+    """What one serve simulates, counted on the Python step (the C step takes the same
+    decisions): whole 1 ms steps, steps split into contact substeps and their substeps, the
+    flight's steps in its own model, and the state of the first contact substep (a state
+    to time a raw substep from)."""
+
+    def __init__(self, controller, config: ServeConfig | None = None) -> None:
+        from badminton_twin.twin.step.stepper import ShuttleStepper
+
+        tw = Twin(step="python")
+        runner = ServeRunner(tw, config)
+        runner.run(controller)  # the fall, cached
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        fine, seen = ShuttleStepper._fine_step, {"split": 0, "state": None, "n": 0}
+
+        def counted(stepper, data, n, log):
+            seen["split"] += 1
+            if seen["state"] is None:
+                seen["state"] = np.empty(mujoco.mj_stateSize(stepper.model, spec))
+                mujoco.mj_getState(stepper.model, data, seen["state"], spec)
+                seen["n"] = n
+            fine(stepper, data, n, log)
+
+        ShuttleStepper._fine_step = counted
+        try:
+            result = runner.run(controller)
+        finally:
+            ShuttleStepper._fine_step = fine
+        start = round(result.score.start_time_s / tw.timestep_s)
+        self.steps = result.trace.time_s.size - 1 - start  #: 1 ms steps from the start
+        self.split = seen["split"]  #: of which split into substeps
+        self.substeps = tw.contacts.substeps_taken
+        self.flight_steps = 0 if result.trace.flight is None else result.trace.flight.time_s.size
+        self.twin, self.state, self.state_n, self.spec = tw, seen["state"], seen["n"], spec
+        self.flight = runner.free_flight
+
+    def raw_substeps_per_s(self, n_calls: int) -> float:
+        """Raw mj_step at the contact substep's time step, from the first contact substep's state."""
+        m, d = self.twin.model, self.twin.data
+        dt = m.opt.timestep
+        t = 0.0
+        for _ in range(n_calls):
+            mujoco.mj_setState(m, d, self.state, self.spec)
+            m.opt.timestep = dt / self.state_n
+            t0 = time.process_time()
+            mujoco.mj_step(m, d, nstep=self.state_n)
+            t += time.process_time() - t0
+            m.opt.timestep = dt
+        return n_calls * self.state_n / t
+
+    def raw_flight_steps_per_s(self, n_calls: int) -> float:
+        """Raw mj_step of the flight's model (the shuttle alone, 4 ms steps)."""
+        m, d = self.flight.model, self.flight.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[2] = 1e6  # far up: a fall that never ends in the timing
+        d.qpos[3] = 1.0
+        t0 = time.process_time()
+        for _ in range(n_calls):
+            mujoco.mj_step(m, d, nstep=10)
+        return 10 * n_calls / (time.process_time() - t0)
+
+
 def env_steps_per_s(env: gym.Env, n_calls: int) -> float:
     env.reset(seed=0)
     a = np.array([0.02])
@@ -116,7 +178,10 @@ def main() -> None:
         "python_step": [],
         "feedback": [],
         "feedback_python_step": [],
+        "raw_substeps": [],
+        "raw_flight": [],
     }
+    counts = StepCount(ctrl)
     serves_per_s(runner, ctrl, 3)  # warm up
     serves_per_s(no_flight, ctrl, 3)
     serves_per_s(python_aero, ctrl, 3)
@@ -126,6 +191,8 @@ def main() -> None:
             rows["raw"].append(raw_steps_per_s(bare, n_env))
             rows["env"].append(env_steps_per_s(bare, n_env))
             rows["env_wrapped"].append(env_steps_per_s(wrapped, n_env))
+            rows["raw_substeps"].append(counts.raw_substeps_per_s(n_env))
+            rows["raw_flight"].append(counts.raw_flight_steps_per_s(n_env))
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
         rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
         rows["plan"].append(serves_per_s(runner, plan, 40))
@@ -141,6 +208,12 @@ def main() -> None:
     plan_substeps = tw.contacts.substeps_taken
     plan_steps = plan_result.trace.time_s.size - 1 - plan_result.score.start_time_s / tw.timestep_s
     limit = med["raw"] / (motion_steps + substeps)  # serves/s if a serve cost only its mj_steps
+    # the steps it simulates, each at its own raw rate: the whole steps (a split step is its
+    # substeps), the contact substeps, the flight's steps in the shuttle's own model
+    whole = counts.steps - counts.split
+    honest_s = (
+        whole / med["raw"] + counts.substeps / med["raw_substeps"] + counts.flight_steps / med["raw_flight"]
+    )
     plan_limit = med["raw"] / (plan_steps + plan_substeps)
     out = {
         "raw_mujoco_steps_per_s": med["raw"],
@@ -168,6 +241,12 @@ def main() -> None:
         "raw_physics_limit_serves_per_s": limit,
         "plan_raw_physics_limit_serves_per_s": plan_limit,
         "plan_serve_physics_share": med["plan"] / plan_limit,
+        "whole_steps_per_serve": whole,
+        "split_steps_per_serve": counts.split,
+        "raw_contact_substeps_per_s": med["raw_substeps"],
+        "raw_flight_steps_per_s": med["raw_flight"],
+        "simulated_physics_limit_serves_per_s": 1.0 / honest_s,
+        "serve_simulated_physics_share": med["serves"] * honest_s,
         "timing": "CPU time of this process (time.process_time)",
     }
     if args.json:
@@ -189,6 +268,13 @@ def main() -> None:
         f"simulated (the fall is cached) and {substeps} contact substeps "
         f"({100 * out['serve_physics_share']:.0f} % of it in mj_step)  (target >= 300); "
         f"raw-physics limit {limit:.1f} serves/s, {out['serve_physics_share']:.3f} of it"
+    )
+    print(
+        f"  every simulated step at its own raw rate: {whole} whole steps at the raw rate, "
+        f"{substeps} contact substeps (of {counts.split} split steps) at {out['raw_contact_substeps_per_s']:.0f}/s "
+        f"(raw, from the first contact's state), {counts.flight_steps} flight steps at "
+        f"{out['raw_flight_steps_per_s']:.0f}/s: limit {out['simulated_physics_limit_serves_per_s']:.1f} serves/s, "
+        f"{out['serve_simulated_physics_share']:.3f} of it"
     )
     print(
         f"  the same without the flight    {out['serves_without_flight_per_s']:10.1f} serves/s      "
