@@ -7,7 +7,8 @@ Three figures, each on fresh seeds (printed; ``--seed`` repeats a run):
    first contact (``serve --json``'s ``predicted_hit_time_error_s`` / ``_point_error_m``),
    their 95th percentiles (the point error is the 3-D distance to the cork centre at the
    contact: its vertical part is the time error times the fall speed, ~4.3 mm per ms; the
-   error in the sweep's plane, x and y, is printed beside it). Two release sets: "nominal" (validation's jitter: +-5 mm, tilt
+   error in the sweep's plane, x and y, is printed beside it, and the miss's std per axis:
+   x along the racket is the camera's depth). Two release sets: "nominal" (validation's jitter: +-5 mm, tilt
    +-2 deg) and "spread" (the set of 2.). Target: 2 ms and 5 mm in 95 % of serves.
 2. **Interception** (>= 300 serves): releases uniform in +-5 cm in both horizontal directions,
    an untold drop-height error uniform in +-5 cm, tilts uniform in +-30 deg. A serve
@@ -65,20 +66,23 @@ def _prediction(twin: Twin, vision, n: int, seed: int) -> None:
                 continue
             dt.append(s.predicted_hit_time_error_s)
             dp.append(s.predicted_hit_point_error_m)
-            dh.append(_in_plane_miss(twin, vision, res))
-        a, b, h = np.array(dt), np.array(dp), np.array(dh)
+            dh.append(_miss(twin, vision, res))
+        a, b, m = np.array(dt), np.array(dp), np.array(dh).reshape(-1, 3)
+        h = np.hypot(m[:, 0], m[:, 1])
         print(
             f"prediction 150 ms ahead, {label} releases, {n} serves ({missing} without one): "
             f"|dt| p95 {1e3 * np.percentile(a, 95):.2f} ms (max {1e3 * a.max():.2f}), "
             f"|dp| p95 {1e3 * np.percentile(b, 95):.2f} mm (max {1e3 * b.max():.2f}); "
             f"within 2 ms: {np.mean(a <= 0.002):.3f}, within 5 mm: {np.mean(b <= 0.005):.3f}, "
-            f"both: {np.mean((a <= 0.002) & (b <= 0.005)):.3f}; in the sweep's plane (x, y: the vertical "
-            f"miss is the time's) p95 {1e3 * np.percentile(h, 95):.2f} mm, within 5 mm: {np.mean(h <= 0.005):.3f}"
+            f"both: {np.mean((a <= 0.002) & (b <= 0.005)):.3f}; in the sweep's plane (x, y) "
+            f"p95 {1e3 * np.percentile(h, 95):.2f} mm, within 5 mm: {np.mean(h <= 0.005):.3f}; "
+            f"the miss's std along x (the racket, the camera's depth) {1e3 * m[:, 0].std():.2f} mm, "
+            f"y {1e3 * m[:, 1].std():.2f} mm, z (the cork's height at the contact) {1e3 * m[:, 2].std():.2f} mm"
         )
 
 
-def _in_plane_miss(twin: Twin, vision, res) -> float:
-    """|(x, y)| of the predicted hit point minus the cork's at the first contact."""
+def _miss(twin: Twin, vision, res) -> np.ndarray:
+    """The cork's position at the first contact minus the predicted hit point (world x, y, z)."""
     tc = res.score.contact_time_s
     pred = vision.prediction_before(tc - PREDICTION_LEAD_S)
     t = res.trace.time_s
@@ -86,7 +90,7 @@ def _in_plane_miss(twin: Twin, vision, res) -> float:
     f = (tc - t[i - 1]) / (t[i] - t[i - 1])
     p0, p1 = cork_position(twin, res.trace.qpos[i - 1]), cork_position(twin, res.trace.qpos[i])
     actual = p0 + f * (p1 - p0)
-    return float(np.linalg.norm(pred[1][:2] - actual[:2]))
+    return np.asarray(actual - pred[1], dtype=float)
 
 
 def _interception(twin: Twin, vision, blind, n: int, seed: int) -> None:
