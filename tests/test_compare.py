@@ -219,7 +219,7 @@ def test_compare_video_on_a_full_disk_exits_2_and_leaves_nothing(quick_report, t
 
     monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
     policy = quick_report / "train" / "policy.json"
-    assert main(["compare", "--video", "--policy", str(policy), "--out", str(out), "--json"]) == 2
+    assert main(["compare", "--quick", "--video", "--policy", str(policy), "--out", str(out), "--json"]) == 2
     captured = capsys.readouterr()
     lines = [ln for ln in captured.err.splitlines() if ln.strip()]
     assert len(lines) == 1, captured.err
