@@ -46,10 +46,8 @@ from badminton_twin.controllers import build_controller
 from badminton_twin.learn import load_policy
 from badminton_twin.open_question import (
     add_to_report,
-    mnac_min_column,
     serve_policy_column,
     switching_curve,
-    train_switching_column,
 )
 from badminton_twin.reports import compare_figures as figs
 from badminton_twin.reports.compare_report import (
@@ -86,19 +84,24 @@ class CompareConfig:
     video: bool = False  #: also film every serve side by side (serves.mp4; needs GL and the [video] extra)
     switching_episodes: int = 200  #: the switching learner's episodes (open_question.SWITCHING_EPISODES)
     verdicts: bool = True  #: give every column a shortened validation verdict (open_question.verdict)
-    parallel_figures: bool = True  #: draw the figures in a worker process (reports/drawing.py)
+    parallel_figures: bool = True  #: the side jobs in two worker processes (badminton/background.py)
+    #: the training runs' own hit_motion.png (train/, switching/); the report's Figure 7 is the served motion
+    hit_motion_figures: bool = True
     #: run the whole chain on the calibrated twin of this file (``badminton calibrate --out``)
     calibration: Path | None = None
 
 
-#: The steps :func:`run_compare` shows progress for (each takes about a second or more).
+#: The steps :func:`run_compare` shows progress for (each takes about a second or more). The
+#: model-free learners of the open question train in the background workers from the start
+#: (their steps here wait for them); mNAC trains here, with its own bar.
 STEPS = (
     "identify",
     "plan",
+    "serve model-based",
     "train mNAC",
-    "train switching",
-    "train mNAC (time-optimal)",
-    "serve",
+    "train switching (worker)",
+    "train mNAC time-optimal (worker)",
+    "serve model-free",
     "verdicts",
     "figures, recording",
 )
@@ -107,22 +110,38 @@ STEPS = (
 _FIGURES = "badminton_twin.reports.compare_figures"
 _RECORD = "badminton_twin.reports.recording:record_serves"
 _OPTIMUM = "badminton_twin.open_question:reward_optimum_summary"
+_SWITCHING = "badminton_twin.open_question:train_switching_column"
+_MNAC_MIN = "badminton_twin.open_question:mnac_min_column"
 
 
 class _Steps:
-    """One bar over :data:`STEPS` on stderr (tqdm): :meth:`step` ends the step before and names the next."""
+    """One bar over :data:`STEPS` on stderr (tqdm): :meth:`step` ends the step before and names
+    the next; :meth:`wait` shows the seconds spent waiting for a worker's job."""
 
     def __init__(self, enabled: bool) -> None:
         from tqdm import tqdm
 
         self.bar = tqdm(total=len(STEPS), desc="compare", unit="step", file=sys.stderr, disable=not enabled)
         self.started = False
+        self.name = ""
 
     def step(self, name: str) -> None:
         if self.started:
             self.bar.update(1)
         self.started = True
+        self.name = name
         self.bar.set_postfix_str(name)
+
+    def wait(self, fut: Any) -> Any:
+        """``fut.result()``, the bar's postfix counting the seconds meanwhile."""
+        import time
+
+        t0 = time.monotonic()
+        while True:
+            try:
+                return fut.result(timeout=0.5)
+            except TimeoutError:
+                self.bar.set_postfix_str(f"{self.name}: {time.monotonic() - t0:.0f} s")
 
     def close(self) -> None:
         self.bar.update(self.bar.total - self.bar.n)
@@ -135,12 +154,14 @@ def run_compare(config: CompareConfig, *, progress: bool = False) -> dict[str, A
     The columns (:data:`badminton_twin.reports.compare_report.COLUMNS`): the default plan, the
     paper's problem (3) (:func:`plan_paper`), mNAC, and the MPC serve (beyond the paper),
     each built by the registry and served once on the nominal twin. ``progress``: a bar
-    over :data:`STEPS` on stderr. The figures are drawn in a worker process while the chain
-    goes on (``config.parallel_figures``); the report is complete when this returns."""
+    over :data:`STEPS` on stderr. The model-free learners of the open question, the figures,
+    the recording and the eq. (9) optimum run in two worker processes while the chain goes
+    on (``config.parallel_figures``); the report is complete when this returns."""
+    from threadpoolctl import threadpool_limits
 
     steps = _Steps(progress)
-    try:
-        with Background(parallel=config.parallel_figures) as drawer:
+    try:  # one BLAS thread: the learners' systems are small, and the cores are taken
+        with threadpool_limits(1, "blas"), Background(parallel=config.parallel_figures) as drawer:
             summary, copies = _chain(config, steps, drawer, progress)
         for src, dst in copies:  # figures the worker drew elsewhere (the training's own)
             shutil.copyfile(src, dst)
@@ -164,12 +185,28 @@ def _chain(
     runner = ServeRunner(twin, ServeConfig(drive_delay_s=0.0 if cal is None else cal.drive_delay_s))
     task = runner.config.task
     rng = np.random.default_rng(config.seed)
+    # the paper's mNAC on the time-optimal task (the open question): it needs nothing of what
+    # follows, so the first worker trains it from the start
+    mnac_min = drawer.submit_on(
+        0, _MNAC_MIN, out / "mnac_min", config.seed, config.switching_episodes, config.calibration
+    )
 
     # 1. identification (Section III, Figure 4)
     steps.step("identify")
     ident = identify_twin(twin, IdentifyConfig(), rng)
     save_model_file(ident.model, out / "model.json")
-    optimum = drawer.submit(_OPTIMUM, ident.model, task)  # the eq. (9) optimum, meanwhile
+    # the model-free time-optimal learner (open_question.py) in the second worker, forked now
+    # with scipy.signal imported (cma needs scipy.stats too); then the eq. (9) optimum
+    switching = drawer.submit_on(
+        1,
+        _SWITCHING,
+        out / "switching",
+        config.seed,
+        config.switching_episodes,
+        calibration=config.calibration,
+        hit_motion_figure=config.hit_motion_figures,
+    )
+    optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task)
     drawer.draw(
         "badminton_twin.reports.model_figures:frf_figure",
         ident.frf.frequency_hz,
@@ -198,6 +235,15 @@ def _chain(
         )
         ctrls[key] = build_controller("plan", twin, task, file=out / f"{key}.json")
     plan = plans["plan"]
+    # the MPC serve on the model just identified (beyond the paper), and the same MPC aimed
+    # and timed by the stereo camera instead of the drop sensor's clock (docs/vision.md)
+    ctrls["mpc"] = build_controller("mpc", twin, task, file=out / "model.json")
+    ctrls["vision"] = build_controller(
+        "mpc", twin, task, file=out / "model.json", options={"sensing": "vision"}
+    )
+    steps.step("serve model-based")
+    serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
+    figures = figs.draw_model_based(drawer, out, twin, task, plan, serves, ctrls["mpc"])
 
     # 3. mNAC (Algorithm 1; Figure 6) or a given policy
     steps.step("train mNAC")
@@ -211,37 +257,25 @@ def _chain(
     ctrls["mnac"] = build_controller("policy", twin, task, file=policy_path)
     ctrls["mnac"].name = "mnac"
 
-    # 4. the MPC serve on the model just identified (beyond the paper), and the same MPC aimed
-    # and timed by the stereo camera instead of the drop sensor's clock (docs/vision.md)
-    ctrls["mpc"] = build_controller("mpc", twin, task, file=out / "model.json")
-    ctrls["vision"] = build_controller(
-        "mpc", twin, task, file=out / "model.json", options={"sensing": "vision"}
-    )
-
-    # 4b. the model-free time-optimal learner (the paper's open question; open_question.py)
-
-    steps.step("train switching")
-    sw_summary = train_switching_column(
-        out / "switching",
-        config.seed,
-        config.switching_episodes,
-        progress=progress,
-        drawer=drawer,
-        calibration=config.calibration,
-    )
+    # 4. the model-free time-optimal learner and mNAC on the same task (the open question)
+    steps.step("train switching (worker)")
+    sw_summary = steps.wait(switching)
     ctrls["switching"] = build_controller("policy", twin, task, file=Path(sw_summary["policy_file"]))
     ctrls["switching"].name = "switching"
-    # 4c. the paper's mNAC on the same time-optimal task, as many episodes (the open question's table)
-    steps.step("train mNAC (time-optimal)")
-    mm_summary = mnac_min_column(out / "mnac_min", config.seed, config.switching_episodes, config.calibration)
+    steps.step("train mNAC time-optimal (worker)")
+    mm_summary = steps.wait(mnac_min)
+    steps.step("serve model-free")
+    for key in ("mnac", "switching"):
+        serves[key] = runner.run(ctrls[key], np.random.default_rng(config.seed))
+    order = [c.key for c in COLUMNS if c.key in ctrls]  # the table's
+    ctrls, serves = {k: ctrls[k] for k in order}, {k: serves[k] for k in order}
     _mm_ctrl, mm_score = serve_policy_column(
         twin, task, Path(mm_summary["policy_file"]), config.seed, runner.config
     )
-    steps.step("serve")
-    serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
 
-    # 5. figures 5, 7, 8, 9, 10 and every motion in one figure (drawn by the worker)
-    figures = _figures(drawer, out, twin, task, plan, serves, ctrls, policy_path)
+    # 5. figures 7, 8, 10 and every motion in one figure (drawn by the workers)
+    mnac_policy = load_policy(policy_path).policy
+    figures += figs.draw_model_free(drawer, out, task, twin.drive_limit_v, serves, ctrls["mnac"], mnac_policy)
 
     # 6. one Rerun recording with every serve
     drawer.draw(
@@ -337,78 +371,9 @@ def _train(config: CompareConfig, out: Path, progress: bool, drawer: Any) -> dic
         interrupt_hint="badminton compare trains afresh when run again",
         drawer=drawer,
         calibration=config.calibration,
+        hit_motion_figure=config.hit_motion_figures,
     )
     return run_training(run, progress=progress).summary
-
-
-class MeanAction:
-    """u(q, qdot) of a Gaussian policy's mean (Figure 10's map); picklable, for the figures' worker."""
-
-    def __init__(self, policy: Any) -> None:
-        self.features, self.theta = policy.features, policy.theta
-
-    def __call__(self, q: float, qdot: float) -> float:
-        return float(self.features(np.array([q, qdot])) @ self.theta)
-
-
-def _figures(drawer, out, twin, task, plan, serves, ctrls, policy_path: Path) -> list[str]:
-    """Figures 5, 7, 8, 9 and 10 of the paper, the MPC's motion, and every motion in one
-    figure, handed to ``drawer``; their file names."""
-
-    limit = twin.drive_limit_v
-    plan_serve, mnac_serve, mnac_ctrl, mpc = serves["plan"], serves["mnac"], ctrls["mnac"], ctrls["mpc"]
-    motions = {
-        "fig5_motion_plan.png": (
-            plan_serve,
-            f"Model-based: planned profile on the twin (Figure 5), T* = {plan.motion_time_s:.3f} s",
-        ),
-        "fig7_motion_mnac.png": (
-            mnac_serve,
-            f"Model-free: mNAC policy on the twin (Figure 7), T = {mnac_ctrl.motion_time_s:.3f} s",
-        ),
-        "fig_motion_mpc.png": (
-            serves["mpc"],
-            f"Beyond the paper: the MPC serve on the twin, T = {mpc.motion_time_s:.3f} s "
-            f"= (1 + {mpc.config.margin:g}) T*",
-        ),
-    }
-    for name, (serve, title) in motions.items():
-        drawer.draw(f"{_FIGURES}:hit_motion", serve.trace, task, title, out / name, limit_v=limit)
-    headers = {c.key: c.header for c in COLUMNS}
-    drawer.draw(
-        f"{_FIGURES}:motions_overlay",
-        {headers.get(k, k): r.trace for k, r in serves.items()},
-        task,
-        "Every controller's hit motion on the twin, aligned at t_h",
-        out / "fig_motions.png",
-        limit_v=limit,
-    )
-    drawer.draw(
-        f"{_FIGURES}:immediate_rewards", {k: r.trace for k, r in serves.items()}, out / "fig8_rewards.png"
-    )
-    accel = twin.nominal_acceleration_rad_s2()
-    v = np.linspace(-1.0, 8.0, 300)
-    drawer.draw(
-        f"{_FIGURES}:policy_map",
-        figs.bang_bang_policy(accel, limit, task),
-        figs.motion_trajectory(plan_serve.trace),
-        task,
-        "Equivalent policy of the plan: bang-bang of the friction- and resonance-free\n"
-        f"double integrator ({accel:.1f} rad/s^2), with the plan's trajectory on the twin (Figure 9)",
-        out / "fig9_policy_plan.png",
-        limit_v=limit,
-        switching_curve=(figs.bang_bang_switching_curve(v, accel, task), v),
-    )
-    drawer.draw(
-        f"{_FIGURES}:policy_map",
-        MeanAction(load_policy(policy_path).policy),
-        figs.motion_trajectory(mnac_serve.trace),
-        task,
-        "Learned mNAC policy (mean action) with its trajectory on the twin (Figure 10)",
-        out / "fig10_policy_mnac.png",
-        limit_v=limit,
-    )
-    return [*motions, "fig_motions.png", "fig8_rewards.png", "fig9_policy_plan.png", "fig10_policy_mnac.png"]
 
 
 def _video(out: Path, twin: Any, serves: dict[str, Any]) -> str:

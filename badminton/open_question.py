@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from badminton_twin.atomic import write_text_atomic
 from badminton_twin.controllers import build_controller
@@ -110,7 +111,8 @@ def mnac_min_column(
         template.theta, template.eta = st.theta.copy(), st.eta
         return template
 
-    res = train_mnac(env, MNACConfig(), episodes, seed=seed, callback=measure)
+    with threadpool_limits(1, "blas"):  # its 200 x 200 critic: an order of magnitude faster on one thread
+        res = train_mnac(env, MNACConfig(), episodes, seed=seed, callback=measure)
     final = evaluate_deterministic(probe, res.policy, 300).info
     T = final.get("motion_time_s") if final.get("target_reached") else None
     path = save_policy(
@@ -135,15 +137,23 @@ def train_switching_column(
     progress: bool = False,
     drawer: Any = None,
     calibration: Path | None = None,
+    hit_motion_figure: bool = True,
 ) -> dict[str, Any]:
     """Train the switching learner into ``out`` (from scratch) on the time-optimal task; its
-    summary. ``drawer``: draws its figures (reports/drawing.py), else drawn here.
-    ``calibration``: on the calibrated twin of that file."""
+    summary. ``drawer``: draws its figures (badminton/background.py), else drawn here (as in
+    ``compare``, which runs this in a worker process). ``calibration``: on the calibrated twin
+    of that file. ``hit_motion_figure``: also draw its hit_motion.png."""
 
     if out.exists():
         shutil.rmtree(out)
     run = TrainingRun(
-        algo="switching", episodes=episodes, seed=seed, out_dir=out, drawer=drawer, calibration=calibration
+        algo="switching",
+        episodes=episodes,
+        seed=seed,
+        out_dir=out,
+        drawer=drawer,
+        calibration=calibration,
+        hit_motion_figure=hit_motion_figure,
     )
     return run_training(run, progress=progress).summary
 

@@ -117,6 +117,7 @@ class TrainingRun:
     force: bool = False  #: replace a finished run in ``out_dir`` (otherwise refused without ``resume``)
     interrupt_hint: str = "continue with --resume"  #: what the Ctrl-C message suggests
     drawer: Any = None  #: draw the figures through this (background.Background: in a worker), else here
+    hit_motion_figure: bool = True  #: also draw hit_motion.png (compare --quick leaves it out)
     calibration: Path | None = None  #: train on the calibrated twin (the environment's calibration option)
 
     def __post_init__(self) -> None:
@@ -397,7 +398,7 @@ def _write_outputs(
     draw = run.drawer.draw if run.drawer is not None else (lambda fn, *a, **k: fn(*a, **k))
     png, motion_png = out / "learning_curve.png", None
     draw(plot_learning_curve, png, st.history, title=run.algo, converged_episode=conv)
-    if ev.obs.shape[1] == 2 and h is not None:  # (q, qdot): the hit motion like Figure 7
+    if run.hit_motion_figure and ev.obs.shape[1] == 2 and h is not None:  # (q, qdot): like Figure 7
         task = getattr(getattr(env.unwrapped, "config", None), "task", None)
         motion_png = out / "hit_motion.png"
         draw(

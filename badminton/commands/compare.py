@@ -86,7 +86,11 @@ def run(args: argparse.Namespace) -> int:
         from badminton_twin.learn import load_policy
 
         load_policy(policy)
-    quick = {"switching_episodes": QUICK_SWITCHING_EPISODES, "verdicts": False} if args.quick else {}
+    quick = (
+        {"switching_episodes": QUICK_SWITCHING_EPISODES, "verdicts": False, "hit_motion_figures": False}
+        if args.quick
+        else {}
+    )
     cfg = CompareConfig(
         out_dir=args.out,
         seed=args.seed,

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from badminton_twin.atomic import save_figure
+from badminton_twin.reports.compare_report import COLUMNS
 from badminton_twin.twin import ServeTask, ServeTrace
 
 
@@ -144,7 +145,13 @@ def policy_map(
     plt = _pyplot()
     qs = np.linspace(*q_range, 121)
     vs = np.linspace(*qdot_range, 121)
-    grid = np.array([[policy(float(q), float(v)) for q in qs] for v in vs])
+    batch = getattr(policy, "batch", None)  # every point in one call, where the policy can
+    if batch is not None:
+        grid = np.asarray(batch(np.stack(np.meshgrid(qs, vs), axis=-1).reshape(-1, 2))).reshape(
+            vs.size, qs.size
+        )
+    else:
+        grid = np.array([[policy(float(q), float(v)) for q in qs] for v in vs])
     fig, ax = plt.subplots(figsize=(7, 5))
     mesh = ax.pcolormesh(
         qs, vs, np.clip(grid, -limit_v, limit_v), cmap="coolwarm", vmin=-limit_v, vmax=limit_v, shading="auto"
@@ -207,3 +214,99 @@ def motions_overlay(
     path = save_figure(fig, path, dpi=120)  # atomic: a failed save leaves no half PNG
     plt.close(fig)
     return path
+
+
+# ---------------------------------------------------------------- compare's jobs for its workers
+_HERE = "badminton_twin.reports.compare_figures"
+
+
+class MeanAction:
+    """u(q, qdot) of a Gaussian policy's mean (Figure 10's map); picklable, for the figures' worker."""
+
+    def __init__(self, policy: Any) -> None:
+        self.features, self.theta = policy.features, policy.theta
+
+    def __call__(self, q: float, qdot: float) -> float:
+        return float(self.features(np.array([q, qdot])) @ self.theta)
+
+    def batch(self, points: np.ndarray) -> np.ndarray:
+        """u at every row (q, qdot) of ``points``."""
+        return np.asarray(self.features.batch(points) @ self.theta)
+
+
+def draw_model_based(
+    drawer: Any, out: Path, twin: Any, task: ServeTask, plan: Any, serves: Mapping[str, Any], mpc: Any
+) -> list[str]:
+    """Figures 5 and 9 of the paper and the MPC's motion, handed to ``drawer``; their file names."""
+
+    limit = twin.drive_limit_v
+    motions = {
+        "fig5_motion_plan.png": (
+            serves["plan"],
+            f"Model-based: planned profile on the twin (Figure 5), T* = {plan.motion_time_s:.3f} s",
+        ),
+        "fig_motion_mpc.png": (
+            serves["mpc"],
+            f"Beyond the paper: the MPC serve on the twin, T = {mpc.motion_time_s:.3f} s "
+            f"= (1 + {mpc.config.margin:g}) T*",
+        ),
+    }
+    for name, (serve, title) in motions.items():
+        drawer.draw(f"{_HERE}:hit_motion", serve.trace, task, title, out / name, limit_v=limit)
+    accel = twin.nominal_acceleration_rad_s2()
+    v = np.linspace(-1.0, 8.0, 300)
+    drawer.draw(
+        f"{_HERE}:policy_map",
+        bang_bang_policy(accel, limit, task),
+        motion_trajectory(serves["plan"].trace),
+        task,
+        "Equivalent policy of the plan: bang-bang of the friction- and resonance-free\n"
+        f"double integrator ({accel:.1f} rad/s^2), with the plan's trajectory on the twin (Figure 9)",
+        out / "fig9_policy_plan.png",
+        limit_v=limit,
+        switching_curve=(bang_bang_switching_curve(v, accel, task), v),
+    )
+    return [*motions, "fig9_policy_plan.png"]
+
+
+def draw_model_free(
+    drawer: Any,
+    out: Path,
+    task: ServeTask,
+    limit: float,
+    serves: Mapping[str, Any],
+    mnac_ctrl: Any,
+    policy: Any,
+) -> list[str]:
+    """Figures 7, 8 and 10 of the paper and every motion in one figure, handed to ``drawer``."""
+
+    drawer.draw(
+        f"{_HERE}:hit_motion",
+        serves["mnac"].trace,
+        task,
+        f"Model-free: mNAC policy on the twin (Figure 7), T = {mnac_ctrl.motion_time_s:.3f} s",
+        out / "fig7_motion_mnac.png",
+        limit_v=limit,
+    )
+    headers = {c.key: c.header for c in COLUMNS}
+    drawer.draw(
+        f"{_HERE}:motions_overlay",
+        {headers.get(k, k): r.trace for k, r in serves.items()},
+        task,
+        "Every controller's hit motion on the twin, aligned at t_h",
+        out / "fig_motions.png",
+        limit_v=limit,
+    )
+    drawer.draw(
+        f"{_HERE}:immediate_rewards", {k: r.trace for k, r in serves.items()}, out / "fig8_rewards.png"
+    )
+    drawer.draw(
+        f"{_HERE}:policy_map",
+        MeanAction(policy),
+        motion_trajectory(serves["mnac"].trace),
+        task,
+        "Learned mNAC policy (mean action) with its trajectory on the twin (Figure 10)",
+        out / "fig10_policy_mnac.png",
+        limit_v=limit,
+    )
+    return ["fig7_motion_mnac.png", "fig_motions.png", "fig8_rewards.png", "fig10_policy_mnac.png"]
