@@ -144,7 +144,17 @@ def test_reusing_a_policy_skips_training_and_a_calibration_is_recorded(quick_rep
     cal.write_text(json.dumps(calibration_doc(rotor=1.0, delay_s=0.001)))
     policy = quick_report / "train" / "policy.json"
     out = tmp_path / "reuse"
-    argv = ["compare", "--out", str(out), "--policy", str(policy), "--calibration", str(cal), "--json"]
+    argv = [
+        "compare",
+        "--quick",
+        "--out",
+        str(out),
+        "--policy",
+        str(policy),
+        "--calibration",
+        str(cal),
+        "--json",
+    ]
     assert main(argv) == 0
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
@@ -159,6 +169,19 @@ def test_reusing_a_policy_skips_training_and_a_calibration_is_recorded(quick_rep
     assert f"--calibration {cal}" in readme
     assert json.loads((out / "plan.json").read_text())["lead_s"] == 0.001
     assert "warning" not in captured.err  # the same physics as the policy's: no warning
+
+
+def test_a_column_verdict_is_a_shortened_validation(quick_report):
+    """What ``compare`` without --quick gives every column (open_question.verdict): every sweep
+    of ``badminton validate`` and VERDICT_SERVES combined serves. The open-loop plan fails
+    the drive-gain sweep (it cannot correct a 10 % weaker drive), as in the full report."""
+    from badminton_twin.open_question import VERDICT_SERVES, verdict
+
+    v = verdict("plan", "plan", quick_report / "plan.json")
+    assert v["serves"] > VERDICT_SERVES
+    assert 0.0 <= v["success_rate"] <= 1.0
+    assert not v["passed"]
+    assert any("drive_gain_scale" in c for c in v["failed_checks"]), v["failed_checks"]
 
 
 @pytest.mark.parametrize(
