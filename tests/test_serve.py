@@ -306,3 +306,17 @@ def test_the_nominal_fall_has_no_warnings(runner) -> None:
     res = runner.run(nominal_bang_bang(runner.twin, runner.config.task))
     assert not any(k.startswith("drop:") for k in res.score.mujoco_warnings)
     assert res.score.mujoco_warnings == {}
+
+
+def test_the_score_dict_is_asdicts(baseline_serve):
+    """ServeScore.to_dict skips asdict's deep copy of each number: the same dict, value for
+    value and type for type, with its own lists and dicts."""
+    score = baseline_serve.score
+    assert score.contacts  # nested lists and dicts to copy
+    assert score.landing_point_m is not None
+    mine, theirs = score.to_dict(), dataclasses.asdict(score)
+    assert mine == theirs
+    assert [type(v) for v in mine.values()] == [type(v) for v in theirs.values()]
+    assert mine["contacts"] is not score.contacts
+    assert mine["contacts"][0] is not score.contacts[0]
+    assert mine["landing_point_m"] is not score.landing_point_m

@@ -9,7 +9,7 @@ step by step; :func:`score_serve` reads it once the serve has ended. Eq. (9) com
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import mujoco
@@ -86,7 +86,36 @@ class ServeScore:
     contacts: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """``dataclasses.asdict(self)``, without its deep copy of every number (a study
+        makes one a serve): the same dict, its lists and dicts copied (``tests/test_serve.py``)."""
+        return {name: _plain(getattr(self, name)) for name in _SCORE_FIELDS}
+
+
+_IMMUTABLE = (bool, int, float, str, type(None))
+
+
+def _plain(v: Any) -> Any:
+    """``v`` as ``asdict`` copies it: containers rebuilt, immutable values kept, others deep-copied."""
+    if isinstance(v, _IMMUTABLE):
+        return v
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {_plain(k): _plain(x) for k, x in v.items()}
+    return _asdict_value(v)
+
+
+def _asdict_value(v: Any) -> Any:
+    """Anything else (a tuple, an array, a dataclass) exactly as ``asdict`` copies it."""
+    return asdict(_Boxed(v))["v"]
+
+
+@dataclass(frozen=True)
+class _Boxed:
+    v: Any
+
+
+_SCORE_FIELDS = tuple(f.name for f in fields(ServeScore))
 
 
 @dataclass
