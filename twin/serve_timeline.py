@@ -94,6 +94,7 @@ def _fall_alone(twin: Twin, alone: FreeFlight, arrays: tuple[np.ndarray, ...], r
     mujoco.mj_getState(m, d, full, FALL_STATE)
     ma, da = alone.model, alone.data
     da.time = d.time
+    da.warning.number[:] = 0  # this fall's own
     da.qpos[:] = d.qpos[sq : sq + 7]
     da.qvel[:] = d.qvel[sv : sv + 6]
     physics = mujoco.mjtState.mjSTATE_FULLPHYSICS
