@@ -400,16 +400,8 @@ def _write_outputs(
     draw(plot_learning_curve, png, st.history, title=run.algo, converged_episode=conv)
     if run.hit_motion_figure and ev.obs.shape[1] == 2 and h is not None:  # (q, qdot): like Figure 7
         task = getattr(getattr(env.unwrapped, "config", None), "task", None)
-        motion_png = out / "hit_motion.png"
-        draw(
-            plot_hit_motion,
-            motion_png,
-            ev.obs,
-            ev.actions,
-            h,
-            hit_velocity_rad_s=getattr(task, "hit_velocity_rad_s", None),
-            title=run.algo,
-        )
+        motion_png, v_hit = out / "hit_motion.png", getattr(task, "hit_velocity_rad_s", None)
+        draw(plot_hit_motion, motion_png, ev.obs, ev.actions, h, hit_velocity_rad_s=v_hit, title=run.algo)
     sinks = run.rerun if run.rerun is not None else RerunSinks(rrd=None if run.rrd is None else Path(run.rrd))
     if sinks.wanted:
         write_learning_rrd(sinks, st.history, title=run.algo)
