@@ -277,3 +277,26 @@ def test_serve_json_reports_the_backends_the_switch_chose(value: str | None) -> 
     out = json.loads(proc.stdout)
     expected = "c" if value is None and native_guard_available() else "python"
     assert (out["step_backend"], out["motion_backend"]) == (expected, expected)
+
+
+@needs_c
+def test_the_c_loop_hands_its_log_back_before_it_fills_as_python_logs(pair: _Pair) -> None:
+    """With 32 contact substeps a step may close 64 contacts, the C loop's whole log
+    (MAX_CLOSED): it hands the log back to Python after every step that closed one, and the
+    serve is still the Python step's to the last bit (a delayed drive and a noisy encoder too)."""
+    params = dict(nominal_parameters())
+    params.update(drive_delay_s=0.002, angle_noise_std_rad=1e-3, encoder_counts_per_rev=4096)
+    config = serve_config(ServeTask(), params)
+    out = []
+    for step in ("c", "python"):
+        tw = Twin(contact_substeps=32, step=step)
+        rng = np.random.default_rng(5)
+        res = ServeRunner(tw, config).run(nominal_bang_bang(tw, config.task), rng)
+        events = [(e.part, e.start_s, e.duration_s, e.impulse_N_s) for e in tw.contacts.events()]
+        out.append((res, events, tw.contacts.substeps_taken, rng.bit_generator.state))
+    (a, ev_a, sub_a, rng_a), (b, ev_b, sub_b, rng_b) = out
+    assert a.motion_backend == "c"
+    assert len(ev_a) >= 2  # contacts closed while the C loop ran
+    assert (ev_a, sub_a, rng_a) == (ev_b, sub_b, rng_b)
+    np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)
+    assert a.score.to_dict() == b.score.to_dict()
