@@ -238,6 +238,23 @@ def test_a_new_target_reaches_both_solvers() -> None:
         mpc.y_t = np.zeros(2)
 
 
+def test_an_mpc_serve_is_the_same_on_either_step_backend(twin, runner) -> None:
+    """The solver does not follow the step backend: with the solver the rule chooses (the C
+    solve, unless BADMINTON_MPC_SOLVER says otherwise), a seed gives the same MPC serve, bit
+    for bit, on the C step and on the Python step."""
+    from badminton_twin.controllers import build_controller
+
+    base = build_controller("mpc", twin, runner.config.task)
+    traces = []
+    for step in ("c", "python"):
+        mpc = MpcController(base.model, base.spec, base.n_steps, base.config, solver=choose_solver(None, 4))
+        on = ServeRunner(Twin(variation=ModelVariation(drive_gain_scale=0.9), step=step))
+        traces.append(on.run(mpc, np.random.default_rng(4)).trace)
+    a, b = traces
+    assert np.array_equal(a.qpos, b.qpos)
+    assert np.array_equal(a.u_cmd, b.u_cmd)
+
+
 def test_the_choice_rule(monkeypatch) -> None:
     monkeypatch.delenv(SOLVER_ENV, raising=False)
     assert choose_solver(None, 4) == "c"
