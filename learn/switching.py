@@ -70,6 +70,10 @@ three is within ``check_margin_rad_s`` (0.2), else the one whose largest error i
 * a check with two more noisy episodes per candidate (25 episodes) caught neither and passed
   26 of 30 (seeds 5000-5029).
 
+On the second fresh draw of 40 seeds (``scripts/seeds/model_free_20261222-012736.json``) 38
+passed ``badminton validate``, none failing the backward-difference sweep; 28 were within 2 %
+of T* after 200 episodes (the first release: 36 on the first draw): the price of the check.
+
 ``final_check="pair"`` (the first release's check: the last mean and the incumbent, C / 2
 perturbed episodes each, the one whose worst score is higher) is kept for its checkpoints:
 on development seed 13 the last mean had drifted to T = 0.224 s while earlier means had been

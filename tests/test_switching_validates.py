@@ -1,15 +1,17 @@
 """Issue 25, fast enough for CI: the switching learner, on two seeds used nowhere else in the
 tests, learns a serve that passes a reduced ``badminton validate``.
 
-The budget is the learner's real one, 200 episodes (``train --algo switching``'s default): a
-twin episode costs about 3 ms, so the whole run is about a second, and a shorter budget would
-test another policy than the one a user gets. What is reduced is the validation: the nominal
-serve, the sweeps that failed on the learner before issue 25 and on its development seeds
-(the backward-difference velocity estimator, the drive gain and both inertias at their
-extremes: a policy hitting too slow or too fast fails these first) and 60 combined-mismatch
-serves (the Wilson bound >= 0.9 then allows no miss) instead of every sweep and 300. Why it
-predicts the full verdict: on the 40 fresh seeds of docs/learning_benchmark.md, every failing
-full validation failed one of these checks.
+The budget is the learner's real one, 200 episodes (``train --algo switching``'s default, its
+final check's 15 included): a twin episode costs about 3 ms, so the whole run is about a
+second, and a shorter budget would test another policy than the one a user gets. What is
+reduced is the validation: the nominal serve, the sweeps that failed on the learner's earlier
+releases (the backward-difference velocity estimator, the drive gain, both inertias and the
+velocity noise at their extremes: a policy hitting too slow or too fast fails these first)
+and 60 combined-mismatch serves (the Wilson bound >= 0.9 then allows no miss) instead of
+every sweep and 300. Why it predicts the full verdict: on both 40-seed fresh draws of
+docs/learning_benchmark.md every seed that failed the full validation fails this reduced one
+too (the first draw's five in the backward-difference sweep, the second draw's two in the
+combined draw).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ REDUCED = ValidationSettings(
         ("drive_gain_scale", Values((0.9, 1.0, 1.1))),
         ("rotor_inertia_scale", Values((0.9, 1.1))),
         ("racket_inertia_scale", Values((0.9, 1.1))),
+        ("velocity_noise_std_rad_s", Values((0.05, 0.1))),
     ),
     random_serves=60,
 )
@@ -50,4 +53,4 @@ def test_a_fresh_seed_learns_a_serve_that_validates(seed: int, tmp_path: Path) -
     )
     failed = [c.name for c in rep.checks if not c.passed]
     assert rep.passed, f"seed {seed}: {failed}"
-    assert rep.n_serves == 1 + 2 + 3 + 2 + 2 + 60
+    assert rep.n_serves == 1 + 2 + 3 + 2 + 2 + 2 + 60
