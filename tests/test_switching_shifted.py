@@ -73,3 +73,33 @@ def test_the_shifted_check_returns_the_policy_its_rule_picks_from_the_logged_epi
     want = max(ok, key=lambda r: r[1])[2] if ok else min(rows, key=lambda r: r[0])[2]
     assert st.policy_index == want
     assert st.history["policy_motion_time_s"][-1] == st.history["motion_time_s"][want]
+
+
+def test_a_checkpoint_of_the_pair_release_resumes_with_its_check(tmp_path) -> None:
+    """A checkpoint written before the shifted check has none of its fields: it loads with the
+    pair check it ran, and its resumed run is its uninterrupted run."""
+    from badminton_twin.learn import load_switching_checkpoint, save_switching_checkpoint
+
+    new = {"final_check", "check_shift_rad_s", "check_margin_rad_s"}
+    pair = SwitchingConfig(**SLIDER, final_check="pair", check_episodes=4)
+    old = {k: v for k, v in pair.to_dict().items() if k not in new}
+    legacy = SwitchingConfig.from_dict(old)
+    assert legacy.final_check == "pair"
+    assert legacy.check_episodes == 4
+    full = train_switching(ErrSlider(), pair, 40, seed=6)
+    ckpt = tmp_path / "old.npz"
+
+    class Stop(Exception):
+        pass
+
+    def crash(st, row):
+        if st.episode == 38:  # inside the pair check (episodes 36..39)
+            save_switching_checkpoint(ckpt, st, config=old)
+            raise Stop
+
+    with pytest.raises(Stop):
+        train_switching(ErrSlider(), legacy, 40, seed=6, callback=crash)
+    state, meta = load_switching_checkpoint(ckpt)
+    resumed = train_switching(ErrSlider(), SwitchingConfig.from_dict(meta["config"]), 40, state=state)
+    assert resumed.policy == full.policy
+    assert resumed.state.returns == full.state.returns
