@@ -44,6 +44,7 @@ from badminton_twin.learn import (
     train_enac,
     train_mnac,
 )
+from badminton_twin.learn.policy_io import task_record
 from badminton_twin.twin import ServeConfig, ServeRunner, Twin
 
 OVERSHOOT_TOL = 0.05  # relative to the target hit velocity
@@ -120,7 +121,9 @@ def one_run(
         "serve_total_reward": None,
     }
     if reached:
-        path = save_policy(tmp / f"{algo}_{seed}.json", res.policy, control_dt_s=0.01, algorithm=algo)
+        path = save_policy(
+            tmp / f"{algo}_{seed}.json", res.policy, control_dt_s=0.01, algorithm=algo, **task_record(env)
+        )
         ctrl = policy_controller(twin, runner.config.task, policy_file=path)
         score = runner.run(ctrl, np.random.default_rng(seed)).score.to_dict()
         row.update(

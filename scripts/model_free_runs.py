@@ -17,6 +17,7 @@ mNAC: the deterministic policy measured every ``check_every`` episodes, outside 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
@@ -89,7 +90,8 @@ def serve_and_validate(policy: Any, path: Path, validate: bool) -> dict[str, Any
     from badminton_twin.twin import ServeRunner, ServeTask, Twin, TwinError
     from badminton_twin.validation import validate_controller
 
-    save_policy(path, policy, control_dt_s=0.01, algorithm="bench")
+    # every environment of this script has the default task: the record the serve checks
+    save_policy(path, policy, control_dt_s=0.01, algorithm="bench", task=dataclasses.asdict(ServeTask()))
     twin = Twin()
     out: dict[str, Any] = {"intercepted": None, "passed": None, "success_rate": None, "failed_checks": None}
     try:
