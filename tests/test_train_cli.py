@@ -277,7 +277,7 @@ def test_the_switching_robust_search_is_set_from_the_command_line(tmp_path: Path
     off = json.loads(capsys.readouterr().out)
     assert off["final_total_reward"] != default["final_total_reward"]
     # the checkpoint records them: a resume goes on with them and refuses another value
-    more = [*base, "--episodes", "24", "--out", str(tmp_path / "plain"), "--resume"]
+    more = [*base, "--episodes", "40", "--out", str(tmp_path / "plain"), "--resume"]
     assert main([*more, "--velocity-noise", "0.1"]) == 2
     assert "velocity_noise_rad_s=0.0" in capsys.readouterr().err
     assert main(more) == 0
