@@ -1,26 +1,29 @@
 """Calibration: the twin's physical factors fitted to measured logs by output error (issue 22).
 
-Each log's reference is replayed through its recorded loop (:mod:`.twin.experiment`, the
-same MuJoCo physics as a serve, ideal sensor) on the twin with a candidate
-:class:`ModelVariation` and drive delay; the residual of a log is
+Each log's command is replayed (:func:`.twin.experiment.replay_input`: the same MuJoCo physics
+as a serve, through the drive delay, with a weak correction towards the measured angle) on
+the twin with a candidate :class:`ModelVariation`; the residual of a log is
 ``(q_sim - q_meas) / (range(q_meas) sqrt(N))``, so its sum of squares is the log's NRMSE^2
-and every log weighs the same. :func:`scipy.optimize.least_squares` (trust region, bounds)
-fits the logarithms of the factors and a continuous delay (a fractional delay line); the
-delay is then searched on the 1 ms grid around the continuous value (floor and ceiling,
-the factors refitted at each) and the better one kept.
+and every log weighs the same.
+
+**The fit.** :func:`scipy.optimize.least_squares` (trust region, bounds) over the logarithms
+of the factors at a grid delay, with a forward-difference Jacobian (``DIFF_STEP``) and
+tolerances far below the parameters' statistical resolution. It starts where the logs'
+FRF says (:mod:`.calibrate_start`: a linear two-mass fit, milliseconds), because from the
+nominal twin the flex mode sits several bandwidths away and the search crawls. The dead
+time: the FRF's delay rounded to the 1 ms grid is fitted first; then the continuous delay
+one Gauss-Newton step away (the residual's one-sided derivative in the delay joins the
+Jacobian: the replay interpolates the command between grid delays) says whether a
+neighbouring grid delay is nearer, which is then fitted too, and the better fit is kept.
 
 **What the logs cannot separate.** Scaling the drive gain, both inertias, both frictions
 and the flex stiffness and damping by one common factor leaves q(t) unchanged but for the
 unscaled hub (1.5e-3 kg m^2, 1.3 % of the axis inertia): ``drive_gain_scale`` is held at
 nominal and listed as unidentifiable; the fitted factors are then relative to the gain
 (acceleration per volt, friction and flex per inertia are what is determined).
-``bearing_friction_scale`` multiplies both frictions, which are fitted apart: it is held too.
-
-**Intervals.** 95 % intervals of the log-factors from the Jacobian at the optimum with a
-Newey-West (Bartlett) estimate of the residuals' covariance per log (the residuals of a
-replayed loop are not white: sensor noise in the robot's loop moves the axis), mapped
-through exp. A parameter whose interval is wider than +-20 % or whose correlation with
-another exceeds 0.95 is listed as unidentifiable and warned of.
+``bearing_friction_scale`` multiplies both frictions, which are fitted apart: it is held.
+``hold`` holds more (at nominal). Intervals and the verdict on the rest:
+:mod:`.calibrate_stats`.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.stats
 
+from badminton_twin.control.calibrate_stats import covariance, judge
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.measurement_log import MeasurementLog
 from badminton_twin.twin.experiment import HitAxis, replay_input
@@ -60,9 +64,11 @@ HELD_REASON = {
 }
 FACTOR_BOUNDS = (0.2, 5.0)
 MAX_DELAY_S = 0.02
-#: Interval half-width (relative) and correlation beyond which a parameter is unidentifiable.
-WIDE_CI = 0.20
-HIGH_CORRELATION = 0.95
+#: Forward-difference step of the log-factors. The replay is smooth far below it; the
+#: earlier 1e-3 made the racket and flex columns 5-20 % wrong, and the fit crawl.
+DIFF_STEP = 1e-5
+#: Most least-squares iterations of a fit (each one Jacobian: a replay per free factor).
+MAX_ITERATIONS = 20
 
 
 @dataclass
@@ -177,86 +183,33 @@ class _Problem:
     def residual(self, theta: np.ndarray, delay: float) -> np.ndarray:
         return np.concatenate([r * s for r, s in zip(self.raw(theta, delay), self.scale, strict=True)])
 
-    def fit(self, theta0: np.ndarray, delay: float | None, max_nfev: int) -> scipy.optimize.OptimizeResult:
+    def fit(self, theta0: np.ndarray, delay: float, max_nfev: int) -> scipy.optimize.OptimizeResult:
+        """Least squares over the log-factors at a fixed delay (steps), from ``theta0``."""
         lo, hi = math.log(FACTOR_BOUNDS[0]), math.log(FACTOR_BOUNDS[1])
-        n = len(self.keys)
-        if delay is None:  # the delay (in steps) fitted as a continuous parameter
-            max_steps = MAX_DELAY_S / self.logs[0].sample_time_s
-            x0 = np.append(theta0, 0.5)
-            lb, ub = np.append(np.full(n, lo), 0.0), np.append(np.full(n, hi), max_steps)
-            fun = lambda x: self.residual(x[:n], float(x[n]))  # noqa: E731
-        else:
-            x0, lb, ub = theta0, np.full(n, lo), np.full(n, hi)
-            fun = lambda x: self.residual(x, delay)  # noqa: E731
-        x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
+        last: dict[str, np.ndarray] = {}
+
+        def fun(x: np.ndarray) -> np.ndarray:
+            last["x"], last["r"] = x.copy(), self.residual(x, delay)
+            return last["r"]
+
+        def jac(x: np.ndarray) -> np.ndarray:  # forward differences, the residual at x reused
+            r = last["r"] if "x" in last and np.array_equal(last["x"], x) else fun(x)
+            out = np.empty((r.size, x.size))
+            for i in range(x.size):
+                e = np.zeros_like(x)
+                e[i] = DIFF_STEP
+                out[:, i] = (self.residual(x + e, delay) - r) / DIFF_STEP
+            return out
+
+        x0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
         return scipy.optimize.least_squares(
-            fun,
-            x0,
-            bounds=(lb, ub),
-            method="trf",
-            diff_step=1e-3,
-            x_scale=1.0,
-            xtol=1e-6,
-            ftol=1e-8,
-            max_nfev=max_nfev,
-        )
+            fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0,
+            xtol=1e-5, ftol=1e-6, gtol=1e-15, max_nfev=max_nfev,
+        )  # fmt: skip
 
 
-#: Bartlett bandwidth of the residuals' autocovariance (s): several time constants of the
-#: replay's corrector (0.3 Hz), whose slow response to the sensor noise is in every residual.
-NW_BANDWIDTH_S = 2.0
-
-
-def newey_west(jac: np.ndarray, resid: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """(J^T J, J^T Sigma J) with Sigma the residuals' Bartlett-weighted autocovariance up to
-    ``max_lag`` (the lagged products of the scores J_k r_k by FFT)."""
-    g = jac * resid[:, None]
-    n, p = g.shape
-    lag = max(0, min(int(max_lag), n - 1))
-    spec = np.fft.rfft(g, n=2 * n, axis=0)
-    cross = np.fft.irfft(np.conj(spec)[:, :, None] * spec[:, None, :], n=2 * n, axis=0)[: lag + 1]
-    w = 1.0 - np.arange(lag + 1) / (lag + 1.0)
-    s = (
-        cross[0] + np.tensordot(w[1:], cross[1:] + np.transpose(cross[1:], (0, 2, 1)), axes=1)
-        if lag
-        else cross[0]
-    )
-    return jac.T @ jac, np.asarray(s).reshape(p, p)
-
-
-def _covariance(prob: _Problem, jac: np.ndarray, theta: np.ndarray, delay: float) -> np.ndarray:
-    """Sandwich covariance of the fitted parameters (columns of ``jac``) in raw q units."""
-    raws = prob.raw(theta, delay)
-    p = jac.shape[1]
-    a = np.zeros((p, p))
-    b = np.zeros((p, p))
-    start = 0
-    for r, s in zip(raws, prob.scale, strict=True):
-        j = jac[start : start + r.size] / s  # d q_sim / d theta
-        start += r.size
-        aa, bb = newey_west(j, r, round(NW_BANDWIDTH_S / prob.logs[0].sample_time_s))
-        a += aa
-        b += bb
-    a_inv = np.linalg.pinv(a)
-    return a_inv @ b @ a_inv
-
-
-def calibrate(
-    logs: list[MeasurementLog],
-    *,
-    scene: str | None = None,
-    holdout: list[MeasurementLog] | None = None,
-    free_keys: tuple[str, ...] = FREE_KEYS,
-    fixed_delay_s: float | None = None,
-    max_nfev: int = 12,
-    refit_nfev: int = 4,
-) -> CalibrationResult:
-    """Fit ``free_keys`` (and the delay, unless ``fixed_delay_s``) of ``twin`` to ``logs``."""
-    if not logs:
-        raise ControlError("calibrate needs at least one log")
-    rep = Replayer(scene)
-    dt_phys = rep.twin.timestep_s
-    for lg in [*logs, *(holdout or [])]:
+def _checked(logs: list[MeasurementLog], holdout: list[MeasurementLog], dt_phys: float) -> None:
+    for lg in [*logs, *holdout]:
         if abs(round(lg.sample_time_s / dt_phys) * dt_phys - lg.sample_time_s) > 1e-9:
             raise ControlError(
                 f"log {lg.name}: sample time {lg.sample_time_s:g} s is not a multiple of the twin's {dt_phys:g} s step"
@@ -268,53 +221,119 @@ def calibrate(
             )
         if float(np.ptp(lg.q_rad)) < 1e-3:
             raise ControlError(f"log {lg.name}: q moves less than 1 mrad, nothing to calibrate on")
+
+
+def _start(prob: _Problem, delay_guess: int | None) -> tuple[np.ndarray, float | None]:
+    """The log-factors to start from (:mod:`.calibrate_start`, or nominal where its start is
+    worse) and the FRF's delay tau in steps."""
+    from badminton_twin.control.calibrate_start import frf_start
+
+    dt = prob.rep.twin.timestep_s
+    f, tau = frf_start(prob.logs, prob.rep.twin, prob.fixed, prob.keys)
+    theta = np.log(np.clip([f[k] for k in prob.keys], *FACTOR_BOUNDS))
+    d = delay_guess if delay_guess is not None else round(max(tau or 0.0, 0.0) / dt)
+    nominal = np.zeros(len(prob.keys))
+    if np.sum(prob.residual(nominal, float(d)) ** 2) < np.sum(prob.residual(theta, float(d)) ** 2):
+        theta = nominal
+    return theta, None if tau is None else tau / dt
+
+
+class _DelaySearch:
+    """Fits on the 1 ms grid and the continuous delay one Gauss-Newton step from a grid fit."""
+
+    def __init__(self, prob: _Problem, max_steps: int) -> None:
+        self.prob, self.max_steps = prob, max_steps
+        self.fits: dict[int, scipy.optimize.OptimizeResult] = {}
+
+    def fit(self, d: int, theta0: np.ndarray) -> scipy.optimize.OptimizeResult:
+        if d not in self.fits:
+            self.fits[d] = self.prob.fit(theta0, float(d), MAX_ITERATIONS)
+        return self.fits[d]
+
+    def continuous(self, d: int) -> tuple[float, float]:
+        """(delay, its standard deviation) in steps: the residual's one-sided derivative in the
+        delay (the replay interpolates the command between grid delays) joins the Jacobian."""
+        sol = self.fits[d]
+        found: list[tuple[float, float]] = []
+        for side in (1, -1):
+            if not 0 <= d + side <= self.max_steps:
+                continue
+            col = (self.prob.residual(sol.x, float(d + side)) - sol.fun) * side
+            jac = np.column_stack([sol.jac, col])
+            a = float(np.linalg.lstsq(jac, -sol.fun, rcond=None)[0][-1])
+            sd = math.sqrt(max(float(covariance(self.prob.logs, self.prob.scale, jac, sol.fun)[-1, -1]), 0.0))
+            found.append((d + a, sd) if a * side > 0 else (float(d), sd))
+        moved = [c for c in found if c[0] != d]
+        return moved[0] if moved else (found[0] if found else (float(d), 0.0))
+
+    def run(self, d: int, theta0: np.ndarray) -> tuple[int, float, float]:
+        """The grid delay fitted best near the continuous one, the continuous one and its sd."""
+        sol = self.fit(d, theta0)
+        for _ in range(3):
+            d_cont, sd = self.continuous(d)
+            nxt = min(max(round(d_cont), 0), self.max_steps)
+            if nxt == d or nxt in self.fits:
+                break
+            if self.fit(nxt, sol.x).cost >= sol.cost:
+                break
+            d, sol = nxt, self.fits[nxt]
+        best = min(self.fits, key=lambda k: self.fits[k].cost)
+        if best != d:
+            d_cont, sd = self.continuous(best)
+        return best, d_cont, sd
+
+
+def calibrate(
+    logs: list[MeasurementLog],
+    *,
+    scene: str | None = None,
+    holdout: list[MeasurementLog] | None = None,
+    free_keys: tuple[str, ...] = FREE_KEYS,
+    fixed_delay_s: float | None = None,
+) -> CalibrationResult:
+    """Fit ``free_keys`` (and the delay, unless ``fixed_delay_s``) of ``twin`` to ``logs``."""
+    if not logs:
+        raise ControlError("calibrate needs at least one log")
+    rep = Replayer(scene)
+    dt = rep.twin.timestep_s
+    _checked(logs, holdout or [], dt)
     unknown = [k for k in free_keys if k not in ModelVariation.KEYS]
     if unknown:
         raise ControlError(f"unknown parameter {unknown[0]!r}")
     t0 = time.process_time()
     fixed = {k: 1.0 for k in ModelVariation.KEYS if k not in free_keys}
     prob = _Problem(rep, logs, tuple(free_keys), fixed)
-    n = len(free_keys)
-    theta = np.zeros(n)
-    per_step = dt_phys
-    stages: dict[str, int] = {}
-    if fixed_delay_s is None:
-        cont = prob.fit(theta, None, max_nfev)
-        stages["continuous"] = rep.evaluations
-        d_cont = float(cont.x[n])
-        cont_cov = _covariance(prob, cont.jac, cont.x[:n], d_cont)
-        sd = math.sqrt(max(cont_cov[n, n], 0.0))
-        # the search: the grid delays around the continuous one, ranked by their cost with the
-        # continuous factors; the best two refitted (warm start) and the better kept
-        grid = [d for d in range(math.floor(d_cont) - 1, math.ceil(d_cont) + 2) if d >= 0]
-        costs = {d: float(np.sum(prob.residual(cont.x[:n], float(d)) ** 2)) for d in grid}
-        best = None
-        ranked = sorted(costs, key=costs.__getitem__)
-        for d in ranked[:1] + [d for d in ranked[1:2] if costs[d] < 1.1 * costs[ranked[0]]]:
-            sol = prob.fit(cont.x[:n], float(d), refit_nfev)
-            if best is None or sol.cost < best[1].cost:
-                best = (d, sol)
-        assert best is not None
-        delay_steps, sol = best
-        stages["search"] = rep.evaluations - stages["continuous"]
-        z = scipy.stats.norm.ppf(0.975)  # the grid delays inside the continuous fit's interval
+    guess = None if fixed_delay_s is None else round(fixed_delay_s / dt)
+    theta0, tau = _start(prob, guess)
+    stages = {"start": rep.evaluations}
+    z = scipy.stats.norm.ppf(0.975)
+    if guess is None:
+        search = _DelaySearch(prob, round(MAX_DELAY_S / dt))
+        d0 = min(max(round(tau or 0.0), 0), search.max_steps)
+        delay_steps, d_cont, sd = search.run(d0, theta0)
+        sol = search.fits[delay_steps]
         lo_d = min(delay_steps, math.ceil(d_cont - z * sd - 1e-9))
         hi_d = max(delay_steps, math.floor(d_cont + z * sd + 1e-9))
-        delay_ci = (max(0, lo_d) * per_step, hi_d * per_step)
+        delay_ci = (max(0, lo_d) * dt, hi_d * dt)
+        grid_fits = sorted(search.fits)
     else:
-        delay_steps = round(fixed_delay_s / per_step)
-        sol = prob.fit(theta, float(delay_steps), max_nfev)
-        delay_ci = (delay_steps * per_step, delay_steps * per_step)
-        d_cont = float(delay_steps)
-    cov = _covariance(prob, sol.jac, sol.x, float(delay_steps))
+        delay_steps = guess
+        sol = prob.fit(theta0, float(delay_steps), MAX_ITERATIONS)
+        delay_ci = (delay_steps * dt, delay_steps * dt)
+        d_cont, grid_fits = float(delay_steps), [delay_steps]
+    stages["fit"] = rep.evaluations - stages["start"]
+    cov = covariance(prob.logs, prob.scale, sol.jac, sol.fun)
     var = _variation(prob.keys, sol.x, fixed)
-    resid = {lg.name: nrmse(rep.simulate(lg, var, delay_steps), lg) for lg in logs}
+    resid, start = {}, 0
+    for lg in logs:  # a log's scaled sum of squares is its NRMSE^2
+        resid[lg.name] = float(np.sqrt(np.sum(sol.fun[start : start + lg.q_rad.size] ** 2)))
+        start += lg.q_rad.size
     held = {lg.name: nrmse(rep.simulate(lg, var, delay_steps), lg) for lg in holdout or []}
-    unident, warns = _judge(prob.keys, cov)
+    unident, warns = judge(prob.keys, cov)
     rep.applier.restore()
     return CalibrationResult(
         variation=var,
-        drive_delay_s=delay_steps * per_step,
+        drive_delay_s=delay_steps * dt,
         free_keys=prob.keys,
         covariance=cov,
         delay_ci_s=delay_ci,
@@ -324,48 +343,43 @@ def calibrate(
         warnings=warns,
         cpu_time_s=time.process_time() - t0,
         evaluations=rep.evaluations,
-        details={"continuous_delay_steps": d_cont, "cost": float(sol.cost), "evaluations": stages},
+        details={
+            "continuous_delay_steps": d_cont,
+            "frf_delay_steps": tau,
+            "grid_delays_fitted": grid_fits,
+            "cost": float(sol.cost),
+            "iterations": int(sol.nfev),
+            "evaluations": stages,
+        },
     )
 
 
-def _judge(keys: tuple[str, ...], cov: np.ndarray) -> tuple[list[str], list[str]]:
-    z = scipy.stats.norm.ppf(0.975)
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    corr = cov / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
-    out, warns = [], []
-    for i, k in enumerate(keys):
-        half = math.exp(z * sd[i]) - 1.0
-        partner = [keys[j] for j in range(len(keys)) if j != i and abs(corr[i, j]) > HIGH_CORRELATION]
-        if half > WIDE_CI or partner:
-            out.append(k)
-            why = (
-                f"its 95 % interval is +-{100 * half:.0f} %"
-                if half > WIDE_CI
-                else f"correlation above {HIGH_CORRELATION} with {partner[0]}"
-            )
-            warns.append(
-                f"the logs cannot determine {k} ({why}): add an experiment that excites it, or hold it"
-            )
-    for w in warns:
-        _log.warning(w)
-    return out, warns
-
-
 def calibrate_to_file(
-    log_paths: list[str], out: str, *, holdout: list[str] | None = None, scene: str | None = None
+    log_paths: list[str],
+    out: str,
+    *,
+    holdout: list[str] | None = None,
+    scene: str | None = None,
+    hold: list[str] | None = None,
 ) -> dict[str, Any]:
     """Load and check the logs, calibrate, write the calibration file; its document."""
     from badminton_twin.control.calibration_file import calibration_document, write_calibration
     from badminton_twin.control.measurement_log import load_log
     from badminton_twin.twin.model import Twin
 
+    bad = [k for k in hold or [] if k not in FREE_KEYS]
+    if bad:
+        raise ControlError(f"--hold {bad[0]}: not a fitted factor (one of {', '.join(FREE_KEYS)})")
+    free = tuple(k for k in FREE_KEYS if k not in (hold or []))
+    if not free:
+        raise ControlError("every factor is held: nothing to calibrate")
     base = Twin(scene_path=scene)
     names = [*log_paths, *(holdout or [])]
     if len({str(p) for p in names}) != len(names):
         raise ControlError("a log is given twice (a holdout log must not also be fitted)")
     logs = [load_log(p, base.drive_limit_v) for p in log_paths]
     held = [load_log(p, base.drive_limit_v) for p in holdout or []]
-    result = calibrate(logs, holdout=held, scene=scene)
+    result = calibrate(logs, holdout=held, scene=scene, free_keys=free)
     doc = calibration_document(
         result, base.physics_fingerprint(), [str(p) for p in log_paths], [str(p) for p in holdout or []]
     )

@@ -81,8 +81,8 @@ def calibration_document(
         "logs": logs,
         "holdout_logs": holdout,
         "method": (
-            "output error: each log's reference replayed through its loop on the twin's MuJoCo physics, "
-            "scipy least_squares on log factors, drive delay searched on the 1 ms grid; 95 % intervals "
+            "output error: each log's command replayed on the twin's MuJoCo physics, scipy least_squares "
+            "on log factors from an FRF start, drive delay searched on the 1 ms grid; 95 % intervals "
             "from the Jacobian with a Newey-West residual covariance; drive_gain_scale held (docs/robot_data.md)"
         ),
         "cpu_time_s": result.cpu_time_s,

@@ -162,3 +162,14 @@ def test_a_calibration_file_that_is_not_json_is_refused_by_serve(tmp_path: Path,
     cal.write_text("{not json")
     assert main(["serve", "--calibration", str(cal)]) == 2
     assert "calibration file" in capsys.readouterr().err
+
+
+def test_holding_a_factor_calibrate_does_not_fit_is_refused(tmp_path: Path, capsys):
+    log = tmp_path / "a.csv"
+    log.write_text(_good_text())
+    out = tmp_path / "c.json"
+    assert main(["calibrate", str(log), "--hold", "drive_gain_scale", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--hold drive_gain_scale" in err
+    assert "\n" not in err
+    assert not out.exists()

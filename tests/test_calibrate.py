@@ -125,3 +125,49 @@ def test_calibrate_json_names_every_factor_the_delay_and_the_gain_unidentifiable
     assert doc["holdout_nrmse"] < 0.02
     assert "drive_gain_scale" in doc["unidentifiable"]
     assert json.loads(out.read_text())["format"] == "badminton-twin/calibration"
+
+
+def _chirp(seconds: float, f0: float = 1.0, f1: float = 30.0, amp: float = 0.1) -> np.ndarray:
+    t = np.arange(round(seconds * 1000)) * 0.001
+    k = math.log(f1 / f0) / seconds
+    f = f0 * np.exp(k * t)  # the amplitude as design_steps keeps it: about 0.1 rad at low frequency
+    return np.minimum(amp, 0.1 * (2 * math.pi * f) ** 2 / 258.0) * np.sin(
+        2 * math.pi * f0 * (f / f0 - 1.0) / k
+    )
+
+
+def test_every_factor_fitted_ends_no_worse_than_the_truth_from_the_frf_start(tmp_path: Path):
+    """All six factors free on a doublets-and-chirp log: the FRF start puts the flex mode
+    near its truth, and the fit converges (its cost is at most the true factors' cost, which
+    noise puts above the optimum; the earlier fit stopped short of it)."""
+    from badminton_twin.control.calibrate import FREE_KEYS, Replayer, nrmse
+    from badminton_twin.control.calibrate_start import frf_start
+
+    truth = ModelVariation(
+        rotor_inertia_scale=0.9,
+        racket_inertia_scale=1.15,
+        coulomb_friction_scale=1.1,
+        viscous_friction_scale=0.9,
+        flex_stiffness_scale=0.85,
+        flex_damping_scale=1.2,
+    )
+    ref = np.concatenate([_doublets(2.0, 3), _chirp(2.5), np.zeros(300)])
+    exc = Excitation("steps", ref, LOOP, 0.001, -0.4, {})
+    cols, meta, _ = run_on_twin(exc, Twin(variation=truth), ENC, np.random.default_rng(5), 1)
+    write_log(tmp_path / "s.csv", cols, meta)
+    log = load_log(tmp_path / "s.csv", 0.2)
+    rep = Replayer()
+    start, tau = frf_start(
+        [log], rep.twin, {"drive_gain_scale": 1.0, "bearing_friction_scale": 1.0}, FREE_KEYS
+    )
+    for k in ("racket_inertia_scale", "flex_stiffness_scale"):
+        assert start[k] == pytest.approx(getattr(truth, k), rel=0.05), k
+    assert tau is not None
+    assert round(tau / 0.001) == 1  # the grid delay the fit starts at
+    res = calibrate([log])
+    assert res.drive_delay_s == pytest.approx(0.001)
+    truth_cost = nrmse(rep.simulate(log, truth, 1.0), log) ** 2
+    assert res.residual_nrmse[log.name] ** 2 <= truth_cost * (1 + 1e-6)
+    p = res.parameters()
+    for k in FREE_KEYS:
+        assert p[k]["value"] == pytest.approx(getattr(truth, k), rel=0.03), k

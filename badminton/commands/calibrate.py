@@ -32,6 +32,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         metavar="LOG",
         help="a log to predict, not fit (repeatable)",
     )
+    p.add_argument(
+        "--hold",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="hold this factor at nominal instead of fitting it (repeatable; e.g. one the logs cannot determine)",
+    )
     p.add_argument("--scene", type=Path, help="MJCF scene of the base twin instead of the default")
     p.add_argument(
         "--json", action="store_true", help="print parameters, residual_nrmse, holdout_nrmse, unidentifiable"
@@ -55,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         str(args.out),
         holdout=[str(p) for p in args.holdout],
         scene=None if args.scene is None else str(args.scene),
+        hold=list(args.hold),
     )
     if args.json:
         keys = ("parameters", "residual_nrmse", "holdout_nrmse", "unidentifiable")

@@ -1,0 +1,100 @@
+"""The calibration's intervals and its verdict on what the logs determine (issue 22).
+
+**Intervals.** The fitted log-factors' covariance is the sandwich ``A^-1 B A^-1`` with
+``A = J^T J`` and ``B = J^T Sigma J``, ``Sigma`` each log's residual autocovariance estimated
+by Newey-West (Bartlett weights out to ``NW_BANDWIDTH_S``), the logs independent of each
+other. The residuals are far from white: the encoder's quantization error is constant while
+the axis rests within one count and a sawtooth while it moves, and the replay's weak
+correction towards the measured angle turns the sensor's noise into a slow error; treating
+them as white gives intervals several times too narrow. ``tests/test_calibrate.py`` checks
+the intervals against a parametric bootstrap, ``scripts/bench_calibrate.py`` their coverage.
+
+**Unidentifiable.** A factor whose 95 % interval is wider than ``WIDE_CI``, or that
+correlates above ``HIGH_CORRELATION`` with another while its interval is wider than
+``TIGHT_CI``, is listed and warned of. Strong correlation alone is no defect: the rotor and
+racket inertias always correlate (the axis's total inertia is what a log pins first), and a
+factor known to a fraction of a per cent is determined whatever it correlates with.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import scipy.stats
+
+from badminton_twin.control.measurement_log import MeasurementLog
+
+_log = logging.getLogger(__name__)
+
+#: Interval half-width (relative) and correlation beyond which a parameter is unidentifiable,
+#: and the half-width below which a correlation does not make it so.
+WIDE_CI = 0.20
+HIGH_CORRELATION = 0.95
+TIGHT_CI = 0.03
+
+
+#: Bartlett bandwidth of the residuals' autocovariance (s): several time constants of the
+#: replay's corrector (0.3 Hz), whose slow response to the sensor noise is in every residual.
+NW_BANDWIDTH_S = 2.0
+
+
+def newey_west(jac: np.ndarray, resid: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """(J^T J, J^T Sigma J) with Sigma the residuals' Bartlett-weighted autocovariance up to
+    ``max_lag`` (the lagged products of the scores J_k r_k by FFT)."""
+    g = jac * resid[:, None]
+    n, p = g.shape
+    lag = max(0, min(int(max_lag), n - 1))
+    spec = np.fft.rfft(g, n=2 * n, axis=0)
+    cross = np.fft.irfft(np.conj(spec)[:, :, None] * spec[:, None, :], n=2 * n, axis=0)[: lag + 1]
+    w = 1.0 - np.arange(lag + 1) / (lag + 1.0)
+    s = (
+        cross[0] + np.tensordot(w[1:], cross[1:] + np.transpose(cross[1:], (0, 2, 1)), axes=1)
+        if lag
+        else cross[0]
+    )
+    return jac.T @ jac, np.asarray(s).reshape(p, p)
+
+
+def covariance(
+    logs: list[MeasurementLog], scale: list[float], jac: np.ndarray, resid: np.ndarray
+) -> np.ndarray:
+    """Sandwich covariance of the fitted parameters (columns of ``jac``, rows and ``resid`` in
+    the problem's scaled units) with each log's residuals' Newey-West autocovariance."""
+    p = jac.shape[1]
+    a = np.zeros((p, p))
+    b = np.zeros((p, p))
+    start = 0
+    for lg, s in zip(logs, scale, strict=True):
+        rows = slice(start, start + lg.q_rad.size)
+        start += lg.q_rad.size
+        aa, bb = newey_west(jac[rows] / s, resid[rows] / s, round(NW_BANDWIDTH_S / lg.sample_time_s))
+        a += aa
+        b += bb
+    a_inv = np.linalg.pinv(a)
+    return a_inv @ b @ a_inv
+
+
+def judge(keys: tuple[str, ...], cov: np.ndarray) -> tuple[list[str], list[str]]:
+    """The factors the logs do not determine (module doc) and a warning line for each."""
+    z = scipy.stats.norm.ppf(0.975)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    corr = cov / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
+    out, warns = [], []
+    for i, k in enumerate(keys):
+        half = math.exp(z * sd[i]) - 1.0
+        partner = [keys[j] for j in range(len(keys)) if j != i and abs(corr[i, j]) > HIGH_CORRELATION]
+        if half > WIDE_CI or (partner and half > TIGHT_CI):
+            out.append(k)
+            why = (
+                f"its 95 % interval is +-{100 * half:.0f} %"
+                if half > WIDE_CI
+                else f"+-{100 * half:.0f} %, correlation above {HIGH_CORRELATION} with {partner[0]}"
+            )
+            warns.append(
+                f"the logs cannot determine {k} ({why}): excite what sets it, or hold it (--hold {k})"
+            )
+    for w in warns:
+        _log.warning(w)
+    return out, warns
