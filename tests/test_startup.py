@@ -58,6 +58,20 @@ def test_command_imports_no_heavy_package(argv: list[str], tmp_path: Path) -> No
     assert res["heavy"] == [], f"`badminton {' '.join(argv)}` imported {res['heavy']}"
 
 
+def test_identify_and_plan_import_what_they_use(tmp_path: Path) -> None:
+    """``identify`` needs scipy.signal (Welch spectra) and scipy.stats with it, for nothing
+    else; ``plan`` on that model needs neither (its default solver is not cvxpy)."""
+    model = tmp_path / "model.json"
+    res = _loaded_after(["identify", "--out", str(model)], tmp_path)
+    assert res["code"] == 0, res
+    assert set(res["heavy"]) <= {"scipy.signal", "scipy.stats"}, (
+        f"`badminton identify` imported {res['heavy']}"
+    )
+    res = _loaded_after(["plan", "--model", str(model), "--out", str(tmp_path / "plan.json")], tmp_path)
+    assert res["code"] == 0, res
+    assert res["heavy"] == [], f"`badminton plan --model` imported {res['heavy']}"
+
+
 def test_an_option_that_needs_a_package_imports_it(tmp_path: Path) -> None:
     """The probe sees a heavy import when there is one: ``--rrd`` records with rerun."""
     res = _loaded_after(["serve", "--rrd", str(tmp_path / "serve.rrd")], tmp_path)
