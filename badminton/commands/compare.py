@@ -9,8 +9,9 @@ from pathlib import Path
 
 from badminton_twin.cli_types import seed
 
-#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner 60 (200), no
-#: column is validated (100 combined serves and every sweep each without it).
+#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner and mNAC on the
+#: time-optimal task 60 each (200), no column is validated (100 combined serves and every sweep
+#: each without it), the training runs draw no hit_motion.png of their own (docs/speed.md).
 QUICK_EPISODES = 30
 QUICK_SWITCHING_EPISODES = 60
 
@@ -35,8 +36,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument(
         "--quick",
         action="store_true",
-        help=f"smoke run of a few seconds: mNAC {QUICK_EPISODES} episodes, the switching learner "
-        f"{QUICK_SWITCHING_EPISODES} (200 each without it), no validation verdicts",
+        help=f"smoke run of a few seconds: mNAC {QUICK_EPISODES} episodes, the switching learner and "
+        f"mNAC on the time-optimal task {QUICK_SWITCHING_EPISODES} each (200 each without it), no "
+        "validation verdicts, the training runs' own hit-motion figures left out",
     )
     p.add_argument(
         "--calibration",
