@@ -207,7 +207,8 @@ def _chain(
         hit_motion_figure=config.hit_motion_figures,
     )
     optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task)
-    drawer.draw(
+    drawer.submit_on(  # Figure 4 there too: cma has imported matplotlib, worker 0 has a longer learner
+        1,
         "badminton_twin.reports.model_figures:frf_figure",
         ident.frf.frequency_hz,
         ident.frf.g,
