@@ -171,3 +171,15 @@ def test_every_factor_fitted_ends_no_worse_than_the_truth_from_the_frf_start(tmp
     p = res.parameters()
     for k in FREE_KEYS:
         assert p[k]["value"] == pytest.approx(getattr(truth, k), rel=0.03), k
+
+
+def test_a_held_factor_keeps_its_nominal_value_and_a_point_interval(tmp_path: Path, capsys):
+    _log(tmp_path, "a.csv", ModelVariation(rotor_inertia_scale=1.05), 1, ENC, 0, 1.0)
+    out = tmp_path / "cal.json"
+    args = ["calibrate", str(tmp_path / "a.csv"), "--out", str(out), "--json"]
+    assert main([*args, "--hold", "racket_inertia_scale", "--hold", "flex_damping_scale"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for k in ("racket_inertia_scale", "flex_damping_scale"):
+        assert doc["parameters"][k] == {"value": 1.0, "ci_low": 1.0, "ci_high": 1.0}
+    rotor = doc["parameters"]["rotor_inertia_scale"]
+    assert rotor["ci_low"] < rotor["value"] < rotor["ci_high"]
