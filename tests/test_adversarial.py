@@ -258,6 +258,8 @@ def _checkpoint_meta_cases() -> dict[str, dict]:
         "episode-string": {"episode": "2"},
         "config-list": {"config": [1, 2]},
         "config-string-count": {"config": {"policy_centres": ["a", "b"]}},
+        "config-number-string": {"config": {"alpha": "0.002"}},  # issue 28, class 6
+        "config-number-bool": {"config": {"gamma": True}},
         "features-huge": {"features": {"low": [-1, -1], "high": [1, 1], "n_centres": [200000, 150000]}},
         "algo-other": {"algo": "enac"},
         "env-other": {"env_id": "CartPole-v1"},
