@@ -84,6 +84,11 @@ class Background:
         self._pending.append(fut)
         return fut
 
+    def run_here(self, target: Target, *args: Any, **kwargs: Any) -> Any:
+        """``target(*args, **kwargs)`` in this process, now (a job named ``"module:function"``
+        imports its module only now): for a job that has this process to itself at the end."""
+        return _run(target, args, kwargs)
+
     def draw(self, target: Target, *args: Any, **kwargs: Any) -> None:
         """A job whose result is a file (a figure): waited for when the block ends."""
         self.submit(target, *args, **kwargs)

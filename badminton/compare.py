@@ -83,10 +83,16 @@ class CompareConfig:
     plan_ts_s: float = 0.001  #: planner sampling time
     video: bool = False  #: also film every serve side by side (serves.mp4; needs GL and the [video] extra)
     switching_episodes: int = 200  #: the switching learner's episodes (open_question.SWITCHING_EPISODES)
+    #: mNAC's episodes on the time-optimal task (the open question); None: ``switching_episodes``
+    mnac_min_episodes: int | None = None
     verdicts: bool = True  #: give every column a shortened validation verdict (open_question.verdict)
     parallel_figures: bool = True  #: the side jobs in two worker processes (badminton/background.py)
     #: the training runs' own hit_motion.png (train/, switching/); the report's Figure 7 is the served motion
     hit_motion_figures: bool = True
+    #: the optimum of eq. (9) in the open question's section (open_question.reward_optimum_summary)
+    reward_optimum: bool = True
+    #: every figure; False (``--quick``): not those of ``compare_figures.QUICK_LEFT_OUT``
+    all_figures: bool = True
     #: run the whole chain on the calibrated twin of this file (``badminton calibrate --out``)
     calibration: Path | None = None
 
@@ -187,9 +193,8 @@ def _chain(
     rng = np.random.default_rng(config.seed)
     # the paper's mNAC on the time-optimal task (the open question): it needs nothing of what
     # follows, so the first worker trains it from the start
-    mnac_min = drawer.submit_on(
-        0, _MNAC_MIN, out / "mnac_min", config.seed, config.switching_episodes, config.calibration
-    )
+    mm_episodes = config.switching_episodes if config.mnac_min_episodes is None else config.mnac_min_episodes
+    mnac_min = drawer.submit_on(0, _MNAC_MIN, out / "mnac_min", config.seed, mm_episodes, config.calibration)
 
     # 1. identification (Section III, Figure 4)
     steps.step("identify")
@@ -206,9 +211,9 @@ def _chain(
         calibration=config.calibration,
         hit_motion_figure=config.hit_motion_figures,
     )
-    optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task)
-    drawer.submit_on(  # Figure 4 there too: cma has imported matplotlib, worker 0 has a longer learner
-        1,
+    optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task) if config.reward_optimum else None
+    drawer.submit_on(  # Figure 4 after the first worker's learner (the second's trains longer)
+        0,
         "badminton_twin.reports.model_figures:frf_figure",
         ident.frf.frequency_hz,
         ident.frf.g,
@@ -244,7 +249,8 @@ def _chain(
     )
     steps.step("serve model-based")
     serves = {key: runner.run(c, np.random.default_rng(config.seed)) for key, c in ctrls.items()}
-    figures = figs.draw_model_based(drawer, out, twin, task, plan, serves, ctrls["mpc"])
+    left_out = () if config.all_figures else figs.QUICK_LEFT_OUT
+    figures = figs.draw_model_based(drawer, out, twin, task, plan, serves, ctrls["mpc"], left_out)
 
     # 3. mNAC (Algorithm 1; Figure 6) or a given policy
     steps.step("train mNAC")
@@ -276,17 +282,14 @@ def _chain(
 
     # 5. figures 7, 8, 10 and every motion in one figure (drawn by the workers)
     mnac_policy = load_policy(policy_path).policy
-    figures += figs.draw_model_free(drawer, out, task, twin.drive_limit_v, serves, ctrls["mnac"], mnac_policy)
-
-    # 6. one Rerun recording with every serve
-    drawer.draw(
-        _RECORD,
-        out / "serves.rrd",
-        twin,
-        list(serves.items()),
-        task=task,
-        vision={"vision": ctrls["vision"].vision_log()},
+    figures += figs.draw_model_free(
+        drawer, out, task, twin.drive_limit_v, serves, ctrls["mnac"], mnac_policy, left_out
     )
+
+    # 6. one Rerun recording with every serve: here, at the end (this process is idle then,
+    # while the workers draw the figures)
+    record = (out / "serves.rrd", twin, list(serves.items()))
+    vision_log = {"vision": ctrls["vision"].vision_log()}
     video_note = _video(out, twin, serves) if config.video else None
 
     # 7. the table and the report
@@ -355,6 +358,7 @@ def _chain(
         calibration=cal,
     )
     steps.step("figures, recording")
+    drawer.run_here(_RECORD, *record, task=task, vision=vision_log)
     return summary, copies
 
 

@@ -211,7 +211,7 @@ def _cell(v: Any, fmt: str) -> str:
 
 def section(
     columns: dict[str, dict[str, Any]],
-    optimum: dict[str, Any],
+    optimum: dict[str, Any] | None,
     t_star_s: float,
     mnac_eq9_total: float | None,
     validated: bool = True,
@@ -276,6 +276,12 @@ def section(
         failed = columns[k]["verdict"]["failed_checks"]
         if failed:
             lines.append(f"{k} fails: {'; '.join(failed)}.")
+    if optimum is None:  # --quick
+        lines += [
+            "",
+            "**The optimum of eq. (9)**: not computed in a quick run (`--quick`); `badminton compare` does.",
+        ]
+        return "\n".join(lines) + "\n"
     gap = (
         ""
         if mnac_eq9_total is None
@@ -331,7 +337,7 @@ def add_to_report(
         curve = (curves or {}).get(key)
         to_band = None if curve is None else first_in_band(*curve, t_star)
         table[headers.get(key, key)] = {"score": sc, "episodes": n, "verdict": v, "to_band": to_band}
-    optimum = optimum.result()  # reward_optimum_summary(model, task), computed meanwhile
+    optimum = None if optimum is None else optimum.result()  # reward_optimum_summary(model, task), meanwhile
     mnac = columns.get("mnac")
     mnac_total = None if mnac is None else mnac[2].get("total_reward")
     text = section(table, optimum, t_star, mnac_total, validated=verdicts)

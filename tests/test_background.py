@@ -36,3 +36,14 @@ def test_results_and_failures_come_back() -> None:
         assert fut.result().tolist() == [1, 2, 3]
     with pytest.raises(ZeroDivisionError), Background(parallel=True) as bg:
         bg.submit("operator:truediv", 1, 0)
+
+
+def test_a_job_run_here_runs_in_this_process() -> None:
+    """``run_here``: a named job in the caller, now (the workers run in other processes)."""
+    import os
+
+    with Background() as bg:
+        there = bg.submit("os:getpid")
+        here = bg.run_here("os:getpid")
+        assert here == os.getpid()
+        assert there.result() != os.getpid()

@@ -12,17 +12,16 @@ import pytest
 
 from badminton_twin.cli import main
 
+#: the figures of a --quick run (compare_figures.QUICK_LEFT_OUT are left out: compare draws them)
 FIGURES = (
     "fig4_frf.png",
     "fig5_motion_plan.png",
     "fig6_learning_curve.png",
     "fig7_motion_mnac.png",
-    "fig8_rewards.png",
-    "fig9_policy_plan.png",
     "fig10_policy_mnac.png",
-    "fig_motion_mpc.png",
     "fig_motions.png",
 )
+QUICK_LEFT_OUT = ("fig8_rewards.png", "fig9_policy_plan.png", "fig_motion_mpc.png")
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +51,10 @@ def test_report_folder_has_table_figures_recording_and_readme(quick_report):
     )
     for name in FIGURES:
         assert f"]({name})" in readme, name
+    for name in QUICK_LEFT_OUT:  # said, not drawn
+        assert not (out / name).exists(), name
+        assert f"]({name})" not in readme, name
+    assert readme.count("`--quick` leaves it out") == len(QUICK_LEFT_OUT)
     assert "## Where the twin differs from the paper" in readme
     assert "badminton compare --out" in readme
     assert "--seed 3" in readme
@@ -200,12 +203,14 @@ def test_bad_compare_input(args, message, tmp_path, capsys):
 
 
 def test_the_open_question_has_mnac_on_the_time_optimal_task(quick_report):
-    """The paper's learner on the time-optimal task beside the switching learner, as many
-    perturbed episodes: T and episodes to 5 % of T*, whatever they are (--quick: no verdicts,
-    unless its serve cannot run at all)."""
+    """The paper's learner on the time-optimal task beside the switching learner, on perturbed
+    episodes (as many as it without --quick; --quick: mNAC's own 30): T and episodes to 5 % of T*,
+    whatever they are (--quick: no verdicts, unless its serve cannot run at all)."""
+    from badminton_twin.commands.compare import QUICK_EPISODES, QUICK_SWITCHING_EPISODES
+
     oq = json.loads((quick_report / "summary.json").read_text())["open_question"]["columns"]
     mm, sw = oq["mNAC on the time-optimal task"], oq["model-free time-optimal (switching)"]
-    assert mm["episodes"] == sw["episodes"]
+    assert (mm["episodes"], sw["episodes"]) == (QUICK_EPISODES, QUICK_SWITCHING_EPISODES)
     assert "episodes_to_5pct" in mm
     assert sw["episodes_to_5pct"] is not None
     assert 1 <= sw["episodes_to_5pct"] <= sw["episodes"]

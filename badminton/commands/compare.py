@@ -9,9 +9,10 @@ from pathlib import Path
 
 from badminton_twin.cli_types import seed
 
-#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner and mNAC on the
-#: time-optimal task 60 each (200), no column is validated (100 combined serves and every sweep
-#: each without it), the training runs draw no hit_motion.png of their own (docs/speed.md).
+#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner 60 and mNAC on the
+#: time-optimal task 30 (200 each), no column is validated (100 combined serves and every sweep
+#: each without it), no optimum of eq. (9), Figures 8, 9 and the MPC's own motion are not drawn
+#: (compare_figures.QUICK_LEFT_OUT), nor the training runs' own hit_motion.png (docs/speed.md).
 QUICK_EPISODES = 30
 QUICK_SWITCHING_EPISODES = 60
 
@@ -36,9 +37,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument(
         "--quick",
         action="store_true",
-        help=f"smoke run of a few seconds: mNAC {QUICK_EPISODES} episodes, the switching learner and "
-        f"mNAC on the time-optimal task {QUICK_SWITCHING_EPISODES} each (200 each without it), no "
-        "validation verdicts, the training runs' own hit-motion figures left out",
+        help=f"smoke run of a few seconds: mNAC {QUICK_EPISODES} episodes, the switching learner "
+        f"{QUICK_SWITCHING_EPISODES} and mNAC on the time-optimal task {QUICK_EPISODES} (200 each without "
+        "it), no validation verdicts, no optimum of eq. (9); Figures 8, 9, the MPC's own motion and the "
+        "training runs' own hit-motion figures left out",
     )
     p.add_argument(
         "--calibration",
@@ -89,7 +91,14 @@ def run(args: argparse.Namespace) -> int:
 
         load_policy(policy)
     quick = (
-        {"switching_episodes": QUICK_SWITCHING_EPISODES, "verdicts": False, "hit_motion_figures": False}
+        {
+            "switching_episodes": QUICK_SWITCHING_EPISODES,
+            "mnac_min_episodes": QUICK_EPISODES,
+            "verdicts": False,
+            "all_figures": False,
+            "reward_optimum": False,
+            "hit_motion_figures": False,
+        }
         if args.quick
         else {}
     )

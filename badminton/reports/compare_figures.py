@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -218,6 +218,9 @@ def motions_overlay(
 
 # ---------------------------------------------------------------- compare's jobs for its workers
 _HERE = "badminton_twin.reports.compare_figures"
+#: What ``compare --quick`` leaves out (0.25-0.4 CPU-s each): Figure 8's rewards, Figure 9's
+#: bang-bang map and the MPC's own motion (its motion is in ``fig_motions.png`` too).
+QUICK_LEFT_OUT = ("fig8_rewards.png", "fig9_policy_plan.png", "fig_motion_mpc.png")
 
 
 class MeanAction:
@@ -235,9 +238,17 @@ class MeanAction:
 
 
 def draw_model_based(
-    drawer: Any, out: Path, twin: Any, task: ServeTask, plan: Any, serves: Mapping[str, Any], mpc: Any
+    drawer: Any,
+    out: Path,
+    twin: Any,
+    task: ServeTask,
+    plan: Any,
+    serves: Mapping[str, Any],
+    mpc: Any,
+    leave_out: Collection[str] = (),
 ) -> list[str]:
-    """Figures 5 and 9 of the paper and the MPC's motion, handed to ``drawer``; their file names."""
+    """Figures 5 and 9 of the paper and the MPC's motion, handed to ``drawer``; the file names
+    of those drawn (all but ``leave_out``)."""
 
     limit = twin.drive_limit_v
     motions = {
@@ -251,8 +262,11 @@ def draw_model_based(
             f"= (1 + {mpc.config.margin:g}) T*",
         ),
     }
+    motions = {k: v for k, v in motions.items() if k not in leave_out}
     for name, (serve, title) in motions.items():
         drawer.draw(f"{_HERE}:hit_motion", serve.trace, task, title, out / name, limit_v=limit)
+    if "fig9_policy_plan.png" in leave_out:
+        return list(motions)
     accel = twin.nominal_acceleration_rad_s2()
     v = np.linspace(-1.0, 8.0, 300)
     drawer.draw(
@@ -277,8 +291,10 @@ def draw_model_free(
     serves: Mapping[str, Any],
     mnac_ctrl: Any,
     policy: Any,
+    leave_out: Collection[str] = (),
 ) -> list[str]:
-    """Figures 7, 8 and 10 of the paper and every motion in one figure, handed to ``drawer``."""
+    """Figures 7, 8 and 10 of the paper and every motion in one figure, handed to ``drawer``
+    (all but ``leave_out``); the file names of those drawn."""
 
     drawer.draw(
         f"{_HERE}:hit_motion",
@@ -297,9 +313,10 @@ def draw_model_free(
         out / "fig_motions.png",
         limit_v=limit,
     )
-    drawer.draw(
-        f"{_HERE}:immediate_rewards", {k: r.trace for k, r in serves.items()}, out / "fig8_rewards.png"
-    )
+    if "fig8_rewards.png" not in leave_out:
+        drawer.draw(
+            f"{_HERE}:immediate_rewards", {k: r.trace for k, r in serves.items()}, out / "fig8_rewards.png"
+        )
     drawer.draw(
         f"{_HERE}:policy_map",
         MeanAction(policy),
@@ -309,4 +326,5 @@ def draw_model_free(
         out / "fig10_policy_mnac.png",
         limit_v=limit,
     )
-    return ["fig7_motion_mnac.png", "fig_motions.png", "fig8_rewards.png", "fig10_policy_mnac.png"]
+    drawn = ["fig7_motion_mnac.png", "fig_motions.png", "fig8_rewards.png", "fig10_policy_mnac.png"]
+    return [name for name in drawn if name not in leave_out]

@@ -306,12 +306,12 @@ def write_readme(
         if (out / name).exists() if drawn is None else name in drawn:
             text += [f"### {caption}", "", f"![{caption}]({name})", ""]
         else:
-            text += [
-                f"### {caption}",
-                "",
-                "(not produced: the policy was given, not trained in this run)",
-                "",
-            ]
+            why = (
+                "(not produced: the policy was given, not trained in this run)"
+                if name == "fig6_learning_curve.png"
+                else "(not drawn: `--quick` leaves it out; `badminton compare` draws it)"
+            )
+            text += [f"### {caption}", "", why, ""]
     text += [
         "Every serve is in the Rerun recording `serves.rrd` (`rerun serves.rrd`), under "
         + ", ".join(f"`/serves/{k}`" for k in scores)
