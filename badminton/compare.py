@@ -195,6 +195,7 @@ def _chain(
     # follows, so the first worker trains it from the start
     mm_episodes = config.switching_episodes if config.mnac_min_episodes is None else config.mnac_min_episodes
     mnac_min = drawer.submit_on(0, _MNAC_MIN, out / "mnac_min", config.seed, mm_episodes, config.calibration)
+    drawer.submit_on(0, f"{_FIGURES}:warm_up")  # while identification goes on here (--quick)
 
     # 1. identification (Section III, Figure 4)
     steps.step("identify")
@@ -212,8 +213,8 @@ def _chain(
         hit_motion_figure=config.hit_motion_figures,
     )
     optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task) if config.reward_optimum else None
-    drawer.submit_on(  # Figure 4 after the first worker's learner (the second's trains longer)
-        0,
+    drawer.submit_on(  # Figure 4 in the worker whose learner ends first (--quick: the first)
+        0 if mm_episodes < config.switching_episodes else 1,
         "badminton_twin.reports.model_figures:frf_figure",
         ident.frf.frequency_hz,
         ident.frf.g,

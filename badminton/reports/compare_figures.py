@@ -26,6 +26,11 @@ def _pyplot() -> Any:
     return plt
 
 
+def warm_up() -> None:
+    """Import matplotlib now: a worker job for the time its process would wait for work."""
+    _pyplot()
+
+
 def _motion_window(trace: ServeTrace, after_s: float = 0.03) -> np.ndarray:
     """Samples from the controller's start until shortly after the hit angle is crossed."""
     t = trace.time_s
