@@ -111,13 +111,20 @@ def _overlay_lines(trace: ServeTrace, i: int, slow: bool, factor: float) -> list
     ]
 
 
-def _writer(path: Path, fps: int):
+def _video_extra() -> Any:
+    """imageio.v2, with imageio-ffmpeg importable (the [video] extra), or a one-line TwinError."""
     try:
         import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401
     except ImportError:
         raise TwinError(
             "writing a video needs imageio and imageio-ffmpeg: pip install 'badminton-twin[video]'"
         ) from None
+    return imageio
+
+
+def _writer(path: Path, fps: int):
+    imageio = _video_extra()
     try:
         return imageio.get_writer(
             str(path), format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p", macro_block_size=8
@@ -130,13 +137,9 @@ def check_video_possible(twin: Twin) -> None:
     """TwinError (one line) unless a video can be made here: the [video] extra with its ffmpeg
     binary, and an offscreen OpenGL context (one 8 x 8 frame of ``twin`` is rendered). A
     command that films at its end (``compare --video``) calls it before any work."""
-    try:
-        import imageio.v2  # noqa: F401
-        import imageio_ffmpeg
-    except ImportError:
-        raise TwinError(
-            "writing a video needs imageio and imageio-ffmpeg: pip install 'badminton-twin[video]'"
-        ) from None
+    _video_extra()
+    import imageio_ffmpeg
+
     try:
         imageio_ffmpeg.get_ffmpeg_exe()
     except RuntimeError as exc:  # no ffmpeg binary
