@@ -38,6 +38,7 @@ import numpy as np
 
 from badminton_twin.control.errors import ControlError, require_positive
 from badminton_twin.control.lti import FrictionTerms, LtiModel
+from badminton_twin.control.signal_lite import ss2tf, tf2ss
 from badminton_twin.twin.model import Twin
 
 #: Largest |mean acceleration| accepted over a measured stretch (rad/s^2).
@@ -217,9 +218,8 @@ def position_model_from_tf(
     """Realize G(s) = num / den (u -> q, relative degree >= 2) with outputs (q, qdot = C_q A x)."""
     scale = float(den[0])
     import scipy.linalg  # here, not at the top (start-up of the commands that do not fit)
-    import scipy.signal
 
-    a_n, b_n, c_n, d_n = scipy.signal.tf2ss(np.asarray(num) / scale, np.asarray(den) / scale)
+    a_n, b_n, c_n, d_n = tf2ss(np.asarray(num) / scale, np.asarray(den) / scale)
     if abs(float(d_n[0, 0])) > 1e-12 or abs((c_n @ b_n).item()) > 1e-9 * max(1.0, float(np.abs(c_n).max())):
         raise ControlError("the model's position response must have relative degree >= 2")
     _, t = scipy.linalg.matrix_balance(a_n, permute=False, separate=False)
@@ -238,9 +238,7 @@ def friction_pole(model: LtiModel) -> tuple[np.ndarray, np.ndarray, float, float
     """
     if np.any(model.d != 0.0):
         raise ControlError("friction correction needs a strictly proper model (D = 0)")
-    import scipy.signal  # here, not at the top
-
-    num, den = scipy.signal.ss2tf(model.a, model.b, model.c[:1], np.zeros((1, 1)))
+    num, den = ss2tf(model.a, model.b, model.c[:1], np.zeros((1, 1)))
     num = np.real(num[0])
     num = num[int(np.argmax(np.abs(num) > 1e-9 * np.max(np.abs(num)))) :]  # drop round-off leading terms
     poles = np.roots(den)

@@ -15,9 +15,9 @@
 
        G(f) = S_rq(f) / S_ru(f)
 
-   with Welch cross spectra (scipy.signal.csd) over whole periods of the multisine
-   (boxcar window, no overlap, first period dropped as the transient), read at the
-   excited lines only; coherences gamma^2_rq and gamma^2_ru are reported.
+   with Welch cross spectra (scipy.signal.csd's, in numpy: signal_lite.py) over whole
+   periods of the multisine (boxcar window, no overlap, first period dropped as the
+   transient), read at the excited lines only; coherences gamma^2_rq and gamma^2_ru are reported.
    q_k and u_k are paired at the same instant (the state before the physics step that
    applies u_k): for MuJoCo's semi-implicit Euler this pairing has no half-sample delay.
 3. **Parametric fit.** The hit axis has no spring, so the integrator is structural:
@@ -46,6 +46,7 @@ import numpy as np
 from badminton_twin.control.errors import ControlError, require_positive
 from badminton_twin.control.friction import FrictionConfig, correct_friction_pole, identify_friction
 from badminton_twin.control.lti import LtiModel
+from badminton_twin.control.signal_lite import csd_periods, tf2ss, welch_periods
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 
@@ -232,14 +233,14 @@ def estimate_frf(data: ExcitationData) -> FrfEstimate:
     p = data.period_samples
     sl = slice(p, None)  # drop the first period (transient)
     r, u, q = data.r_v[sl], data.u_v[sl], data.q_rad[sl]
-    kw = {"fs": data.fs_hz, "window": "boxcar", "nperseg": p, "noverlap": 0, "detrend": False}
-    import scipy.signal  # here, not at the top: its import costs more than `plan` itself
-
-    f, s_rq = scipy.signal.csd(r, q, **kw)
-    _, s_ru = scipy.signal.csd(r, u, **kw)
-    _, s_rr = scipy.signal.welch(r, **kw)
-    _, s_qq = scipy.signal.welch(q, **kw)
-    _, s_uu = scipy.signal.welch(u, **kw)
+    # scipy.signal.csd / welch with a boxcar window over whole periods, no overlap, no detrend,
+    # in numpy (signal_lite.py: bit-identical; importing scipy.signal costs more than this fit)
+    fs = data.fs_hz
+    f, s_rq = csd_periods(r, q, fs, p)
+    _, s_ru = csd_periods(r, u, fs, p)
+    _, s_rr = welch_periods(r, fs, p)
+    _, s_qq = welch_periods(q, fs, p)
+    _, s_uu = welch_periods(u, fs, p)
     idx = data.excited_lines
     # magnitude-squared coherence at the excited lines (elsewhere S_rr = 0)
     c_rq = np.abs(s_rq[idx]) ** 2 / (s_rr[idx] * s_qq[idx])
@@ -344,7 +345,6 @@ def fit_model(
 
     import scipy.linalg  # here, not at the top (start-up of the commands that do not fit)
     import scipy.optimize
-    import scipy.signal
 
     theta0 = np.concatenate([b, a_full[:-1]])
     sol = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14, ftol=1e-14, max_nfev=2000)
@@ -355,7 +355,7 @@ def fit_model(
     # undo the time scaling: A = w0 A~, B = w0 B~, C = C~. G = H / s = N~ / (w0 s~ D~).
     num_n = b[::-1] / (w0 * a_full[-1])
     den_n = np.polymul(a_full[::-1] / a_full[-1], [1.0, 0.0])
-    a_n, b_n, c_n, d_n = scipy.signal.tf2ss(num_n, den_n)
+    a_n, b_n, c_n, d_n = tf2ss(num_n, den_n)
     if abs(float(d_n[0, 0])) > 1e-12:
         raise ControlError("internal: the fitted model is not strictly proper")  # pragma: no cover
     _, t = scipy.linalg.matrix_balance(a_n, permute=False, separate=False)
