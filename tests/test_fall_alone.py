@@ -1,8 +1,10 @@
 """The fall of the shuttle alone (``ServeRunner.fall_alone``: studies, validation).
 
 After the release the robot is frozen at its state then and the shuttle falls in a model of
-its own (the flight's, at the twin's step). The shuttle's coordinates are the full twin's to
-the last bit: the robot's rest does not reach them. The robot's rest itself wanders by about
+its own (the flight's, at the twin's step). Rolled from its own release point, the shuttle's
+coordinates are the full twin's to the last bit: the robot's rest does not reach them. The
+runner rolls it once per release attitude from the origin and moves it to each release point
+(``ShuttleAlone``): the same to round-off (1e-16), and independent of the serves before. The robot's rest itself wanders by about
 1e-9 rad in the full twin (the soft locks' residual), and that is what the shortcut leaves
 out; a serve then differs from the full fall's by what a 1e-9 rad start moves, within the
 tolerances below, with the same verdicts.
@@ -10,10 +12,13 @@ tolerances below, with the same verdicts.
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from badminton_twin.twin import ModelVariation, ServeConfig, ServeRunner, Twin, nominal_bang_bang
+from badminton_twin.twin.flight import FreeFlight
+from badminton_twin.twin.serve_timeline import ShuttleAlone
 from badminton_twin.twin.step.native import native_guard_available
 
 CONFIGS = [
@@ -35,7 +40,16 @@ def _runner(
 
 @pytest.mark.parametrize("config", CONFIGS, ids=["nominal", "offset-tilt", "tilt-drop-late"])
 @pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "varied"])
-def test_the_shuttle_falls_alone_as_in_the_full_twin(config: ServeConfig, variation: ModelVariation) -> None:
+def test_the_shuttle_falls_alone_as_in_the_full_twin(
+    config: ServeConfig, variation: ModelVariation, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rolled from its own point (not moved from the origin's): the full twin's to the last bit."""
+
+    def own_point(self: ShuttleAlone, first: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+        self.flight.data.warning.number[:] = 0
+        return self.flight.roll(first, nstep)[0], self.flight.data.warning.number.copy()
+
+    monkeypatch.setattr(ShuttleAlone, "fall", own_point)
     full, alone = (_runner(variation, config, a) for a in (False, True))
     ctrl = nominal_bang_bang(full.twin, config.task)
     plan = full._schedule(ctrl)
@@ -50,6 +64,48 @@ def test_the_shuttle_falls_alone_as_in_the_full_twin(config: ServeConfig, variat
     assert np.all(b.qpos[r + 1 :, robot] == b.qpos[r, robot])  # frozen
     wander = np.abs(a.qpos[r:, robot] - a.qpos[r, robot]).max()
     assert 0.0 < wander < 1e-7  # what the full twin's robot does meanwhile: its rest's residual
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["nominal", "offset-tilt", "tilt-drop-late"])
+def test_the_moved_fall_is_the_full_twins_to_round_off(config: ServeConfig) -> None:
+    full, alone = (_runner(VARIATIONS[1], config, a) for a in (False, True))
+    plan = full._schedule(nominal_bang_bang(full.twin, config.task))
+    a, b = full.fall(plan), alone.fall(plan)
+    sq = full.twin.addresses.shuttle_qpos
+    np.testing.assert_allclose(b.qpos[:, sq : sq + 7], a.qpos[:, sq : sq + 7], rtol=0, atol=1e-14)
+    v = full.twin.addresses.shuttle_qvel + full.twin.model.nq + 1  # in FALL_STATE: time, qpos, qvel
+    np.testing.assert_allclose(b.states[:, v : v + 6], a.states[:, v : v + 6], rtol=0, atol=1e-13)
+
+
+def _first_state(alone: ShuttleAlone, point: tuple[float, float, float]) -> np.ndarray:
+    """Released at rest at ``point`` at t = 20 ms, tilted 11.5 deg about x."""
+    m, d = alone.flight.model, alone.flight.data
+    mujoco.mj_resetData(m, d)
+    d.time = 0.02
+    d.qpos[:3] = point
+    d.qpos[3:7] = (np.cos(0.1), np.sin(0.1), 0.0, 0.0)
+    first = np.empty(alone.size)
+    mujoco.mj_getState(m, d, first, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return first
+
+
+def _fall_from(alone: ShuttleAlone, point: tuple[float, float, float], nstep: int) -> np.ndarray:
+    return alone.fall(_first_state(alone, point), nstep)[0]
+
+
+def test_a_moved_fall_does_not_depend_on_the_falls_before() -> None:
+    twin = Twin()
+    make = lambda: ShuttleAlone(FreeFlight(twin.model, twin.stepper.aero.config, twin.timestep_s))  # noqa: E731
+    fresh = _fall_from(make(), (0.541, 0.013, 2.16), 250)
+    used = make()
+    _fall_from(used, (0.5, 0.02, 1.9), 300)  # another point, a longer fall first
+    again = _fall_from(used, (0.541, 0.013, 2.16), 250)
+    np.testing.assert_array_equal(again, fresh)  # to the last bit: a row is its own scenario's
+    own = make().flight.roll(_first_state(make(), (0.541, 0.013, 2.16)), 250)[0]
+    assert np.abs(fresh - own).max() < 1e-14  # MuJoCo's own fall from that point, to round-off
+    dv = np.diff(fresh[:, 1:4], axis=0) - twin.timestep_s * fresh[1:, 8:11]
+    assert np.abs(dv).max() < 1e-15  # positions integrated from the velocities (semi-implicit Euler)
+    assert fresh[-1, 3] < 2.16 - 0.25  # it fell (about 0.3 m in 0.25 s)
 
 
 def _outcome(runner: ServeRunner) -> dict:

@@ -50,6 +50,7 @@ from badminton_twin.twin.serve_timeline import (
     FALL_STATE,
     Fall,
     Schedule,
+    ShuttleAlone,
     grid_steps,
     simulate_fall,
 )
@@ -98,11 +99,12 @@ class ServeRunner:
         self.fall_to_start = False
         #: after the release, freeze the robot and let the shuttle fall alone (a model of the
         #: shuttle alone at the twin's step): where nearly every serve has its own fall (a
-        #: study's, validation's). The shuttle's coordinates are the full twin's to the last
-        #: bit; the robot's rest, which wanders by about 1e-9 rad in the full twin, is not
+        #: study's, validation's), computed once per release attitude and moved to each release
+        #: point (ShuttleAlone). The shuttle's coordinates are the full twin's to round-off
+        #: (1e-16); the robot's rest, which wanders by about 1e-9 rad in the full twin, is not
         #: simulated (docs/speed.md: the serves within a stated tolerance, the same verdicts)
         self.fall_alone = False
-        self._alone: FreeFlight | None = None
+        self._alone: ShuttleAlone | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
         self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config, shape=twin.stepper.shape)
 
@@ -237,7 +239,7 @@ class ServeRunner:
         if self.fall_alone and compiled:
             if self._alone is None:
                 aero, shape = twin.stepper.aero.config, twin.stepper.shape
-                self._alone = FreeFlight(twin.model, aero, twin.timestep_s, shape)
+                self._alone = ShuttleAlone(FreeFlight(twin.model, aero, twin.timestep_s, shape))
             alone = self._alone
         self._fall = simulate_fall(
             twin,

@@ -13,7 +13,7 @@ from badminton_twin.twin.flight import FreeFlight
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.score import ServeTimes
 
-__all__ = ["FALL_STATE", "GRID_TOL_S", "Fall", "Schedule", "grid_steps", "simulate_fall"]
+__all__ = ["FALL_STATE", "GRID_TOL_S", "Fall", "Schedule", "ShuttleAlone", "grid_steps", "simulate_fall"]
 
 #: Tolerance of "a multiple of the physics step".
 GRID_TOL_S = 1e-9
@@ -77,12 +77,68 @@ def _offsets(m: mujoco.MjModel, spec: int) -> dict[int, int]:
     return out
 
 
-def _fall_alone(twin: Twin, alone: FreeFlight, arrays: tuple[np.ndarray, ...], r: int) -> None:
+class ShuttleAlone:
+    """The shuttle alone (:class:`~badminton_twin.twin.flight.FreeFlight` at the twin's step)
+    and its falls, computed once per release attitude and moved to each release point.
+
+    Before it nears anything the shuttle's fall does not depend on where it is: gravity is
+    uniform, the aerodynamics read its velocity and attitude, the model alone has no geom.
+    So the fall from a release point ``p`` is the fall from the origin (its attitude, spin and
+    time the same) moved by ``p``: the velocities and attitudes of the origin's fall, and the
+    positions integrated from ``p`` by them as MuJoCo integrates them (``p_k = p_(k-1) + h
+    v_k``, to the last bit). MuJoCo's own fall from ``p`` differs from it by round-off only
+    (its arithmetic of the centre of mass's offset depends on the position's magnitude: about
+    1e-16 m/s in velocity, 1e-16 m in position over a fall, ``tests/test_fall_alone.py``).
+    Computing it from the origin, not from the first serve's release point, keeps every serve's
+    fall independent of the serves before it (a study's rows of the worker count and order).
+    A fall with a MuJoCo warning is not kept (it is rolled again, serve by serve)."""
+
+    #: steps rolled beyond the fall asked for (a later start reuses the same roll)
+    MARGIN_STEPS = 64
+
+    def __init__(self, flight: FreeFlight) -> None:
+        self.flight = flight
+        m = flight.model
+        self._physics = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.size = mujoco.mj_stateSize(m, self._physics)
+        at = _offsets(m, int(self._physics))
+        S = mujoco.mjtState
+        self.pos_at, self.vel_at = at[S.mjSTATE_QPOS], at[S.mjSTATE_QVEL]
+        self.offsets = at
+        self._key: bytes | None = None
+        self._states = np.empty((0, self.size))  #: the origin's fall: the states after each step
+        self._warnings = np.zeros(0, dtype=np.int64)
+
+    def fall(self, first: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the states after each of ``nstep`` steps from ``first`` (full physics), the
+        warning counts at the end): the origin's fall moved to ``first``'s position."""
+        p0 = first[self.pos_at : self.pos_at + 3].copy()
+        origin = first.copy()
+        origin[self.pos_at : self.pos_at + 3] = 0.0
+        key = origin.tobytes()
+        if key != self._key or self._states.shape[0] < nstep:
+            da = self.flight.data
+            da.warning.number[:] = 0
+            states = self.flight.roll(origin, nstep + self.MARGIN_STEPS)[0]
+            warnings = da.warning.number.copy()
+            if warnings.any():  # not kept: this fall's own, from its own point
+                da.warning.number[:] = 0
+                return self.flight.roll(first, nstep)[0], da.warning.number.copy()
+            self._key, self._states, self._warnings = key, states, warnings
+        out = self._states[:nstep].copy()
+        h = float(self.flight.model.opt.timestep)
+        steps = h * out[:, self.vel_at : self.vel_at + 3]
+        out[:, self.pos_at : self.pos_at + 3] = np.cumsum(np.vstack((p0, steps)), axis=0)[1:]
+        return out, self._warnings
+
+
+def _fall_alone(twin: Twin, alone: ShuttleAlone, arrays: tuple[np.ndarray, ...], r: int) -> None:
     """States r+1..n of the fall with the robot frozen at its state after the release (state
     r) and the shuttle flown alone (``alone``: a model of the shuttle alone at the twin's
-    step, the flight's, :class:`~badminton_twin.twin.flight.FreeFlight`). Its coordinates
-    are the full twin's to the last bit (the robot's rest does not reach them: tested); the
-    robot's rest, which wanders by about 1e-9 rad in the full twin, is not simulated."""
+    step, the flight's, :class:`ShuttleAlone`). Its coordinates are the full twin's to
+    round-off (to the last bit when computed from its own point; the robot's rest does not
+    reach them: tested); the robot's rest, which wanders by about 1e-9 rad in the full twin,
+    is not simulated."""
     m, d = twin.model, twin.data
     qpos, qdot, states, counts = arrays
     n = qpos.shape[0] - 1
@@ -92,16 +148,14 @@ def _fall_alone(twin: Twin, alone: FreeFlight, arrays: tuple[np.ndarray, ...], r
     sq, sv = a.shuttle_qpos, a.shuttle_qvel
     full = np.empty(states.shape[1])
     mujoco.mj_getState(m, d, full, FALL_STATE)
-    ma, da = alone.model, alone.data
+    da = alone.flight.data
     da.time = d.time
-    da.warning.number[:] = 0  # this fall's own
     da.qpos[:] = d.qpos[sq : sq + 7]
     da.qvel[:] = d.qvel[sv : sv + 6]
-    physics = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    first = np.empty(mujoco.mj_stateSize(ma, physics))
-    mujoco.mj_getState(ma, da, first, physics)
-    small = alone.roll(first, n - r)[0]  # the shuttle alone, in MuJoCo
-    mine, its = _offsets(m, int(FALL_STATE)), _offsets(ma, int(physics))
+    first = np.empty(alone.size)
+    mujoco.mj_getState(alone.flight.model, da, first, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    small, warned = alone.fall(first, n - r)  # the shuttle alone, in MuJoCo
+    mine, its = _offsets(m, int(FALL_STATE)), alone.offsets
     S = mujoco.mjtState
     rows = states[r + 1 :]
     rows[:] = full  # the shuttle's part of the warmstart stays the release's: it does not reach the serve
@@ -111,7 +165,7 @@ def _fall_alone(twin: Twin, alone: FreeFlight, arrays: tuple[np.ndarray, ...], r
     qpos[r + 1 :] = d.qpos
     qpos[r + 1 :, sq : sq + 7] = small[:, its[S.mjSTATE_QPOS] : its[S.mjSTATE_QPOS] + 7]
     qdot[r + 1 :] = d.qvel[a.hit_qvel]
-    counts[r + 1 :] = d.warning.number + da.warning.number  # the shuttle alone's, at its end
+    counts[r + 1 :] = d.warning.number + warned  # the shuttle alone's, at its end
 
 
 def _record(twin: Twin, arrays: tuple[np.ndarray, ...], i: int) -> None:
@@ -133,7 +187,7 @@ def simulate_fall(
     release_offset_m: np.ndarray,
     release_tilt_deg: float,
     key: tuple[Any, ...],
-    alone: FreeFlight | None = None,
+    alone: ShuttleAlone | None = None,
 ) -> Fall:
     """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
     locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
