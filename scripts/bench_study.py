@@ -14,6 +14,13 @@ part written, and its CPU time (this process and its reaped children) is reporte
 serves per CPU-second, which separates the pool's own overhead from contention with
 other processes on the machine. Also checks that all configurations give identical rows.
 
+The study serve's cost against a benchmark serve (issue 26's target: at most 1.25 x), warm and
+interleaved: in this process, after 20 serves of each, a benchmark serve and the next study
+serve (``badminton_twin.study.worker.run_serve``: the scenario's twin, its fall, its row) take
+turns, each timed alone in CPU time (``time.process_time``); medians and means over
+``--serves`` pairs, their ratio and the study serve's extra CPU-ms. The same work, measured the
+same way: no start-up, imports, process, checkpoint files or first serve in either.
+
 Beside them, in CPU time and interleaved with the study configurations: a *benchmark serve*
 (the study's first controller, bang-bang by default, on the nominal twin, the fall cached as
 in ``scripts/bench_twin.py``), a study serve's cost against it (issue 26's target: at most
@@ -32,6 +39,7 @@ import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from badminton_twin.study import load_study, read_rows, run_study
 
@@ -87,6 +95,50 @@ def _bench_serves(n: int) -> tuple[float, int, int, float, int, float]:
     return per_serve, steps, start, raw, release, raw_alone
 
 
+def interleaved(spec: Any, n: int, warm: int = 20) -> dict[str, float]:
+    """Per-serve CPU of a benchmark serve and a study serve, taking turns (module docstring)."""
+    import statistics
+    import time
+
+    from badminton_twin.study.run import calibration_factors
+    from badminton_twin.study.scenarios import make_jobs
+    from badminton_twin.study.worker import RunContext, WorkerState, run_serve
+    from badminton_twin.twin import ServeRunner, Twin, nominal_bang_bang
+
+    ctx = RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene, (), calibration_factors(spec))
+    state = WorkerState(ctx)
+    jobs = make_jobs(spec)
+    tw = Twin()
+    runner = ServeRunner(tw)
+    ctrl = nominal_bang_bang(tw, runner.config.task)
+    for job in jobs[:warm]:
+        runner.run(ctrl)
+        run_serve(state, job)
+    clock = time.process_time
+    bench, study = [], []
+    for k in range(n):
+        c0 = clock()
+        runner.run(ctrl)
+        c1 = clock()
+        run_serve(state, jobs[(warm + k) % len(jobs)])
+        c2 = clock()
+        bench.append(c1 - c0)
+        study.append(c2 - c1)
+    b_med, s_med = statistics.median(bench), statistics.median(study)
+    b_mean, s_mean = statistics.fmean(bench), statistics.fmean(study)
+    return {
+        "pairs": n,
+        "benchmark_serve_cpu_ms_median": round(1e3 * b_med, 3),
+        "study_serve_cpu_ms_median": round(1e3 * s_med, 3),
+        "ratio_of_medians": round(s_med / b_med, 3),
+        "extra_cpu_ms_median": round(1e3 * (s_med - b_med), 3),
+        "benchmark_serve_cpu_ms_mean": round(1e3 * b_mean, 3),
+        "study_serve_cpu_ms_mean": round(1e3 * s_mean, 3),
+        "ratio_of_means": round(s_mean / b_mean, 3),
+        "extra_cpu_ms_mean": round(1e3 * (s_mean - b_mean), 3),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", type=Path, default=ROOT / "studies" / "hardware_mismatch.toml")
@@ -109,6 +161,7 @@ def main() -> int:
     results = {}
     reference = None
     load_before = os.getloadavg()
+    pairs = interleaved(spec, min(args.serves, 1000))
     bench: list[tuple[float, int, int, float, int, float]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, backend, workers, mode in configs:
@@ -158,6 +211,7 @@ def main() -> int:
         "benchmark_serve_raw_physics_limit_per_cpu_s": round(raw / steps, 1),
         "study_serve_raw_physics_limit_per_cpu_s": round(1.0 / study_limit_s, 1),
         "raw_shuttle_alone_steps_per_cpu_s": round(raw_alone),
+        "interleaved": pairs,
     }
     if args.json:
         print(json.dumps(summary))
@@ -173,10 +227,17 @@ def main() -> int:
             f"{r['rows_identical_to_serial']}"
         )
     print(
-        f"benchmark serve {summary['benchmark_serve_cpu_ms']:.2f} CPU-ms (cached fall; raw-physics limit "
+        f"warm, interleaved ({pairs['pairs']} pairs): benchmark serve {pairs['benchmark_serve_cpu_ms_median']:.2f}"
+        f" CPU-ms, study serve {pairs['study_serve_cpu_ms_median']:.2f} CPU-ms (medians) = "
+        f"x{pairs['ratio_of_medians']:.3f} (target <= 1.25), extra {pairs['extra_cpu_ms_median']:.2f} CPU-ms; "
+        f"means {pairs['benchmark_serve_cpu_ms_mean']:.2f} / {pairs['study_serve_cpu_ms_mean']:.2f} = "
+        f"x{pairs['ratio_of_means']:.3f}, extra {pairs['extra_cpu_ms_mean']:.2f}"
+    )
+    print(
+        f"whole study (serial, start-up and files included): benchmark serve {summary['benchmark_serve_cpu_ms']:.2f} CPU-ms (cached fall; raw-physics limit "
         f"{summary['benchmark_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s), study serve (serial) "
         f"{summary['study_serve_cpu_ms']:.2f} CPU-ms = x{summary['study_over_benchmark_serve']:.2f} of it "
-        f"(target <= 1.25; raw-physics limit with its fall {summary['study_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s)"
+        f"(raw-physics limit with its fall {summary['study_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s)"
     )
     print(
         f"scaling 1 -> 2 workers (process pool): x{summary['scaling_1_to_2_workers']:.2f} "

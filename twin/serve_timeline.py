@@ -105,6 +105,7 @@ class ShuttleAlone:
         S = mujoco.mjtState
         self.pos_at, self.vel_at = at[S.mjSTATE_QPOS], at[S.mjSTATE_QVEL]
         self.offsets = at
+        self.twin_offsets: dict[int, int] | None = None  #: _offsets of the runner's twin (FALL_STATE)
         self._key: bytes | None = None
         self._states = np.empty((0, self.size))  #: the origin's fall: the states after each step
         self._warnings = np.zeros(0, dtype=np.int64)
@@ -155,7 +156,9 @@ def _fall_alone(twin: Twin, alone: ShuttleAlone, arrays: tuple[np.ndarray, ...],
     first = np.empty(alone.size)
     mujoco.mj_getState(alone.flight.model, da, first, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     small, warned = alone.fall(first, n - r)  # the shuttle alone, in MuJoCo
-    mine, its = _offsets(m, int(FALL_STATE)), alone.offsets
+    if alone.twin_offsets is None:
+        alone.twin_offsets = _offsets(m, int(FALL_STATE))
+    mine, its = alone.twin_offsets, alone.offsets
     S = mujoco.mjtState
     rows = states[r + 1 :]
     rows[:] = full  # the shuttle's part of the warmstart stays the release's: it does not reach the serve
@@ -188,6 +191,7 @@ def simulate_fall(
     release_tilt_deg: float,
     key: tuple[Any, ...],
     alone: ShuttleAlone | None = None,
+    at_start: bool = False,
 ) -> Fall:
     """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
     locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
@@ -195,16 +199,19 @@ def simulate_fall(
     (and so the compiled aerodynamics, ``n_more`` = 0) the loop runs in C, in three parts
     around the release: the same fall to the last bit (tests/test_native.py). ``alone``
     (with the compiled aerodynamics only): after the release the robot is frozen and the
-    shuttle falls alone in that model (:func:`_fall_alone`)."""
+    shuttle falls alone in that model (:func:`_fall_alone`). ``at_start``: the twin is at that
+    start already (``ServeRunner._start``: reset, the start state, the axes locked), so it is
+    not reset again (the same state to the last bit)."""
     m, d = twin.model, twin.data
     qpos = np.empty((n + 1, m.nq))
     qdot = np.empty(n + 1)
     states = np.empty((n + 1, mujoco.mj_stateSize(m, FALL_STATE)))
     wrenches = np.empty((n + n_more, 6))
     body = twin.addresses.shuttle_body
-    twin.reset(start[0])
-    twin.set_hit_state(*start)
-    twin.lock_axes(True)
+    if not at_start:
+        twin.reset(start[0])
+        twin.set_hit_state(*start)
+        twin.lock_axes(True)
     d.ctrl[twin.addresses.ctrl_hit] = 0.0
     hv = twin.addresses.hit_qvel
     counts = np.zeros((n + 1, len(d.warning.number)), dtype=np.int64)

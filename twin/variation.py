@@ -61,24 +61,45 @@ class ModelVariation:
         """The factors in the order of :attr:`KEYS`."""
         return tuple(getattr(self, key) for key in self.KEYS)
 
-    def apply(self, model: mujoco.MjModel) -> mujoco.MjModel:
-        """Scale the parameters of ``model`` in place and return it."""
-        hit = model.joint("hit")
-        flex = model.joint("racket_flex")
-        for name in ("racket_shaft", "racket_head"):
-            b = model.body(name).id
+    def apply(self, model: mujoco.MjModel, where: VariedEntries | None = None) -> mujoco.MjModel:
+        """Scale the parameters of ``model`` in place and return it (``where``: the model's
+        :class:`VariedEntries`, looked up here if not given)."""
+        w = where if where is not None else VariedEntries.of(model)
+        for b in w.racket_bodies:
             model.body_mass[b] *= self.racket_inertia_scale
             model.body_inertia[b] *= self.racket_inertia_scale
-        model.dof_armature[hit.dofadr[0]] *= self.rotor_inertia_scale
-        model.actuator_gear[model.actuator("hit_motor").id, 0] *= self.drive_gain_scale
-        model.dof_damping[hit.dofadr[0]] *= self.bearing_friction_scale * self.viscous_friction_scale
-        model.dof_frictionloss[hit.dofadr[0]] *= self.bearing_friction_scale * self.coulomb_friction_scale
-        model.jnt_stiffness[flex.id] *= self.flex_stiffness_scale
-        model.dof_damping[flex.dofadr[0]] *= self.flex_damping_scale
+        model.dof_armature[w.hit_dof] *= self.rotor_inertia_scale
+        model.actuator_gear[w.motor, 0] *= self.drive_gain_scale
+        model.dof_damping[w.hit_dof] *= self.bearing_friction_scale * self.viscous_friction_scale
+        model.dof_frictionloss[w.hit_dof] *= self.bearing_friction_scale * self.coulomb_friction_scale
+        model.jnt_stiffness[w.flex_joint] *= self.flex_stiffness_scale
+        model.dof_damping[w.flex_dof] *= self.flex_damping_scale
         return model
 
 
 ModelVariation.KEYS = tuple(f.name for f in fields(ModelVariation))
+
+
+@dataclass(frozen=True)
+class VariedEntries:
+    """Where in one model :meth:`ModelVariation.apply` scales (looked up by name once)."""
+
+    racket_bodies: tuple[int, int]  #: racket_shaft, racket_head
+    hit_dof: int
+    motor: int  #: hit_motor
+    flex_joint: int
+    flex_dof: int
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> VariedEntries:
+        hit, flex = model.joint("hit"), model.joint("racket_flex")
+        return cls(
+            (int(model.body("racket_shaft").id), int(model.body("racket_head").id)),
+            int(hit.dofadr[0]),
+            int(model.actuator("hit_motor").id),
+            int(flex.id),
+            int(flex.dofadr[0]),
+        )
 
 
 class VariationApplier:
@@ -92,6 +113,9 @@ class VariationApplier:
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self._base = {name: getattr(model, name).copy() for name in ModelVariation.VARIED_ARRAYS}
+        #: the model's arrays (views of its memory, kept) with their base values
+        self._views = [(getattr(model, name), base) for name, base in self._base.items()]
+        self._where = VariedEntries.of(model)
         self._current: ModelVariation | None = ModelVariation()
 
     @property
@@ -101,8 +125,8 @@ class VariationApplier:
 
     def restore(self) -> None:
         """Put the base values back."""
-        for name, base in self._base.items():
-            np.copyto(getattr(self.model, name), base)
+        for view, base in self._views:
+            np.copyto(view, base)
         self._current = ModelVariation()
 
     def apply(self, variation: ModelVariation) -> mujoco.MjModel:
@@ -112,7 +136,7 @@ class VariationApplier:
             return self.model
         self.restore()
         self._current = None  # unknown until the scaling has gone through
-        variation.apply(self.model)
+        variation.apply(self.model, self._where)
         self._current = variation
         return self.model
 

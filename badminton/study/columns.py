@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import fields
 from typing import Any
 
@@ -44,9 +45,14 @@ def columns() -> list[str]:
     return [*ID_COLUMNS, *PARAMETERS, *score_columns()]
 
 
+@functools.cache
+def _column_names() -> tuple[str, ...]:
+    return tuple(columns())
+
+
 def blank_row(job: ServeJob) -> dict[str, Any]:
     """The row of ``job`` before it ran: its ids and parameters, no score, not a success."""
-    row: dict[str, Any] = {c: None for c in columns()}
+    row: dict[str, Any] = dict.fromkeys(_column_names())
     row.update(serve_id=job.serve_id, scenario=job.index, controller=job.controller, seed=job.seed)
     row.update(dict(job.params))
     row["success"] = False

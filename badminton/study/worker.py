@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import threading
 from collections.abc import Callable, Sequence
@@ -108,18 +109,30 @@ def serve_config(task: Any, params: dict[str, Any]) -> Any:
     )
 
 
+#: The camera parameters' names, each with the default camera's value
+_CAMERA_KEYS = (
+    ("camera_rate_hz", CameraConfig().rate_hz),
+    ("camera_latency_s", CameraConfig().latency_s),
+    ("camera_dropout", CameraConfig().dropout),
+    ("camera_noise_m", CameraConfig().depth_noise_m),
+)
+
+
 def camera_config(params: dict[str, Any]) -> Any:
     """The scenario's stereo camera (``camera_*`` parameters; the default camera's for the others)."""
+    return _camera(*(float(params.get(k, default)) for k, default in _CAMERA_KEYS))
 
+
+@functools.lru_cache(maxsize=256)
+def _camera(rate_hz: float, latency_s: float, dropout: float, noise_m: float) -> Any:
+    """The camera of these values (built once: a frozen dataclass, shared by the serves)."""
     base = CameraConfig()
     return dataclasses.replace(
         base,
-        rate_hz=float(params.get("camera_rate_hz", base.rate_hz)),
-        latency_s=float(params.get("camera_latency_s", base.latency_s)),
-        dropout=float(params.get("camera_dropout", base.dropout)),
-        pixel_noise_px=pixel_noise_for_depth_noise(
-            base, float(params.get("camera_noise_m", base.depth_noise_m))
-        ),
+        rate_hz=rate_hz,
+        latency_s=latency_s,
+        dropout=dropout,
+        pixel_noise_px=pixel_noise_for_depth_noise(base, noise_m),
     )
 
 
