@@ -12,6 +12,8 @@ tolerances below, with the same verdicts.
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -135,3 +137,35 @@ def test_the_shuttle_alone_gives_the_same_serve_on_both_step_backends() -> None:
     config = CONFIGS[1]
     a, b = (_outcome(_runner(VARIATIONS[1], config, True, step)) for step in ("c", "python"))
     assert a == b
+
+
+def _study_rows(order: slice) -> list[dict]:
+    """Rows of 6 scenarios of studies/hardware_mismatch.toml (every serve its own robot and
+    release point), the shuttle tilted by 12 deg in each, run in ``order`` on one worker state."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from badminton_twin.study import load_study
+    from badminton_twin.study.scenarios import make_jobs
+    from badminton_twin.study.worker import RunContext, WorkerState, run_serve
+
+    spec = load_study(Path(__file__).resolve().parents[1] / "studies" / "hardware_mismatch.toml")
+    tilted = lambda job: replace(job, params=(*job.params, ("release_tilt_deg", 12.0)))  # noqa: E731
+    jobs = [tilted(job) for job in make_jobs(spec)[:6]]
+    state = WorkerState(RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene))
+    rows = {job.index: run_serve(state, job)[0] for job in jobs[order]}
+    assert state.twin.stepper.backend == (os.environ.get("BADMINTON_TWIN_STEP") or "c")
+    return [rows[i] for i in sorted(rows)]
+
+
+@pytest.mark.skipif(not native_guard_available(), reason="installed without the compiled library")
+def test_a_studys_rows_do_not_depend_on_the_order_or_the_step_backend(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The moved fall is each scenario's own: the same rows run forwards, backwards and on the
+    Python step."""
+    forwards = _study_rows(slice(None))
+    assert len({(r["release_offset_x_m"], r["release_offset_z_m"]) for r in forwards}) == 6
+    assert _study_rows(slice(None, None, -1)) == forwards
+    monkeypatch.setenv("BADMINTON_TWIN_STEP", "python")
+    assert _study_rows(slice(None, None, -1)) == forwards

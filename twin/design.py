@@ -65,7 +65,7 @@ class RobotDesign:
 
     @property
     def nominal(self) -> bool:
-        return self == RobotDesign()
+        return self == SCENE_DESIGN
 
     def apply(self, model: mujoco.MjModel, base_gear: float | None = None) -> mujoco.MjModel:
         """Give ``model`` this design in place (the gear from ``base_gear`` when given, else
@@ -104,3 +104,7 @@ class RobotDesign:
         axis = np.array([0.0, math.sin(math.radians(tilt)), math.cos(math.radians(tilt))])
         shift = shift + _CORK_BEHIND_COM_M * (axis - np.array([0.0, 0.0, 1.0]))
         return tilt, shift, SKIRT_HELD_DROP_M if drop_height_m is None else drop_height_m
+
+
+#: The scene's own design (nothing changed)
+SCENE_DESIGN = RobotDesign()

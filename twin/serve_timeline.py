@@ -113,9 +113,9 @@ class ShuttleAlone:
     def fall(self, first: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
         """(the states after each of ``nstep`` steps from ``first`` (full physics), the
         warning counts at the end): the origin's fall moved to ``first``'s position."""
-        p0 = first[self.pos_at : self.pos_at + 3].copy()
+        pa, va = self.pos_at, self.vel_at
         origin = first.copy()
-        origin[self.pos_at : self.pos_at + 3] = 0.0
+        origin[pa : pa + 3] = 0.0
         key = origin.tobytes()
         if key != self._key or self._states.shape[0] < nstep:
             da = self.flight.data
@@ -127,9 +127,10 @@ class ShuttleAlone:
                 return self.flight.roll(first, nstep)[0], da.warning.number.copy()
             self._key, self._states, self._warnings = key, states, warnings
         out = self._states[:nstep].copy()
-        h = float(self.flight.model.opt.timestep)
-        steps = h * out[:, self.vel_at : self.vel_at + 3]
-        out[:, self.pos_at : self.pos_at + 3] = np.cumsum(np.vstack((p0, steps)), axis=0)[1:]
+        pos = out[:, pa : pa + 3]
+        np.multiply(out[:, va : va + 3], self.flight.model.opt.timestep, out=pos)  # h v_k
+        pos[0] += first[pa : pa + 3]
+        np.cumsum(pos, axis=0, out=pos)  # p_k = p_(k-1) + h v_k, one after another
         return out, self._warnings
 
 

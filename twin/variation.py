@@ -48,8 +48,8 @@ class ModelVariation:
     KEYS: ClassVar[tuple[str, ...]]
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            require_positive(f.name, getattr(self, f.name))
+        for key in self.KEYS:
+            require_positive(key, getattr(self, key))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, object]) -> ModelVariation:
@@ -78,6 +78,8 @@ class ModelVariation:
 
 
 ModelVariation.KEYS = tuple(f.name for f in fields(ModelVariation))
+#: No variation (what a restored model has)
+NOMINAL = ModelVariation()
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ class VariationApplier:
         #: the model's arrays (views of its memory, kept) with their base values
         self._views = [(getattr(model, name), base) for name, base in self._base.items()]
         self._where = VariedEntries.of(model)
-        self._current: ModelVariation | None = ModelVariation()
+        self._current: ModelVariation | None = NOMINAL
 
     @property
     def current(self) -> ModelVariation | None:
@@ -127,7 +129,7 @@ class VariationApplier:
         """Put the base values back."""
         for view, base in self._views:
             np.copyto(view, base)
-        self._current = ModelVariation()
+        self._current = NOMINAL
 
     def apply(self, variation: ModelVariation) -> mujoco.MjModel:
         """Restore the base values, scale them by ``variation``; a no-op when the model has

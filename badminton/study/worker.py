@@ -39,7 +39,7 @@ from badminton_twin.twin import (
 )
 from badminton_twin.twin.camera import CameraConfig, pixel_noise_for_depth_noise
 from badminton_twin.twin.court import DEFAULT_PLACEMENT, CourtPlacement
-from badminton_twin.twin.design import SCENE_FACE_ANGLE_DEG, RobotDesign
+from badminton_twin.twin.design import SCENE_DESIGN, SCENE_FACE_ANGLE_DEG, RobotDesign
 from badminton_twin.twin.model import load_model
 
 #: Studies' and validation's falls: the shuttle alone after the release, the robot frozen
@@ -140,6 +140,8 @@ def design_of(params: dict[str, Any]) -> RobotDesign:
     """The scenario's :class:`~badminton_twin.twin.design.RobotDesign` (the scene's for the
     parameters it does not set)."""
     given = {k: params[k] for k in DESIGN_PARAMETERS if params.get(k) is not None}
+    if not given:
+        return SCENE_DESIGN
     kinds = {"drive_authority_scale": float, "face_angle_deg": float, "shuttle_presentation": str}
     return RobotDesign(**{k: kinds[k](v) for k, v in given.items()})
 
