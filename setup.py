@@ -44,7 +44,12 @@ setup(
     ext_modules=[
         Extension(
             "badminton_twin.twin.step._shuttle_aero",
-            sources=["twin/step/plugin.c", "twin/step/stepper.c", "twin/step/serve_loops.c"],
+            sources=[
+                "twin/step/plugin.c",
+                "twin/step/stepper.c",
+                "twin/step/serve_loops.c",
+                "twin/step/flight_loop.c",
+            ],
             depends=["twin/step/stepper.h"],
             # no FMA contraction: the C guard decides as twin/step/stepper.py does, to the last bit
             extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],

@@ -300,3 +300,61 @@ def test_the_c_loop_hands_its_log_back_before_it_fills_as_python_logs(pair: _Pai
     assert (ev_a, sub_a, rng_a) == (ev_b, sub_b, rng_b)
     np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)
     assert a.score.to_dict() == b.score.to_dict()
+
+
+# ---------------------------------------------------------------------------- the free flight
+@needs_c
+def test_the_free_flight_is_the_same_on_both_backends() -> None:
+    """FreeFlight.fly in C (twin/step/flight_loop.c, stopping where Python looks) against its
+    Python loop: 240 launches drawn with one seed (tumbling, any court placement, towards the
+    net and away, cut short by a short time-out), every sample, every outcome and the flight
+    model's state after it equal to the last bit; the draw reaches the floor, the net and the
+    time-out."""
+    from dataclasses import fields
+
+    from badminton_twin.twin.court import CourtPlacement
+    from badminton_twin.twin.flight import FreeFlight
+
+    tw = Twin(step="c")
+    flights = {step: FreeFlight(tw.model, tw.stepper.aero.config, step=step) for step in ("c", "python")}
+    assert {step: f.backend for step, f in flights.items()} == {"c": "c", "python": "python"}
+    rng = np.random.default_rng(SEED)
+    ends = set()
+    for _ in range(240):
+        placement = CourtPlacement(
+            robot_x_m=rng.uniform(-2.0, 2.0),
+            robot_y_m=rng.uniform(-6.0, -0.5),
+            robot_yaw_deg=rng.uniform(-60, 60),
+        )
+        quat = rng.normal(size=4)
+        qpos = np.array([0.0, 0.0, rng.uniform(0.3, 2.5), *(quat / np.linalg.norm(quat))])
+        qvel = np.array([*rng.normal(0.0, 5.0, 3), *rng.normal(0.0, 20.0, 3)])
+        qvel[1] = 2.0 * abs(qvel[1])  # mostly towards the net
+        max_s = float(rng.choice([0.25, 10.0]))
+        a, b = (f.fly(qpos, qvel, placement, max_flight_s=max_s) for f in flights.values())
+        for field in fields(a):
+            x, y = getattr(a, field.name), getattr(b, field.name)
+            if isinstance(x, np.ndarray):
+                np.testing.assert_array_equal(x, y)
+            else:
+                assert x == y, field.name
+        fc, fp = flights["c"].data, flights["python"].data
+        np.testing.assert_array_equal(fc.qpos, fp.qpos)
+        np.testing.assert_array_equal(fc.qvel, fp.qvel)
+        ends.add("net" if a.hit_net else "floor" if a.landed else "timeout")
+    assert ends == {"net", "floor", "timeout"}
+
+
+def test_the_free_flight_follows_the_rule_of_the_backend() -> None:
+    """A serve's flight flies on its twin's step backend; C where the model has no compiled
+    aerodynamics is refused by name."""
+    from badminton_twin.twin.flight import FreeFlight
+
+    python = Twin(aero_plugin=False, step="python")
+    assert FreeFlight(python.model).backend == "python"
+    assert ServeRunner(python).free_flight.backend == "python"
+    with pytest.raises(TwinError, match=r"^step='c': "):
+        FreeFlight(python.model, step="c")
+    if native_guard_available():
+        assert ServeRunner(Twin(step="c")).free_flight.backend == "c"
+        assert ServeRunner(Twin(step="python")).free_flight.backend == "python"

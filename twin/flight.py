@@ -36,6 +36,8 @@ from mujoco import rollout
 from badminton_twin.twin.aero import AeroConfig, ShuttleAero
 from badminton_twin.twin.court import BWF, CourtDimensions, CourtPlacement
 from badminton_twin.twin.shape import ShuttleShape, Vec3
+from badminton_twin.twin.step.backend import StepBackend
+from badminton_twin.twin.step.flight_loop import FlightLoop, flight_backend
 from badminton_twin.twin.step.plugin import AERO_NUMERIC, AERO_NUMERIC_SIZE, AERO_PLUGIN, has_aero_plugin
 
 if TYPE_CHECKING:
@@ -113,14 +115,21 @@ class FreeFlight:
         aero: AeroConfig | None = None,
         timestep_s: float = 0.004,
         shape: ShuttleShape | None = None,
+        step: StepBackend | None = None,
     ) -> None:
-        """``shape``: the shuttle's, already read from ``model`` (the twin's stepper has it)."""
+        """``shape``: the shuttle's, already read from ``model`` (the twin's stepper has it);
+        ``step``: the backend of :meth:`fly`'s loop (a serve passes its twin's; None: C
+        where it can run, :func:`~badminton_twin.twin.step.flight_loop.flight_backend`)."""
         self.model = mujoco.MjModel.from_xml_string(_free_flight_xml(model, timestep_s))
         self.model.opt.gravity[:] = model.opt.gravity
         self.data = mujoco.MjData(self.model)
         self.aero = ShuttleAero(self.model, aero)
         self.shape = shape if shape is not None else ShuttleShape.of(model)
         self.mass_kg = float(model.body_subtreemass[model.body("shuttle").id])
+        #: "c" or "python": the loop of :meth:`fly`, chosen once
+        self.backend = flight_backend(step, self.aero.compiled)
+        self._loop = FlightLoop(self.model, self.data) if self.backend == "c" else None
+        self._reach = self.shape.reach_m
 
     def roll(self, state: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
         """``nstep`` steps of MuJoCo from ``state`` (its full physics, ``mjSTATE_FULLPHYSICS``),
@@ -148,89 +157,116 @@ class FreeFlight:
         court: CourtDimensions = BWF,
         max_flight_s: float = MAX_FLIGHT_S,
     ) -> FlightPath:
-        """The flight from the shuttle free joint's state (``qpos`` (7,), ``qvel`` (6,))."""
+        """The flight from the shuttle free joint's state (``qpos`` (7,), ``qvel`` (6,)): on
+        the backend chosen at construction (:attr:`backend`), the same flight either way."""
         m, d = self.model, self.data
         d.qpos[:] = qpos
         d.qvel[:] = qvel
-        shape, floor = self.shape, placement.floor_z_world_m
-        yaw = math.radians(placement.robot_yaw_deg)
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        xfrc, wrench, h = d.xfrc_applied[1], self.aero.wrench_now, float(m.opt.timestep)
-        compiled = self.aero.compiled  # MuJoCo computes the wrench in mj_step1
+        h = float(m.opt.timestep)
+        watch = FlightWatch(self.shape, self._reach, placement, court, h)
+        n = int(max_flight_s / h) + 1
+        if self._loop is not None:  # the same loop in C (twin/step/flight_loop.py)
+            pos, axes = self._loop.fly(watch, n)
+            return watch.path(np.arange(pos.shape[0]) * h, pos, axes)
         times: list[float] = []
-        pos: list[tuple[float, float, float]] = []
-        axes: list[tuple[float, float, float]] = []
-        crossing: tuple[float, float] | None = None
-        under = False
-        prev_y = math.nan
-        low: Vec3 = (math.nan, math.nan, math.inf)
-        reach = shape.reach_m
-        t_end, end = math.nan, "timeout"
+        samples: list[tuple[float, float, float]] = []
+        axes_: list[tuple[float, float, float]] = []
+        xfrc, wrench = d.xfrc_applied[1], self.aero.wrench_now
+        compiled = self.aero.compiled  # MuJoCo computes the wrench in mj_step1
         com, rot = d.xipos[1], d.xmat[1]
-        for k in range(int(max_flight_s / h) + 1):
+        look = watch.look
+        for k in range(n):
             mujoco.mj_step1(m, d)  # this state's kinematics and velocities (Euler: step1 + step2 = step)
             p = tuple(com.tolist())
             r = rot.tolist()
             ax = (r[2], r[5], r[8])
-            y = sy * p[0] + cy * p[1] + placement.robot_y_m
             times.append(k * h)
-            pos.append(p)
-            axes.append(ax)
-            if crossing is None and prev_y < 0.0 <= y:
-                f = -prev_y / (y - prev_y)
-                x_c = placement.to_court(_lerp(pos[-2], p, f))[0]
-                z0, z1 = shape.lowest_point(pos[-2], axes[-2])[2], shape.lowest_point(p, ax)[2]
-                crossing = (x_c, z0 + f * (z1 - z0) - floor - court.net_height_m(x_c))
-                top = shape.highest_z(_lerp(pos[-2], p, f), ax) - floor
-                under = top < court.net_centre_height_m - court.net_depth_m  # below the mesh: flies on
-                if crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m and not under:
-                    t_end, end = (k - 1 + f) * h, "net"
-                    break
-            if p[2] - reach <= floor:  # it may touch: its lowest point (else it is above reach)
-                low = shape.lowest_point(p, ax)
-                if low[2] <= floor:
-                    f = 1.0
-                    if k > 0:  # between the last two samples
-                        prev_low = shape.lowest_point(pos[-2], axes[-2])
-                        if prev_low[2] > floor:
-                            f = (prev_low[2] - floor) / (prev_low[2] - low[2])
-                            low = _lerp(prev_low, low, f)
-                    t_end, end = (k - 1 + f) * h, "floor"
-                    break
-            prev_y = y
+            samples.append(p)
+            axes_.append(ax)
+            if look(k, p, ax, (samples[-2], axes_[-2]) if k else None):
+                break
             if not compiled:
                 xfrc[:] = wrench(d)
             mujoco.mj_step2(m, d)
-        return self._path(times, pos, axes, floor, crossing, placement, low, t_end, end, under)
+        return watch.path(np.array(times), np.array(samples), np.array(axes_))
 
-    @staticmethod
-    def _path(
-        times: list[float],
-        pos: list[tuple[float, float, float]],
-        axes: list[tuple[float, float, float]],
-        floor: float,
-        crossing: tuple[float, float] | None,
-        placement: CourtPlacement,
-        low: tuple[float, ...],
-        t_end: float,
-        end: str,
-        under: bool,
-    ) -> FlightPath:
-        arr = np.array(pos)
+
+class FlightWatch:
+    """The flight's look at each sample (the net crossing, the touch-down): the one place
+    its decisions are taken, for the Python loop and for the C loop's stops
+    (:class:`~badminton_twin.twin.step.flight_loop.FlightLoop`)."""
+
+    def __init__(
+        self, shape: ShuttleShape, reach: float, placement: CourtPlacement, court: CourtDimensions, h: float
+    ) -> None:
+        """``reach``: ``shape.reach_m``; ``h``: the flight's step."""
+        self.shape, self.placement, self.court, self.h = shape, placement, court, h
+        self.floor = placement.floor_z_world_m
+        yaw = math.radians(placement.robot_yaw_deg)
+        self.cy, self.sy = math.cos(yaw), math.sin(yaw)
+        self.ry = placement.robot_y_m
+        self.reach = reach
+        self.prev_y = math.nan
+        self.crossing: tuple[float, float] | None = None
+        self.under = False
+        self.low: Vec3 = (math.nan, math.nan, math.inf)
+        self.t_end, self.end = math.nan, "timeout"
+
+    @property
+    def crossed(self) -> bool:
+        return self.crossing is not None
+
+    def court_y(self, p: tuple[float, ...]) -> float:
+        """The court y of a world point (the net's plane is y = 0)."""
+        return self.sy * p[0] + self.cy * p[1] + self.ry
+
+    def look(self, k: int, p: Vec3, ax: Vec3, prev: tuple[Vec3, Vec3] | None) -> bool:
+        """Sample k (centre of mass ``p``, axis ``ax``; ``prev``: sample k - 1's): whether
+        the flight ends here (at the net or on the floor)."""
+        shape, court, floor, h = self.shape, self.court, self.floor, self.h
+        y = self.sy * p[0] + self.cy * p[1] + self.ry
+        prev_y = self.prev_y
+        if self.crossing is None and prev_y < 0.0 <= y and prev is not None:
+            f = -prev_y / (y - prev_y)
+            x_c = self.placement.to_court(_lerp(prev[0], p, f))[0]
+            z0, z1 = shape.lowest_point(*prev)[2], shape.lowest_point(p, ax)[2]
+            self.crossing = (x_c, z0 + f * (z1 - z0) - floor - court.net_height_m(x_c))
+            top = shape.highest_z(_lerp(prev[0], p, f), ax) - floor
+            self.under = top < court.net_centre_height_m - court.net_depth_m  # below the mesh: flies on
+            if self.crossing[1] <= 0.0 and abs(x_c) <= court.post_x_m and not self.under:
+                self.t_end, self.end = (k - 1 + f) * h, "net"
+                return True
+        if p[2] - self.reach <= floor:  # it may touch: its lowest point (else it is above reach)
+            low = self.low = shape.lowest_point(p, ax)
+            if low[2] <= floor:
+                f = 1.0
+                if prev is not None:  # between the last two samples
+                    prev_low = shape.lowest_point(*prev)
+                    if prev_low[2] > floor:
+                        f = (prev_low[2] - floor) / (prev_low[2] - low[2])
+                        self.low = _lerp(prev_low, low, f)
+                self.t_end, self.end = (k - 1 + f) * h, "floor"
+                return True
+        self.prev_y = y
+        return False
+
+    def path(self, times: np.ndarray, pos: np.ndarray, axes: np.ndarray) -> FlightPath:
+        """The flight of the samples looked at (times (n,), centres of mass and axes (n, 3))."""
+        crossing, placement, end = self.crossing, self.placement, self.end
         landing: tuple[float, ...] | None = None
         if end == "floor":
-            landing = placement.to_court(low)[:2]  # type: ignore[arg-type]
+            landing = placement.to_court(self.low)[:2]
         elif end == "net" and crossing is not None:
             landing = (crossing[0], 0.0)  # it drops at the net's foot, on the server's side
         return FlightPath(
-            time_s=np.array(times),
-            position_m=arr,
-            axis=np.array(axes),
-            flight_time_s=None if end == "timeout" else float(t_end),
-            apex_height_m=float(arr[:, 2].max() - floor),
+            time_s=times,
+            position_m=pos,
+            axis=axes,
+            flight_time_s=None if end == "timeout" else float(self.t_end),
+            apex_height_m=float(pos[:, 2].max() - self.floor),
             net_clearance_m=None if crossing is None else float(crossing[1]),
             net_crossing_x_m=None if crossing is None else float(crossing[0]),
-            under_net=under and crossing is not None,
+            under_net=self.under and crossing is not None,
             landing_point_m=None if landing is None else (float(landing[0]), float(landing[1])),
             landed=end == "floor",
             hit_net=end == "net",

@@ -223,10 +223,20 @@ def _reward(
     n_rew = max(1, math.ceil((t_stop - t_start) / h - 1e-9))
     t_rew = t_start + h * np.arange(n_rew)
     t_rew = t_rew[t_rew <= t[-1] + 1e-12]
-    idx = np.clip(np.round((t_rew - t[0]) / dt).astype(int), 0, n - 1)
+    # np.clip(np.round(...)) by its ufuncs (rint is round's own for decimals=0): the same indices
+    idx = np.minimum(np.maximum(np.rint((t_rew - t[0]) / dt).astype(int), 0), n - 1)
     u_at = rec.u_cmd[idx]  # the command applied during [t_k, t_k + dt)
     state, action = task.reward_series(rec.qpos[idx, hq], rec.qdot[idx], u_at)
     return t_rew, state + action
+
+
+#: np.max without its Python wrapper (the same reduction)
+_MAX = np.maximum.reduce
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a vector, as it computes it (the square root of ``v . v``)."""
+    return math.sqrt(float(v.dot(v)))
 
 
 def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, Any]:
@@ -236,12 +246,12 @@ def _contact_fields(c: ContactRecord, t: np.ndarray, t_h: float) -> dict[str, An
         "intercepted": c.first_step >= 0,
         "contact_time_s": contact_t,
         "contact_time_error_s": None if contact_t is None else contact_t - t_h,
-        "contact_offset_m": None if cp is None or sweet is None else float(np.linalg.norm(cp - sweet)),
+        "contact_offset_m": None if cp is None or sweet is None else _norm(cp - sweet),
         "contact_offset_vertical_m": None if cp is None or sweet is None else float(cp[2] - sweet[2]),
         "racket_speed_at_contact_m_s": c.racket_speed_m_s,
         "first_contact_part": c.part,
         "shuttle_velocity_after_hit_m_s": None if after is None else [float(x) for x in after],
-        "shuttle_speed_after_hit_m_s": None if after is None else float(np.linalg.norm(after)),
+        "shuttle_speed_after_hit_m_s": None if after is None else _norm(after),
         "shuttle_spin_after_hit_rad_s": c.shuttle_spin_rad_s,
     }
 
@@ -285,7 +295,7 @@ def _outcome_fields(
             d.qvel[a.shuttle_qvel : a.shuttle_qvel + 6],
             placement,
         )
-        z_sim = float(np.max(rec.qpos[i : rec.steps + 1, a.shuttle_qpos + 2])) - floor
+        z_sim = float(_MAX(rec.qpos[i : rec.steps + 1, a.shuttle_qpos + 2])) - floor
         out["apex_height_m"] = float(max(z_sim, path.apex_height_m))
         out["net_clearance_m"] = path.net_clearance_m
         out["landing_point_m"] = None if path.landing_point_m is None else list(path.landing_point_m)
@@ -343,9 +353,13 @@ def score_serve(
     qpos, qd_arr = rec.qpos[:n], rec.qdot[:n]
     q_arr = qpos[:, a.hit_qpos]
     phase = _phases(rec, times, n)
-    motion = phase == PHASE_MOTION
+    # the states of the motion phase (phase == PHASE_MOTION), as a slice
+    motion = qd_arr[times.start_step + 1 : (rec.after_step + 1 if rec.after_step >= 0 else n)]
     t_rew, rew = _reward(rec, times, task, reward_dt_s, t, dt, a.hit_qpos)
-    u_motion = rec.u_cmd[times.start_step : (rec.after_step if rec.after_step >= 0 else n)]
+    u_motion = np.abs(rec.u_cmd[times.start_step : (rec.after_step if rec.after_step >= 0 else n)])
+    flex, rail, roll = (
+        float(x) for x in _MAX(np.abs(qpos[:, [a.flex_qpos, a.rail_qpos, a.roll_qpos]]), axis=0)
+    )
     i_h = min(n - 1, max(0, round((times.hit_time_s - t[0]) / dt)))
     contact = _contact_fields(rec.contact, t, times.hit_time_s)
     outcome, path = _outcome_fields(twin, rec, t, placement, flight)
@@ -356,15 +370,15 @@ def score_serve(
         qdot_at_hit_time_rad_s=float(qd_arr[i_h]),
         total_reward=float(rew.sum()),
         reward_steps=int(rew.size),
-        peak_abs_u_v=float(np.max(np.abs(u_motion))) if u_motion.size else 0.0,
-        time_at_saturation_s=float(np.count_nonzero(np.abs(u_motion) >= limit * (1 - 1e-9)) * dt),
+        peak_abs_u_v=float(_MAX(u_motion)) if u_motion.size else 0.0,
+        time_at_saturation_s=float(np.count_nonzero(u_motion >= limit * (1 - 1e-9)) * dt),
         drive_limit_v=limit,
         buffer_entered=rec.buffer_entered,
         buffer_entered_after_hit=rec.buffer_entered_after_hit,
-        peak_velocity_rad_s=float(np.max(qd_arr[motion])) if motion.any() else 0.0,
-        max_flex_angle_rad=float(np.max(np.abs(qpos[:, a.flex_qpos]))),
-        rail_max_abs_m=float(np.max(np.abs(qpos[:, a.rail_qpos]))),
-        roll_max_abs_rad=float(np.max(np.abs(qpos[:, a.roll_qpos]))),
+        peak_velocity_rad_s=float(_MAX(motion)) if motion.size else 0.0,
+        max_flex_angle_rad=flex,
+        rail_max_abs_m=rail,
+        roll_max_abs_rad=roll,
         release_time_s=times.release_time_s,
         drop_time_s=times.drop_time_s,
         hit_time_s=times.hit_time_s,

@@ -106,7 +106,10 @@ class ServeRunner:
         self.fall_alone = False
         self._alone: ShuttleAlone | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)
-        self.free_flight = FreeFlight(twin.model, twin.stepper.aero.config, shape=twin.stepper.shape)
+        stepper = twin.stepper
+        self.free_flight = FreeFlight(
+            twin.model, stepper.aero.config, shape=stepper.shape, step=stepper.backend
+        )
 
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
@@ -186,18 +189,15 @@ class ServeRunner:
 
     # ------------------------------------------------------------------ phases
     def _start(self, controller: Controller, plan: Schedule) -> ServeRecording:
-        """The racket at the task's start state (eq. 1), axes locked, the shuttle held."""
-        task = self.config.task
+        """The serve's recording from the ``serve_ready`` keyframe's time. The twin's start
+        state (eq. 1: the racket at the task's start state, axes locked, the shuttle held) is
+        the fall's state 0 (:func:`simulate_fall` resets the twin to it); :meth:`_wait` sets
+        the twin to the fall's state at the motion's start (``mj_setState`` of everything a
+        step reads, then ``mj_forward``), so no reset of the twin is needed here."""
         twin = self.twin
-        twin.reset(task.start_angle_rad)
-        twin.set_hit_state(task.start_angle_rad, task.start_velocity_rad_s)
-        twin.lock_axes(True)
         controller.reset()
-        d = twin.data
-        rec = ServeRecording.empty(plan.max_steps + 2, twin.model.nq, float(d.time))
-        rec.qpos[0] = d.qpos
-        rec.qdot[0] = d.qvel[twin.addresses.hit_qvel]
-        return rec
+        t0 = float(twin.model.key_time[twin.addresses.serve_ready_key])  # mj_resetDataKeyframe's time
+        return ServeRecording.empty(plan.max_steps + 2, twin.model.nq, t0)
 
     def _wait(self, rec: ServeRecording, plan: Schedule) -> None:
         """The shuttle is held, then falls; the racket rests at q0 until the start. The same

@@ -177,6 +177,7 @@ class NativeGuard:
         self._g = g
         self._generation: int | None = None  #: the ContactLog.generation the open contacts belong to
         self._model, self._data = model, data  # kept alive with the pointers
+        self._addresses_of: dict[int, tuple[np.ndarray, int]] = {}
         self._bind()
         self.reset()
 
@@ -199,6 +200,7 @@ class NativeGuard:
         self._model, self._data = state["model"], state["data"]
         self._g = _Guard.from_buffer_copy(state["guard"])
         self._generation = None
+        self._addresses_of = {}
         self._bind()
 
     def reset(self) -> None:
@@ -250,13 +252,14 @@ class NativeGuard:
         ``n_delay`` long); ``loop``: the struct's other inputs. Returns the struct (the
         step, the reason, ...)."""
         qpos, qd, ucmd, uapp = rec_arrays
+        address = self._address
         mo = _Motion(
-            u=_address(voltages, 1),
-            r_qpos=_address(qpos, 2),
-            r_qd=_address(qd, 1),
-            r_ucmd=_address(ucmd, 1),
-            r_uapp=_address(uapp, 1),
-            delay=_address(delay, 1),
+            u=address(voltages, 1),
+            r_qpos=address(qpos, 2),
+            r_qd=address(qd, 1),
+            r_ucmd=address(ucmd, 1),
+            r_uapp=address(uapp, 1),
+            delay=address(delay, 1),
             nu=voltages.size,
             nq=qpos.shape[1],
             logging=1,
@@ -280,6 +283,21 @@ class NativeGuard:
         if mo.changed:
             self._read(log)
         return mo
+
+    def _address(self, a: np.ndarray, ndim: int) -> int:
+        """:func:`_address` of ``a``, remembered for the arrays of the last calls (a serve's
+        recording and profile go in at every phase; numpy's ``ctypes.data`` costs microseconds).
+        The remembered arrays are kept alive, so their ids stay theirs; a recording is never
+        resized."""
+        memo = self._addresses_of
+        hit = memo.get(id(a))
+        if hit is not None and hit[0] is a:
+            return hit[1]
+        if len(memo) >= 16:
+            memo.clear()
+        out = _address(a, ndim)
+        memo[id(a)] = (a, out)
+        return out
 
     def record_steps(
         self, arrays: tuple[np.ndarray, ...], spec: int, hv: int, first: int, last: int, step_below: int

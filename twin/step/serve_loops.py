@@ -102,9 +102,15 @@ def backends_of(twin: Twin) -> dict[str, Any]:
 LoopState = tuple[int, int, float, float, float, float]
 
 
+#: The ring of no delay line and the profile of the phase after the hit: never written (the C
+#: loop writes the ring only with a delay), so one for every serve
+_NONE = np.zeros(1)
+_NONE.flags.writeable = False
+
+
 def _ring(delay: list[float]) -> np.ndarray:
     """The delay line as the C loop's ring, read from its oldest (position 0)."""
-    return np.array(delay, dtype=float) if delay else np.zeros(1)
+    return np.array(delay, dtype=float) if delay else _NONE
 
 
 def _unring(ring: np.ndarray, pos: int, delay: list[float]) -> None:
@@ -213,11 +219,10 @@ def after_hit(
     loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0)
     arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
     ring, pos = _ring(delay), 0
-    no_profile = np.zeros(1)
     while i < i_end:
         at = {"i": i, "delay_pos": pos, "in_buffer_after": in_buffer_after}
         at.update(_contact_inputs(twin, rec, watching))
-        mo = native.serve_phase(no_profile, arrays, ring, twin.contacts, **loop, **at)
+        mo = native.serve_phase(_NONE, arrays, ring, twin.contacts, **loop, **at)
         i, pos, in_buffer_after = mo.i, mo.delay_pos, mo.in_buffer_after
         watching = _watch(twin, rec, i, plan.settle_steps, watching)
     _unring(ring, pos, delay)
