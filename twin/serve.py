@@ -202,7 +202,7 @@ class ServeRunner:
     def _wait(self, rec: ServeRecording, plan: Schedule) -> None:
         """The shuttle is held, then falls; the racket rests at q0 until the start. The same
         for every controller: replayed from :meth:`fall` up to the start step."""
-        fall = self.fall(plan, at_start=True)  # _start has put the twin there
+        fall = self.fall(plan)
         i_start = plan.times.start_step
         if i_start >= fall.qpos.shape[0]:  # later than the cached fall: simulate it
             self._fall = None
@@ -220,13 +220,13 @@ class ServeRunner:
         twin.stepper.prescribe(fall.wrenches[i_start:])
         rec.steps = i_start
 
-    def fall(self, plan: Schedule, last_step: int | None = None, at_start: bool = False) -> Fall:
+    def fall(self, plan: Schedule, last_step: int | None = None) -> Fall:
         """The waiting phase (release at ``plan.release_step``, racket at rest at the start
         state), simulated once up to ``last_step`` (default: the hit step) and cached for the
         runner's configuration and the twin's physics (:meth:`Twin.physics_fingerprint`):
         what the fall depends on, :meth:`fall_key` (a configuration differing in its sensors,
-        delays or court placement only has the same fall). ``at_start``: the twin is at the
-        start state already (:meth:`_start`; not reset again)."""
+        delays or court placement only has the same fall). A fall resets the twin to the
+        start state (:func:`simulate_fall`); nothing else before a serve does (:meth:`_start`)."""
         twin = self.twin
         key = self.fall_key()
         if self._fall is not None and self._fall.key == key:
@@ -254,7 +254,6 @@ class ServeRunner:
             cfg.release_tilt_deg,
             key,
             alone,
-            at_start,
         )
         return self._fall
 

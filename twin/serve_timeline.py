@@ -192,7 +192,6 @@ def simulate_fall(
     release_tilt_deg: float,
     key: tuple[Any, ...],
     alone: ShuttleAlone | None = None,
-    at_start: bool = False,
 ) -> Fall:
     """The waiting phase on ``twin``: the racket at rest at ``start`` (q, qdot), the axes
     locked, the shuttle released at ``release_step`` (``Twin.release_shuttle``), states
@@ -200,19 +199,17 @@ def simulate_fall(
     (and so the compiled aerodynamics, ``n_more`` = 0) the loop runs in C, in three parts
     around the release: the same fall to the last bit (tests/test_native.py). ``alone``
     (with the compiled aerodynamics only): after the release the robot is frozen and the
-    shuttle falls alone in that model (:func:`_fall_alone`). ``at_start``: the twin is at that
-    start already (``ServeRunner._start``: reset, the start state, the axes locked), so it is
-    not reset again (the same state to the last bit)."""
+    shuttle falls alone in that model (:func:`_fall_alone`). The twin is reset to the start
+    here, the one reset of a serve that simulates its fall (``ServeRunner._start`` has none)."""
     m, d = twin.model, twin.data
     qpos = np.empty((n + 1, m.nq))
     qdot = np.empty(n + 1)
     states = np.empty((n + 1, mujoco.mj_stateSize(m, FALL_STATE)))
     wrenches = np.empty((n + n_more, 6))
     body = twin.addresses.shuttle_body
-    if not at_start:
-        twin.reset(start[0])
-        twin.set_hit_state(*start)
-        twin.lock_axes(True)
+    twin.reset(start[0])
+    twin.set_hit_state(*start)
+    twin.lock_axes(True)
     d.ctrl[twin.addresses.ctrl_hit] = 0.0
     hv = twin.addresses.hit_qvel
     counts = np.zeros((n + 1, len(d.warning.number)), dtype=np.int64)
