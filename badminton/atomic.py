@@ -143,13 +143,25 @@ def atomic_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 def save_figure(fig: object, path: str | os.PathLike[str], **savefig_kw: object) -> Path:
-    """``fig.savefig`` (matplotlib) through :func:`atomic_open`, the format from the suffix."""
+    """``fig.savefig`` (matplotlib) through :func:`atomic_open`, the format from the suffix.
+
+    A figure laid out once by ``fig.tight_layout()`` keeps a placeholder layout engine, which
+    lays nothing out but makes ``savefig`` draw the whole figure an extra time first (with
+    rendering off) only to run it: a quarter to a third of a figure's cost. It is dropped
+    here; the image is the same pixel for pixel (docs/speed.md, ``compare --quick``)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fmt = p.suffix.lstrip(".").lower() or "png"
+    _drop_placeholder_layout(fig)
     with atomic_open(p, "wb") as fh:
         fig.savefig(fh, format=fmt, **savefig_kw)  # type: ignore[attr-defined]
     return p
+
+
+def _drop_placeholder_layout(fig: object) -> None:
+    engine = getattr(fig, "get_layout_engine", lambda: None)()  # (by name: this leaf imports no matplotlib)
+    if type(engine).__name__ == "PlaceHolderLayoutEngine":
+        fig.set_layout_engine(None)  # type: ignore[attr-defined]
 
 
 class JsonFileError(ValueError):

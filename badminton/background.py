@@ -11,9 +11,9 @@ Leaving it on an exception (Ctrl-C, a failed job) kills the workers: a training 
 them is not waited for.
 
 Each worker has its own queue and is forked at its first job, so a worker started late
-inherits what the caller imported by then: ``compare`` starts its first worker at once (the
-paper's learner on the time-optimal task needs nothing else) and its second after the
-identification has imported scipy.signal, which cma and the optimum of eq. (9) need too.
+inherits what the caller imported by then. ``compare`` starts both at once: the learners
+they train first (the paper's on the time-optimal task, the switching learner) need only
+the twin, which the caller has imported.
 
 A job is a function and its arguments. The function may be named as ``"module:function"``,
 so that the caller never imports the module (and matplotlib, rerun or cvxpy with it). The

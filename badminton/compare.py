@@ -196,13 +196,9 @@ def _chain(
     mm_episodes = config.switching_episodes if config.mnac_min_episodes is None else config.mnac_min_episodes
     mnac_min = drawer.submit_on(0, _MNAC_MIN, out / "mnac_min", config.seed, mm_episodes, config.calibration)
     drawer.submit_on(0, f"{_FIGURES}:warm_up")  # while identification goes on here (--quick)
-
-    # 1. identification (Section III, Figure 4)
-    steps.step("identify")
-    ident = identify_twin(twin, IdentifyConfig(), rng)
-    save_model_file(ident.model, out / "model.json")
-    # the model-free time-optimal learner (open_question.py) in the second worker, forked now
-    # with scipy.signal imported (cma needs scipy.stats too); then the eq. (9) optimum
+    # the model-free time-optimal learner (open_question.py) in the second worker, from the
+    # start too: it needs nothing of the chain either (and the chain imports no scipy.signal
+    # or scipy.stats any more for a later fork to share)
     switching = drawer.submit_on(
         1,
         _SWITCHING,
@@ -212,6 +208,12 @@ def _chain(
         calibration=config.calibration,
         hit_motion_figure=config.hit_motion_figures,
     )
+
+    # 1. identification (Section III, Figure 4)
+    steps.step("identify")
+    ident = identify_twin(twin, IdentifyConfig(), rng)
+    save_model_file(ident.model, out / "model.json")
+    # then the eq. (9) optimum in the second worker (it imports scipy.signal and cvxpy there)
     optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task) if config.reward_optimum else None
     drawer.submit_on(  # Figure 4 in the worker whose learner ends first (--quick: the first)
         0 if mm_episodes < config.switching_episodes else 1,
@@ -223,7 +225,7 @@ def _chain(
         out / "fig4_frf.png",
         band_hz=ident.fit.band_hz,
         title="FRF from u to q (Figure 4): measured dashed, identified model solid"
-        + (" (friction pole corrected)" if ident.model.friction is not None else ""),
+        + ("\n(friction pole corrected)" if ident.model.friction is not None else ""),
     )
 
     # 2. the time-optimal plans: the default one and the paper's problem (3), from their files

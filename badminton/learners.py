@@ -147,3 +147,25 @@ def given_hyperparameters(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError(f"{h.flag} does not apply to --algo {args.algo}")
         out[h.name] = parse_value(h.flag, h.annotation, raw)
     return out
+
+
+def import_cma() -> None:
+    """Import pycma (the switching learner's CMA-ES) without scipy.stats.
+
+    pycma imports scipy.stats at its own import only for ``kendalltau``, which only its
+    surrogate models (lq-CMA-ES, ``cma.fitness_models``) use, and falls back to its own
+    Kendall tau where scipy.stats cannot be imported. The switching learner asks and tells a
+    plain ``CMAEvolutionStrategy``; importing scipy.stats costs about 0.6 CPU-s, a third of
+    ``compare --quick``'s switching learner (docs/speed.md). A scipy.stats imported already
+    stays in use, and any later ``import scipy.stats`` works as usual."""
+    import importlib
+    import sys
+
+    block = "cma" not in sys.modules and "scipy.stats" not in sys.modules
+    if block:
+        sys.modules["scipy.stats"] = None  # type: ignore[assignment]  # (ImportError: pycma's fallback)
+    try:
+        importlib.import_module("cma")
+    finally:
+        if block and sys.modules.get("scipy.stats", 0) is None:
+            del sys.modules["scipy.stats"]

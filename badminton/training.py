@@ -54,7 +54,7 @@ from badminton_twin.learn.envs import control_period_s, episode_step_limit
 from badminton_twin.learn.file_checks import check_config_dict
 from badminton_twin.learn.policy_io import task_record
 from badminton_twin.learn.state import initial_state
-from badminton_twin.learners import ALGORITHMS, DEFAULT_ENV, DEFAULT_ENVS, LEARNERS
+from badminton_twin.learners import ALGORITHMS, DEFAULT_ENV, DEFAULT_ENVS, LEARNERS, import_cma
 from badminton_twin.outputs import Output, check_outputs, exclusive
 from badminton_twin.reports.learning_log import plot_hit_motion, plot_learning_curve, write_learning_rrd
 from badminton_twin.reports.rerun_sinks import RerunSinks
@@ -246,9 +246,7 @@ def _train_and_write(
         if run.init_policy is not None:
             meta["init_policy"] = str(run.init_policy)
     if run.algo == "switching":  # its CMA-ES: imported here, so the timed training below holds none of it
-        import importlib
-
-        importlib.import_module("cma")
+        import_cma()
     t0 = time.perf_counter()
     result = _train_with_checkpoints(run, env, config, state, seed, meta, progress)
     wall = time.perf_counter() - t0

@@ -59,14 +59,13 @@ def test_command_imports_no_heavy_package(argv: list[str], tmp_path: Path) -> No
 
 
 def test_identify_and_plan_import_what_they_use(tmp_path: Path) -> None:
-    """``identify`` needs scipy.signal (Welch spectra) and scipy.stats with it, for nothing
-    else; ``plan`` on that model needs neither (its default solver is not cvxpy)."""
+    """``identify`` needs none of them (its Welch spectra and realizations are numpy's:
+    control/signal_lite.py, not scipy.signal, which imports scipy.stats too); ``plan`` on
+    that model neither (its default solver is not cvxpy)."""
     model = tmp_path / "model.json"
     res = _loaded_after(["identify", "--out", str(model)], tmp_path)
     assert res["code"] == 0, res
-    assert set(res["heavy"]) <= {"scipy.signal", "scipy.stats"}, (
-        f"`badminton identify` imported {res['heavy']}"
-    )
+    assert res["heavy"] == [], f"`badminton identify` imported {res['heavy']}"
     res = _loaded_after(["plan", "--model", str(model), "--out", str(tmp_path / "plan.json")], tmp_path)
     assert res["code"] == 0, res
     assert res["heavy"] == [], f"`badminton plan --model` imported {res['heavy']}"
@@ -77,6 +76,32 @@ def test_an_option_that_needs_a_package_imports_it(tmp_path: Path) -> None:
     res = _loaded_after(["serve", "--rrd", str(tmp_path / "serve.rrd")], tmp_path)
     assert res["heavy"] == ["rerun"], res
     assert (tmp_path / "serve.rrd").stat().st_size > 0
+
+
+def test_cma_is_imported_without_scipy_stats() -> None:
+    """The switching learner's CMA-ES (pycma) without scipy.stats, which pycma imports only
+    for its surrogate models' Kendall tau (badminton/learners.py); scipy.stats still
+    imports afterwards, and pycma's strategy runs."""
+    probe = (
+        "import json, sys\n"
+        "from badminton_twin.learners import import_cma\n"
+        "import_cma()\n"
+        "loaded = {m: m in sys.modules for m in ('cma', 'scipy.stats')}\n"
+        "import cma\n"
+        "es = cma.CMAEvolutionStrategy([1.0, -1.0], 0.5, {'verbose': -9, 'seed': 1})\n"
+        "es.optimize(lambda x: float(sum(v * v for v in x)), iterations=60)\n"
+        "import scipy.stats\n"
+        "print(json.dumps({**loaded, 'best': es.result.fbest, 'tau': scipy.stats.kendalltau([1, 2, 3], [1, 2, 3])[0]}))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["cma"] is True
+    assert res["scipy.stats"] is False
+    assert res["best"] < 1e-6  # the sphere's minimum, 0
+    assert res["tau"] == 1.0
 
 
 def test_lazy_packages_keep_their_names() -> None:

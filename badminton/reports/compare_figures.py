@@ -12,6 +12,7 @@ import numpy as np
 
 from badminton_twin.atomic import save_figure
 from badminton_twin.reports.compare_report import COLUMNS
+from badminton_twin.reports.layout import fixed_margins
 from badminton_twin.twin import ServeTask, ServeTrace
 
 
@@ -86,7 +87,7 @@ def hit_motion(
         ax.grid(alpha=0.3)
     axes[1].legend(loc="lower right", fontsize=8)
     axes[0].set_title(title, fontsize=10)
-    fig.tight_layout()
+    fixed_margins(fig)  # (tight_layout's, measured: left 0.79, right 0.15-0.24, top 0.34, bottom 0.59 in)
     path = Path(path)
     save_figure(fig, path, dpi=120)
     plt.close(fig)
@@ -105,7 +106,7 @@ def immediate_rewards(traces: Mapping[str, ServeTrace], path: str | Path) -> Pat
     ax.set_title("Immediate rewards (Figure 8)")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    fixed_margins(fig, left=0.95)  # (reward ticks of up to five characters)
     path = Path(path)
     save_figure(fig, path, dpi=120)
     plt.close(fig)
@@ -177,7 +178,7 @@ def policy_map(
     ax.set_ylabel("qdot [rad/s]")
     ax.set_title(title, fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
+    fixed_margins(fig, left=0.75, top=0.55)  # (a title of two lines; tight_layout's: left 0.66, right 0.25)
     path = Path(path)
     save_figure(fig, path, dpi=120)
     plt.close(fig)
@@ -215,7 +216,7 @@ def motions_overlay(
     axes[2].legend(loc="upper left", fontsize=8)
     axes[2].set_xlabel("time to t_h (the shuttle at the hit point) [s]")
     axes[0].set_title(title, fontsize=10)
-    fig.tight_layout()
+    fixed_margins(fig)  # (tight_layout's, measured: left 0.79, right 0.15, top 0.34, bottom 0.59 in)
     path = save_figure(fig, path, dpi=120)  # atomic: a failed save leaves no half PNG
     plt.close(fig)
     return path

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from badminton_twin.atomic import save_figure
+from badminton_twin.reports.layout import fixed_margins
 from badminton_twin.reports.rerun_sinks import RerunSinks, as_sinks, finish_recording, open_recording
 
 #: (history key, Rerun entity, label) of the curves.
@@ -114,7 +115,7 @@ def plot_learning_curve(
     ax2.set_ylabel("motion time T [s]")
     ax2.set_xlabel("episode")
     ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fixed_margins(fig, left=1.15)  # (reward ticks of up to six characters; tight_layout's: 1.02 in at five)
     try:
         return save_figure(fig, path, dpi=110)
     finally:

@@ -13,6 +13,7 @@ import numpy as np
 from badminton_twin.atomic import save_figure
 from badminton_twin.control.lti import LtiModel
 from badminton_twin.control.planner import PlanResult
+from badminton_twin.reports.layout import fixed_margins
 
 
 def frf_figure(
@@ -55,7 +56,8 @@ def frf_figure(
             for b in band_hz:
                 ax.axvline(b, color="tab:gray", lw=0.8, ls=":")
     axes[-1].set_xlabel("frequency [Hz]")
-    fig.tight_layout()
+    # (tight_layout's, measured: left 0.84, right 0.15, top 0.36, bottom 0.61 in; a line more per title line)
+    fixed_margins(fig, top=0.42 + 0.2 * title.count("\n"))
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, p, dpi=120)
