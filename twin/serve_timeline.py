@@ -93,7 +93,7 @@ class ShuttleAlone:
     fall independent of the serves before it (a study's rows of the worker count and order).
     A fall with a MuJoCo warning is not kept (it is rolled again, serve by serve)."""
 
-    #: steps rolled beyond the fall asked for (a later start reuses the same roll)
+    #: steps rolled beyond a longer fall of the same attitude (a later start reuses the roll)
     MARGIN_STEPS = 64
 
     def __init__(self, flight: FreeFlight) -> None:
@@ -118,9 +118,12 @@ class ShuttleAlone:
         origin[pa : pa + 3] = 0.0
         key = origin.tobytes()
         if key != self._key or self._states.shape[0] < nstep:
+            # a new attitude: this fall's steps (where each serve draws its own, no more);
+            # the same one, longer: a margin for the starts after it
+            more = self.MARGIN_STEPS if key == self._key else 0
             da = self.flight.data
             da.warning.number[:] = 0
-            states = self.flight.roll(origin, nstep + self.MARGIN_STEPS)[0]
+            states = self.flight.roll(origin, nstep + more)[0]
             warnings = da.warning.number.copy()
             if warnings.any():  # not kept: this fall's own, from its own point
                 da.warning.number[:] = 0
