@@ -1,9 +1,11 @@
 """Rows of a study with the shuttle's fall computed three ways, compared value by value.
 
 ``whole``: the whole twin falls (``badminton_twin.study.worker.FALL_ALONE`` off); ``own``: the
-shuttle falls alone, rolled from its own release point (the shortcut of issue 26's second
-session); ``moved``: the shuttle alone's fall computed once per release attitude and moved to
-each release point (``twin.serve_timeline.ShuttleAlone``, the default). Prints, for each pair,
+shuttle falls alone after the release, rolled from its own release point, the robot frozen
+from the release (the shortcut of issue 26's second session); ``moved``: the same, the shuttle
+alone's fall computed once per release attitude and moved to each release point
+(``twin.serve_timeline.ShuttleAlone``); ``held``: that, and the robot frozen from the start,
+not from the release (``ShuttleAlone.held_frozen``, the default). Prints, for each pair,
 whether every status, success, check, fault and first part agree, and the largest differences
 of the numeric columns (landing point as a distance). One process, one seed, the same jobs.
 
@@ -37,6 +39,7 @@ def _rows(spec: Any, how: str) -> list[dict[str, Any]]:
 
     W.FALL_ALONE = how != "whole"
     ShuttleAlone.fall = own_point if how == "own" else moved  # type: ignore[method-assign]
+    ShuttleAlone.held_frozen = how == "held"
     try:
         ctx = W.RunContext(
             spec.controllers, spec.task, spec.tolerances, spec.scene, (), calibration_factors(spec)
@@ -46,6 +49,7 @@ def _rows(spec: Any, how: str) -> list[dict[str, Any]]:
     finally:
         W.FALL_ALONE = True
         ShuttleAlone.fall = moved  # type: ignore[method-assign]
+        ShuttleAlone.held_frozen = True
 
 
 def compare(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
@@ -98,9 +102,9 @@ def main() -> int:
     args = ap.parse_args()
     spec = load_study(args.study)
     spec = replace(spec, serves=args.serves) if spec.sampling == "random" else spec
-    rows = {how: _rows(spec, how) for how in ("whole", "own", "moved")}
+    rows = {how: _rows(spec, how) for how in ("whole", "own", "moved", "held")}
     print(f"study {spec.name!r}, {len(rows['moved'])} serves, seed {spec.seed}")
-    for a, b in (("own", "moved"), ("whole", "moved"), ("whole", "own")):
+    for a, b in (("own", "moved"), ("whole", "own"), ("moved", "held"), ("whole", "held")):
         print(f"{a} vs {b}: {compare(rows[a], rows[b])}")
     return 0
 

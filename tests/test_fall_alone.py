@@ -1,12 +1,12 @@
 """The fall of the shuttle alone (``ServeRunner.fall_alone``: studies, validation).
 
-After the release the robot is frozen at its state then and the shuttle falls in a model of
-its own (the flight's, at the twin's step). Rolled from its own release point, the shuttle's
+The robot is frozen at its start state; the held shuttle is the whole twin's, and after the
+release the shuttle falls in a model of its own (the flight's, at the twin's step). Rolled from its own release point, the shuttle's
 coordinates are the full twin's to the last bit: the robot's rest does not reach them. The
 runner rolls it once per release attitude from the origin and moves it to each release point
-(``ShuttleAlone``): the same to round-off (1e-16), and independent of the serves before. The robot's rest itself wanders by about
-1e-9 rad in the full twin (the soft locks' residual), and that is what the shortcut leaves
-out; a serve then differs from the full fall's by what a 1e-9 rad start moves, within the
+(``ShuttleAlone``): the same to round-off (1e-16), and independent of the serves before. The robot's rest itself settles by about
+1e-8 rad in the full twin (the soft locks' residual), and that is what the shortcut leaves
+out; a serve then differs from the full fall's by what a 1e-8 rad start moves, within the
 tolerances below, with the same verdicts.
 """
 
@@ -59,12 +59,10 @@ def test_the_shuttle_falls_alone_as_in_the_full_twin(
     sq = full.twin.addresses.shuttle_qpos
     assert a.qpos.shape == b.qpos.shape
     np.testing.assert_array_equal(a.qpos[:, sq : sq + 7], b.qpos[:, sq : sq + 7])  # to the last bit
-    r = plan.release_step
-    np.testing.assert_array_equal(a.qpos[: r + 1], b.qpos[: r + 1])  # the full twin up to the release
     robot = np.ones(a.qpos.shape[1], bool)
     robot[sq : sq + 7] = False
-    assert np.all(b.qpos[r + 1 :, robot] == b.qpos[r, robot])  # frozen
-    wander = np.abs(a.qpos[r:, robot] - a.qpos[r, robot]).max()
+    assert np.all(b.qpos[:, robot] == a.qpos[0, robot])  # frozen at its start
+    wander = np.abs(a.qpos[:, robot] - a.qpos[0, robot]).max()
     assert 0.0 < wander < 1e-7  # what the full twin's robot does meanwhile: its rest's residual
 
 
@@ -108,6 +106,24 @@ def test_a_moved_fall_does_not_depend_on_the_falls_before() -> None:
     dv = np.diff(fresh[:, 1:4], axis=0) - twin.timestep_s * fresh[1:, 8:11]
     assert np.abs(dv).max() < 1e-15  # positions integrated from the velocities (semi-implicit Euler)
     assert fresh[-1, 3] < 2.16 - 0.25  # it fell (about 0.3 m in 0.25 s)
+
+
+def test_the_held_shuttle_does_not_depend_on_the_robot() -> None:
+    """The premise of freezing the robot from the start: in the whole twin, the shuttle held
+    by the drop mechanism until the release does the same under any robot, to the last bit."""
+    runs = [_runner(v, ServeConfig(), False) for v in (ModelVariation(), *VARIATIONS[1:], _ROUGH)]
+    plan = runs[0]._schedule(nominal_bang_bang(runs[0].twin, ServeConfig().task))
+    falls = [r.fall(plan) for r in runs]
+    sq, r = runs[0].twin.addresses.shuttle_qpos, plan.release_step
+    for f in falls[1:]:
+        np.testing.assert_array_equal(f.qpos[: r + 1, sq : sq + 7], falls[0].qpos[: r + 1, sq : sq + 7])
+    moved = np.abs(falls[0].qpos[: r + 1, sq : sq + 3] - falls[0].qpos[0, sq : sq + 3]).max()
+    assert moved > 1e-5  # it is not at rest: it sags in its soft hold (0.1 mm in 20 ms)
+    robot = [np.abs(f.qpos[r, :sq] - falls[0].qpos[r, :sq]).max() for f in falls[1:]]
+    assert max(robot) > 0.0  # the robot's own rest does depend on it
+
+
+_ROUGH = ModelVariation(drive_gain_scale=0.9, bearing_friction_scale=1.8, flex_damping_scale=0.5)
 
 
 def _outcome(runner: ServeRunner) -> dict:

@@ -97,12 +97,13 @@ class ServeRunner:
         #: simulate a new fall only up to the serve's start, not on to the hit (where runs rarely
         #: share a fall: a study's scenarios); the serves are the same to the last bit either way
         self.fall_to_start = False
-        #: after the release, freeze the robot and let the shuttle fall alone (a model of the
-        #: shuttle alone at the twin's step): where nearly every serve has its own fall (a
-        #: study's, validation's), computed once per release attitude and moved to each release
-        #: point (ShuttleAlone). The shuttle's coordinates are the full twin's to round-off
-        #: (1e-16); the robot's rest, which wanders by about 1e-9 rad in the full twin, is not
-        #: simulated (docs/speed.md: the serves within a stated tolerance, the same verdicts)
+        #: freeze the robot at its start state, hold the shuttle as the whole twin does (kept
+        #: per start: it does not depend on the robot) and after the release let it fall alone
+        #: (a model of the shuttle alone at the twin's step), computed once per release
+        #: attitude and moved to each release point (ShuttleAlone): where nearly every serve
+        #: has its own fall (a study's, validation's). The shuttle's coordinates are the full
+        #: twin's to round-off (1e-16); the robot's rest, which settles by about 1e-8 rad in
+        #: the full twin, is not simulated (docs/speed.md: the tolerance, the same verdicts)
         self.fall_alone = False
         self._alone: ShuttleAlone | None = None
         #: flies the shuttle on after the simulation's end, to the floor (twin.flight)

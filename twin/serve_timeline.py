@@ -91,10 +91,15 @@ class ShuttleAlone:
     1e-16 m/s in velocity, 1e-16 m in position over a fall, ``tests/test_fall_alone.py``).
     Computing it from the origin, not from the first serve's release point, keeps every serve's
     fall independent of the serves before it (a study's rows of the worker count and order).
-    A fall with a MuJoCo warning is not kept (it is rolled again, serve by serve)."""
+    A fall with a MuJoCo warning is not kept (it is rolled again, serve by serve).
+
+    Before the release (:meth:`held`) the robot is frozen at its start state and the held
+    shuttle's states are the whole twin's, recorded once per start and kept."""
 
     #: steps rolled beyond a longer fall of the same attitude (a later start reuses the roll)
     MARGIN_STEPS = 64
+    #: the robot frozen from the start, not from the release (:meth:`ShuttleAlone.held`)
+    held_frozen = True
 
     def __init__(self, flight: FreeFlight) -> None:
         self.flight = flight
@@ -106,6 +111,8 @@ class ShuttleAlone:
         self.pos_at, self.vel_at = at[S.mjSTATE_QPOS], at[S.mjSTATE_QVEL]
         self.offsets = at
         self.twin_offsets: dict[int, int] | None = None  #: _offsets of the runner's twin (FALL_STATE)
+        self._held_key: bytes | None = None
+        self._held: tuple[np.ndarray, np.ndarray] = (np.empty((0, 0)), np.empty((0, 0)))
         self._key: bytes | None = None
         self._states = np.empty((0, self.size))  #: the origin's fall: the states after each step
         self._warnings = np.zeros(0, dtype=np.int64)
@@ -136,10 +143,53 @@ class ShuttleAlone:
         np.cumsum(pos, axis=0, out=pos)  # p_k = p_(k-1) + h v_k, one after another
         return out, self._warnings
 
+    def held(self, twin: Twin, arrays: tuple[np.ndarray, ...], r: int, record: Any) -> None:
+        """States 0..r of the fall (the shuttle held, then its release state r) with the robot
+        frozen at its start state (the twin's state now). The held shuttle's part is the whole
+        twin's (``record``: its steps 0..r-1 into ``arrays``), which does not depend on the robot
+        to the last bit (tested), so it is recorded once per start and kept; the robot's rest,
+        which settles by about 1e-8 rad in these steps in the whole twin, is not simulated. The
+        twin is left at state r."""
+        m, d = twin.model, twin.data
+        qpos, qdot, states, counts = arrays
+        if self.twin_offsets is None:
+            self.twin_offsets = _offsets(m, int(FALL_STATE))
+        cols, robot_q = _robot_columns(twin, self.twin_offsets)
+        start = np.empty(states.shape[1])
+        mujoco.mj_getState(m, d, start, FALL_STATE)
+        start_q, hit_v = d.qpos[robot_q], float(d.qvel[twin.addresses.hit_qvel])
+        other = start.copy()
+        other[cols] = 0.0
+        key = other.tobytes() + r.to_bytes(4, "little")
+        if key != self._held_key:
+            record(arrays, r)  # the whole twin, this serve's robot
+            self._held_key = None if counts[: r + 1].any() else key  # a warning: not kept
+            self._held = (states[: r + 1].copy(), qpos[: r + 1].copy())
+        held_states, held_qpos = self._held
+        states[: r + 1] = held_states
+        states[: r + 1, cols] = start[cols]
+        qpos[: r + 1] = held_qpos
+        qpos[: r + 1, robot_q] = start_q
+        qdot[: r + 1] = hit_v
+        if self._held_key is not None:
+            counts[: r + 1] = 0
+        mujoco.mj_setState(m, d, states[r], FALL_STATE)
+
+
+def _robot_columns(twin: Twin, offsets: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(the robot's entries of a FALL_STATE vector: its qpos, qvel and warmstart; its qpos
+    entries) -- everything but the shuttle's free joint."""
+    m, a = twin.model, twin.addresses
+    q = np.setdiff1d(np.arange(m.nq), np.arange(a.shuttle_qpos, a.shuttle_qpos + 7))
+    v = np.setdiff1d(np.arange(m.nv), np.arange(a.shuttle_qvel, a.shuttle_qvel + 6))
+    S = mujoco.mjtState
+    cols = [offsets[S.mjSTATE_QPOS] + q, offsets[S.mjSTATE_QVEL] + v, offsets[S.mjSTATE_WARMSTART] + v]
+    return np.concatenate(cols), q
+
 
 def _fall_alone(twin: Twin, alone: ShuttleAlone, arrays: tuple[np.ndarray, ...], r: int) -> None:
-    """States r+1..n of the fall with the robot frozen at its state after the release (state
-    r) and the shuttle flown alone (``alone``: a model of the shuttle alone at the twin's
+    """States r+1..n of the fall with the robot frozen at its state at the release (state r;
+    with :meth:`ShuttleAlone.held`, its start state) and the shuttle flown alone (``alone``: a model of the shuttle alone at the twin's
     step, the flight's, :class:`ShuttleAlone`). Its coordinates are the full twin's to
     round-off (to the last bit when computed from its own point; the robot's rest does not
     reach them: tested); the robot's rest, which wanders by about 1e-9 rad in the full twin,
@@ -201,9 +251,11 @@ def simulate_fall(
     0..n recorded, and ``n_more`` aerodynamic wrenches beyond them. With the compiled step
     (and so the compiled aerodynamics, ``n_more`` = 0) the loop runs in C, in three parts
     around the release: the same fall to the last bit (tests/test_native.py). ``alone``
-    (with the compiled aerodynamics only): after the release the robot is frozen and the
-    shuttle falls alone in that model (:func:`_fall_alone`). The twin is reset to the start
-    here, the one reset of a serve that simulates its fall (``ServeRunner._start`` has none)."""
+    (with the compiled aerodynamics only): the robot is frozen (from the start,
+    :meth:`ShuttleAlone.held`; from the release without ``ShuttleAlone.held_frozen``) and after
+    the release the shuttle falls alone in that model (:func:`_fall_alone`). The twin is reset
+    to the start here, the one reset of a serve that simulates its fall (``ServeRunner._start``
+    has none)."""
     m, d = twin.model, twin.data
     qpos = np.empty((n + 1, m.nq))
     qdot = np.empty(n + 1)
@@ -220,13 +272,20 @@ def simulate_fall(
     if alone is not None and n_more == 0 and release_step <= n:
         arrays = (qpos, qdot, states, counts)
         wrenches[:] = 0.0  # MuJoCo computes them (the compiled aerodynamics)
-        if native is not None and release_step > 0:
-            native.record_steps(arrays, int(FALL_STATE), hv, 0, release_step - 1, release_step)
+
+        def record(arrays: tuple[np.ndarray, ...], r: int) -> None:
+            if native is not None and r > 0:
+                native.record_steps(arrays, int(FALL_STATE), hv, 0, r - 1, r)
+            else:
+                for i in range(r):
+                    _record(twin, arrays, i)
+                    twin.step()
+            _record(twin, arrays, r)
+
+        if alone.held_frozen:
+            alone.held(twin, arrays, release_step, record)
         else:
-            for i in range(release_step):
-                _record(twin, arrays, i)
-                twin.step()
-        _record(twin, arrays, release_step)
+            record(arrays, release_step)
         twin.release_shuttle(release_offset_m, release_tilt_deg)
         _fall_alone(twin, alone, arrays, release_step)
         return Fall(qpos, qdot, states, wrenches, key, counts)
