@@ -88,3 +88,25 @@ def test_a_fall_recorded_to_the_start_is_extended_for_a_later_start() -> None:
     fast = nominal_bang_bang(twin, replace(task, hit_velocity_rad_s=2.0))
     for ctrl in (slow, fast, slow):
         _same(runner.run(ctrl), ServeRunner(Twin()).run(ctrl))
+
+
+def test_a_serve_given_no_generator_draws_as_default_rng_0() -> None:
+    """``run(controller)`` draws its sensor noise from ``np.random.default_rng(0)``'s stream (a
+    feedback controller reads the noisy encoder at every period), serve after serve."""
+    config = ServeConfig(encoder=EncoderConfig(angle_noise_std_rad=1e-3, velocity_noise_std_rad_s=0.05))
+    twin = Twin()
+    profile = nominal_bang_bang(twin, config.task)
+    samples = profile.voltages_v.tolist()
+
+    def feedback() -> StateFeedback:  # the voltages depend on the readings
+        return StateFeedback(
+            lambda q, qd: samples[0] * (1.0 + q), profile.control_dt_s, profile.motion_time_s
+        )
+
+    runner = ServeRunner(twin, config)
+    for _ in range(2):
+        _same(runner.run(feedback()), runner.run(feedback(), np.random.default_rng(0)))
+    assert (
+        runner.run(feedback()).score.to_dict()
+        != runner.run(feedback(), np.random.default_rng(1)).score.to_dict()
+    )

@@ -258,3 +258,34 @@ def test_applier_serves_like_a_twin_built_with_the_variation(runner, baseline):
     a = ServeRunner(tw).run(baseline)
     b = ServeRunner(Twin(variation=v)).run(baseline)
     assert a.score == b.score
+
+
+def test_the_fingerprint_follows_every_hashed_array_and_a_copied_twin_its_own_model():
+    """The fingerprint reads the model's arrays at every call (views looked up once): a change
+    of any hashed value changes it, undoing it restores it; a deep copy of the twin follows its
+    own model, not the original's."""
+    import copy
+
+    tw = Twin()
+    nominal = tw.physics_fingerprint()
+    for name in (
+        "body_mass",
+        "body_inertia",
+        "dof_damping",
+        "jnt_range",
+        "actuator_gear",
+        "actuator_ctrlrange",
+    ):
+        arr = getattr(tw.model, name)
+        kept = float(arr.flat[-1])
+        arr.flat[-1] = kept + 0.25
+        assert tw.physics_fingerprint() != nominal, name
+        arr.flat[-1] = kept
+        assert tw.physics_fingerprint() == nominal, name
+    tw.model.opt.timestep *= 2
+    assert tw.physics_fingerprint() != nominal
+    tw.model.opt.timestep /= 2
+    twin_copy = copy.deepcopy(tw)
+    twin_copy.model.body_mass[1] *= 1.5
+    assert twin_copy.physics_fingerprint() != nominal == tw.physics_fingerprint()
+    assert twin_copy.physics_fingerprint() == Twin(copy.deepcopy(twin_copy.model)).physics_fingerprint()

@@ -115,6 +115,7 @@ class Twin:
         if variation is not None:
             variation.apply(self.model)
         self.data = mujoco.MjData(self.model)
+        self._fingerprint_views: tuple[int, tuple[np.ndarray, ...]] | None = None
         m = self.model
         #: MuJoCo array indices of the named joints, actuator, sensor, ... (read only)
         self.addresses: TwinAddresses = TwinAddresses.of(m)
@@ -353,25 +354,40 @@ class Twin:
         damping and friction, stiffness, ranges, the drive, the time step): two twins with the
         same fingerprint serve alike. Plan, policy and export files record it. A ``salt`` (a
         method version, as the identified-model cache uses) is hashed first; ``""`` adds nothing."""
-        m = self.model
         h = hashlib.sha256()
         h.update(salt.encode())
-        for arr in (
-            m.opt.timestep,
-            m.body_mass,
-            m.body_inertia,
-            m.body_ipos,
-            m.body_pos,
-            m.dof_armature,
-            m.dof_damping,
-            m.dof_frictionloss,
-            m.jnt_stiffness,
-            m.jnt_range,
-            m.actuator_gear,
-            m.actuator_ctrlrange,
-        ):
-            h.update(np.ascontiguousarray(np.asarray(arr, dtype=float)).tobytes())
+        h.update(np.asarray(self.model.opt.timestep, dtype=float).tobytes())
+        for arr in self._fingerprint_arrays():
+            h.update(arr.data)  # its bytes, as tobytes() gives them (C-contiguous float64)
         return h.hexdigest()[:16]
+
+    def _fingerprint_arrays(self) -> tuple[np.ndarray, ...]:
+        """The model's arrays :meth:`physics_fingerprint` hashes: views of the model's memory
+        (their values read at every hash), looked up once per model (a copied twin's model
+        has another address; the views keep theirs alive)."""
+        model = self.model
+        cached = self._fingerprint_views
+        if cached is None or cached[0] != model._address:
+            views = tuple(
+                np.ascontiguousarray(np.asarray(arr, dtype=float))
+                for arr in (
+                    model.body_mass,
+                    model.body_inertia,
+                    model.body_ipos,
+                    model.body_pos,
+                    model.dof_armature,
+                    model.dof_damping,
+                    model.dof_frictionloss,
+                    model.jnt_stiffness,
+                    model.jnt_range,
+                    model.actuator_gear,
+                    model.actuator_ctrlrange,
+                )
+            )
+            if not all(v.base is not None for v in views):  # a copy would not see the model change
+                raise TwinError("the model's physics arrays are not views of its memory")
+            cached = self._fingerprint_views = (model._address, views)
+        return cached[1]
 
     def warn_if_other_physics(self, source: str | Path, recorded: object, made: str = "made") -> bool:
         """Warn (:class:`TwinWarning`, once per file and twin per process) when ``recorded``, the
@@ -395,4 +411,4 @@ class Twin:
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are non-zero (empty when all is well)."""
         counts = self.data.warning.number
-        return {mujoco.mjtWarning(i).name: int(c) for i, c in enumerate(counts) if c}
+        return {mujoco.mjtWarning(int(i)).name: int(counts[i]) for i in np.flatnonzero(counts)}

@@ -263,7 +263,8 @@ def _shuttle_pose(twin: Twin, qpos: np.ndarray) -> tuple[tuple[float, float, flo
     mujoco.mju_quat2Mat(flat, qpos[a + 3 : a + 7])
     rot = flat.reshape(3, 3)
     com = qpos[a : a + 3] + rot @ twin.model.body_ipos[twin.addresses.shuttle_body]
-    return (float(com[0]), float(com[1]), float(com[2])), tuple(float(v) for v in rot[:, 2])
+    x, y, z = com.tolist()
+    return (x, y, z), tuple(rot[:, 2].tolist())
 
 
 def _outcome_fields(

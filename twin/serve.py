@@ -78,6 +78,10 @@ BRAKE_SATURATION_RAD_S = 0.5
 #: The shuttle's flight is read this long after the first contact (once it is not touching):
 #: a hit can be several impacts while the racket still accelerates.
 SHUTTLE_SETTLE_S = 0.02
+#: The seed sequence of ``np.random.default_rng(0)``, made once: a serve given no generator
+#: draws from ``Generator(PCG64(_SEED_0))``, which is ``default_rng(0)`` to the bit without
+#: hashing the seed again (nothing spawns from it)
+_SEED_0 = np.random.SeedSequence(0)
 
 
 class ServeRunner:
@@ -94,6 +98,7 @@ class ServeRunner:
         self._drop = (self.config.release_tilt_deg, self.config.drop_height_m)
         self.drop_time_s = measure_drop_time(twin, *self._drop)
         self._fall: Fall | None = None
+        self._drop_warnings: tuple[Fall, int, dict[str, int]] | None = None  #: of the fall's start
         #: simulate a new fall only up to the serve's start, not on to the hit (where runs rarely
         #: share a fall: a study's scenarios); the serves are the same to the last bit either way
         self.fall_to_start = False
@@ -115,7 +120,7 @@ class ServeRunner:
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
         cfg = self.config
-        rng = rng if rng is not None else np.random.default_rng(0)
+        rng = rng if rng is not None else np.random.Generator(np.random.PCG64(_SEED_0))
         seeing = sees_camera(controller)
         plan = self._schedule(controller)
         if seeing:
@@ -213,7 +218,10 @@ class ServeRunner:
         rec.qdot[: i_start + 1] = fall.qdot[: i_start + 1]
         mujoco.mj_setState(twin.model, twin.data, fall.states[i_start], FALL_STATE)
         twin.data.warning.number[:] = 0  # the fall's are in rec.drop_warnings; from here the serve's
-        rec.drop_warnings = fall.warnings_until(i_start)
+        memo = self._drop_warnings  # the same for every serve from this fall
+        if memo is None or memo[0] is not fall or memo[1] != i_start:
+            memo = self._drop_warnings = (fall, i_start, fall.warnings_until(i_start))
+        rec.drop_warnings = dict(memo[2])
         twin.data.ctrl[twin.addresses.ctrl_hit] = 0.0
         mujoco.mj_forward(twin.model, twin.data)
         twin.contacts.clear()

@@ -241,16 +241,14 @@ class NativeGuard:
         voltages: np.ndarray,
         rec_arrays: tuple[np.ndarray, ...],
         delay: np.ndarray,
-        log: ContactLog,
         **loop: Any,
     ) -> _Motion:
-        """Run a phase of the serve in C (``phase`` 0: ``ServeRunner._motion``'s loop for an
-        open-loop profile; 1: ``_after_hit``'s) until q crosses ``q_hit`` or enters a buffer
-        (phase 0), a contact needs Python's look, the log's rows fill, or the cap ``n_max``;
-        the call's contacts are read into ``log``. ``rec_arrays``: the recording's (qpos,
-        qdot, u_cmd, u_applied); ``delay``: the drive's delay line, a ring (float64, at least
-        ``n_delay`` long); ``loop``: the struct's other inputs. Returns the struct (the
-        step, the reason, ...)."""
+        """The struct of a phase of the serve in C (``phase`` 0: ``ServeRunner._motion``'s
+        loop for an open-loop profile; 1: ``_after_hit``'s), checked against its arrays:
+        run it with :meth:`run_phase`, again from where it handed back. ``rec_arrays``: the
+        recording's (qpos, qdot, u_cmd, u_applied); ``delay``: the drive's delay line, a ring
+        (float64, at least ``n_delay`` long); ``loop``: the struct's other inputs. The arrays
+        must outlive the struct (the caller holds them)."""
         qpos, qd, ucmd, uapp = rec_arrays
         address = self._address
         mo = _Motion(
@@ -270,19 +268,25 @@ class NativeGuard:
             raise ValueError(
                 f"the recording's rows have {qpos.shape[1]} values, the model's qpos {self._model.nq}"
             )
-        if not 0 <= mo.i < n_max < min(qpos.shape[0], qd.shape[0]) or n_max > min(
-            ucmd.shape[0], uapp.shape[0]
-        ):
+        if not 0 <= n_max < min(qpos.shape[0], qd.shape[0]) or n_max > min(ucmd.shape[0], uapp.shape[0]):
             raise ValueError("the recording is shorter than the motion's cap")
-        if not 0 <= mo.delay_pos < max(mo.n_delay, 1) <= delay.size or mo.n_ctrl < 1:
+        if not max(mo.n_delay, 1) <= delay.size or mo.n_ctrl < 1:
             raise ValueError("the drive's delay line is shorter than its delay")
+        return mo
+
+    def run_phase(self, mo: _Motion, log: ContactLog) -> None:
+        """Run the phase ``mo`` (:meth:`serve_phase`) from its step until q crosses ``q_hit``
+        or enters a buffer (phase 0), a contact needs Python's look, the log's rows fill, or
+        the cap ``n_max``; the call's contacts are read into ``log``, and ``mo`` holds the
+        loop's state, the step and the reason it handed back."""
+        if not 0 <= mo.i < mo.n_max or not 0 <= mo.delay_pos < max(mo.n_delay, 1):
+            raise ValueError("the motion's step or its delay line's position is out of range")
         m, d, g = self._args
         self._sync(log)
         if self._motion(m, d, g, ctypes.byref(mo)) < 0:
             _raise_mujoco_error()
         if mo.changed:
             self._read(log)
-        return mo
 
     def _address(self, a: np.ndarray, ndim: int) -> int:
         """:func:`_address` of ``a``, remembered for the arrays of the last calls (a serve's

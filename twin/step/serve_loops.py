@@ -143,14 +143,13 @@ def _watch(twin: Twin, rec: ServeRecording, i: int, settle_steps: int, watching:
     return watching
 
 
-def _contact_inputs(twin: Twin, rec: ServeRecording, watching: bool) -> dict[str, int]:
+def _contact_inputs(twin: Twin, rec: ServeRecording, watching: bool, mo: Any) -> None:
+    """The contact's state into the C loop's struct ``mo``, as Python's loop sees it now."""
     log = twin.contacts
-    return {
-        "watching": int(watching),
-        "first_step": rec.contact.first_step,
-        "want_first": int(log.first is None),
-        "touching": int(log.touching),
-    }
+    mo.watching = int(watching)
+    mo.first_step = rec.contact.first_step
+    mo.want_first = int(log.first is None)
+    mo.touching = int(log.touching)
 
 
 def profile_motion(
@@ -173,12 +172,13 @@ def profile_motion(
     watching = rec.contact.pending
     loop = {**_loop_constants(twin, plan, len(delay)), "phase": 0, "n_max": plan.max_steps, "q_hit": q_hit}
     loop.update(quantized=int(encoder.quantized), i_brake=0, brake_gain=0.0, in_buffer_after=0)
+    loop.update(i=i, k=k, u_cmd=u_cmd, q_prev=q_prev, qd_prev=qd_prev, t_prev=t_prev, delay_pos=0)
     arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
-    ring, pos = _ring(delay), 0
-    while True:
-        at = {"i": i, "k": k, "u_cmd": u_cmd, "q_prev": q_prev, "qd_prev": qd_prev, "t_prev": t_prev}
-        at.update(delay_pos=pos, **_contact_inputs(twin, rec, watching))
-        mo = native.serve_phase(controller.voltages_v, arrays, ring, twin.contacts, **loop, **at)
+    ring = _ring(delay)
+    mo = native.serve_phase(controller.voltages_v, arrays, ring, **loop)
+    while True:  # the loop's state stays in mo from one call to the next
+        _contact_inputs(twin, rec, watching, mo)
+        native.run_phase(mo, twin.contacts)
         encoder.skip(mo.k - k)  # the readings the profile did not need
         i, k, u_cmd, pos, q, vel = mo.i, mo.k, mo.u_cmd, mo.delay_pos, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
         if mo.reason == 1:  # q crossed the hit angle
@@ -216,15 +216,15 @@ def after_hit(
     i, in_buffer_after, watching = rec.steps, 0, rec.contact.pending
     loop = {**_loop_constants(twin, plan, len(delay)), "phase": 1, "n_max": i_end, "q_hit": 0.0}
     loop.update(quantized=0, i_brake=i_brake, brake_gain=brake_gain, k=0, u_cmd=0.0)
-    loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0)
+    loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0, i=i, delay_pos=0, in_buffer_after=in_buffer_after)
     arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
-    ring, pos = _ring(delay), 0
-    while i < i_end:
-        at = {"i": i, "delay_pos": pos, "in_buffer_after": in_buffer_after}
-        at.update(_contact_inputs(twin, rec, watching))
-        mo = native.serve_phase(_NONE, arrays, ring, twin.contacts, **loop, **at)
-        i, pos, in_buffer_after = mo.i, mo.delay_pos, mo.in_buffer_after
+    ring = _ring(delay)
+    mo = native.serve_phase(_NONE, arrays, ring, **loop)
+    while i < i_end:  # the loop's state stays in mo from one call to the next
+        _contact_inputs(twin, rec, watching, mo)
+        native.run_phase(mo, twin.contacts)
+        i, in_buffer_after = mo.i, mo.in_buffer_after
         watching = _watch(twin, rec, i, plan.settle_steps, watching)
-    _unring(ring, pos, delay)
+    _unring(ring, mo.delay_pos, delay)
     rec.steps = i
     return bool(in_buffer_after)
