@@ -111,8 +111,9 @@ class ShuttleAlone:
         self.pos_at, self.vel_at = at[S.mjSTATE_QPOS], at[S.mjSTATE_QVEL]
         self.offsets = at
         self.twin_offsets: dict[int, int] | None = None  #: _offsets of the runner's twin (FALL_STATE)
-        self._held_key: bytes | None = None
-        self._held: tuple[np.ndarray, np.ndarray] = (np.empty((0, 0)), np.empty((0, 0)))
+        self._held_key: tuple[float, float, int] | None = None
+        self._columns: tuple[np.ndarray, np.ndarray] | None = None  #: _robot_columns of the twin
+        self._held: Any = None  #: (states 0..r, qpos 0..r, (start state, robot qpos, qdot))
         self._key: bytes | None = None
         self._states = np.empty((0, self.size))  #: the origin's fall: the states after each step
         self._warnings = np.zeros(0, dtype=np.int64)
@@ -143,37 +144,38 @@ class ShuttleAlone:
         np.cumsum(pos, axis=0, out=pos)  # p_k = p_(k-1) + h v_k, one after another
         return out, self._warnings
 
-    def held(self, twin: Twin, arrays: tuple[np.ndarray, ...], r: int, record: Any) -> None:
+    def held(
+        self, twin: Twin, arrays: tuple[np.ndarray, ...], r: int, start: tuple[float, float], fresh: Any
+    ) -> None:
         """States 0..r of the fall (the shuttle held, then its release state r) with the robot
-        frozen at its start state (the twin's state now). The held shuttle's part is the whole
-        twin's (``record``: its steps 0..r-1 into ``arrays``), which does not depend on the robot
-        to the last bit (tested), so it is recorded once per start and kept; the robot's rest,
-        which settles by about 1e-8 rad in these steps in the whole twin, is not simulated. The
-        twin is left at state r."""
+        frozen at its start state ``start`` (q, qdot). The held shuttle's part is the whole
+        twin's (``fresh(arrays, r)``: reset the twin to the start and record its steps 0..r-1),
+        which does not depend on the robot to the last bit (tested), and neither does the start
+        state itself (the keyframe, q and qdot), so both are recorded once per start and kept;
+        the robot's rest, which settles by about 1e-8 rad in these steps in the whole twin, is
+        not simulated. The twin is left at state r (``mj_setState``: no reset where kept)."""
         m, d = twin.model, twin.data
         qpos, qdot, states, counts = arrays
         if self.twin_offsets is None:
             self.twin_offsets = _offsets(m, int(FALL_STATE))
-        cols, robot_q = _robot_columns(twin, self.twin_offsets)
-        start = np.empty(states.shape[1])
-        mujoco.mj_getState(m, d, start, FALL_STATE)
-        start_q, hit_v = d.qpos[robot_q], float(d.qvel[twin.addresses.hit_qvel])
-        other = start.copy()
-        other[cols] = 0.0
-        key = other.tobytes() + r.to_bytes(4, "little")
+        if self._columns is None:  # the runner's twin's, once
+            self._columns = _robot_columns(twin, self.twin_offsets)
+        cols, robot_q = self._columns
+        key = (float(start[0]), float(start[1]), int(r))
         if key != self._held_key:
-            record(arrays, r)  # the whole twin, this serve's robot
+            first = fresh(arrays, r)  # the whole twin from its start, this serve's robot
             self._held_key = None if counts[: r + 1].any() else key  # a warning: not kept
-            self._held = (states[: r + 1].copy(), qpos[: r + 1].copy())
-        held_states, held_qpos = self._held
+            self._held = (states[: r + 1].copy(), qpos[: r + 1].copy(), first)
+        held_states, held_qpos, (first_state, first_q, hit_v) = self._held
         states[: r + 1] = held_states
-        states[: r + 1, cols] = start[cols]
+        states[: r + 1, cols] = first_state[cols]
         qpos[: r + 1] = held_qpos
-        qpos[: r + 1, robot_q] = start_q
+        qpos[: r + 1, robot_q] = first_q[robot_q]
         qdot[: r + 1] = hit_v
         if self._held_key is not None:
             counts[: r + 1] = 0
         mujoco.mj_setState(m, d, states[r], FALL_STATE)
+        d.warning.number[:] = 0  # as a reset leaves them (the fall's own are in ``counts``)
 
 
 def _robot_columns(twin: Twin, offsets: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -262,18 +264,25 @@ def simulate_fall(
     states = np.empty((n + 1, mujoco.mj_stateSize(m, FALL_STATE)))
     wrenches = np.empty((n + n_more, 6))
     body = twin.addresses.shuttle_body
-    twin.reset(start[0])
-    twin.set_hit_state(*start)
-    twin.lock_axes(True)
-    d.ctrl[twin.addresses.ctrl_hit] = 0.0
     hv = twin.addresses.hit_qvel
     counts = np.zeros((n + 1, len(d.warning.number)), dtype=np.int64)
     native = twin.stepper.native
+
+    def to_start() -> None:
+        twin.reset(start[0])
+        twin.set_hit_state(*start)
+        twin.lock_axes(True)
+        d.ctrl[twin.addresses.ctrl_hit] = 0.0
+
     if alone is not None and n_more == 0 and release_step <= n:
         arrays = (qpos, qdot, states, counts)
         wrenches[:] = 0.0  # MuJoCo computes them (the compiled aerodynamics)
 
-        def record(arrays: tuple[np.ndarray, ...], r: int) -> None:
+        def record(arrays: tuple[np.ndarray, ...], r: int) -> tuple[np.ndarray, np.ndarray, float]:
+            """Reset to the start, record states 0..r; (the start's state, robot qpos, qdot)."""
+            to_start()
+            first = (np.empty(states.shape[1]), d.qpos.copy(), float(d.qvel[hv]))
+            mujoco.mj_getState(m, d, first[0], FALL_STATE)
             if native is not None and r > 0:
                 native.record_steps(arrays, int(FALL_STATE), hv, 0, r - 1, r)
             else:
@@ -281,14 +290,16 @@ def simulate_fall(
                     _record(twin, arrays, i)
                     twin.step()
             _record(twin, arrays, r)
+            return first
 
         if alone.held_frozen:
-            alone.held(twin, arrays, release_step, record)
+            alone.held(twin, arrays, release_step, start, record)
         else:
             record(arrays, release_step)
         twin.release_shuttle(release_offset_m, release_tilt_deg)
         _fall_alone(twin, alone, arrays, release_step)
         return Fall(qpos, qdot, states, wrenches, key, counts)
+    to_start()
     if native is not None and n_more == 0:  # the same loop in C, the release between its parts
         wrenches[:] = 0.0  # MuJoCo computes them (the compiled aerodynamics)
         arrays, spec = (qpos, qdot, states, counts), int(FALL_STATE)
