@@ -24,9 +24,11 @@ same way: no start-up, imports, process, checkpoint files or first serve in eith
 Beside them, in CPU time and interleaved with the study configurations: a *benchmark serve*
 (the study's first controller, bang-bang by default, on the nominal twin, the fall cached as
 in ``scripts/bench_twin.py``), a study serve's cost against it (issue 26's target: at most
-1.25 x), and the raw-physics limit of a study serve: its MuJoCo steps (the motion, the contact substeps and the fall to the release
-at the raw ``mj_step`` rate of the same run; the fall on to the start, the shuttle alone, at
-the raw rate of its own model).
+1.25 x), and two raw-physics limits of a study serve: its MuJoCo steps with its own fall (the
+motion, the contact substeps and the fall to the release at the raw ``mj_step`` rate of the same
+run; the fall on to the start, the shuttle alone, at the raw rate of its own model: a study
+whose every serve draws its own tilt), and without it (the fall kept, ``ShuttleAlone``: an
+upright release, as here, rolls the shuttle's fall once and holds the shuttle once per start).
 
     python scripts/bench_study.py [--serves 2000] [--study studies/hardware_mismatch.toml]
 """
@@ -210,6 +212,7 @@ def main() -> int:
         "raw_mj_steps_per_cpu_s": round(raw),
         "benchmark_serve_raw_physics_limit_per_cpu_s": round(raw / steps, 1),
         "study_serve_raw_physics_limit_per_cpu_s": round(1.0 / study_limit_s, 1),
+        "study_serve_raw_physics_limit_fall_kept_per_cpu_s": round(raw / steps, 1),
         "raw_shuttle_alone_steps_per_cpu_s": round(raw_alone),
         "interleaved": pairs,
     }
@@ -237,7 +240,8 @@ def main() -> int:
         f"whole study (serial, start-up and files included): benchmark serve {summary['benchmark_serve_cpu_ms']:.2f} CPU-ms (cached fall; raw-physics limit "
         f"{summary['benchmark_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s), study serve (serial) "
         f"{summary['study_serve_cpu_ms']:.2f} CPU-ms = x{summary['study_over_benchmark_serve']:.2f} of it "
-        f"(raw-physics limit with its fall {summary['study_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s)"
+        f"(raw-physics limit with a fall of its own {summary['study_serve_raw_physics_limit_per_cpu_s']:.0f}/CPU-s, "
+        f"with the fall kept {summary['study_serve_raw_physics_limit_fall_kept_per_cpu_s']:.0f}/CPU-s)"
     )
     print(
         f"scaling 1 -> 2 workers (process pool): x{summary['scaling_1_to_2_workers']:.2f} "
