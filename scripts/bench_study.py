@@ -30,7 +30,7 @@ run; the fall on to the start, the shuttle alone, at the raw rate of its own mod
 whose every serve draws its own tilt), and without it (the fall kept, ``ShuttleAlone``: an
 upright release, as here, rolls the shuttle's fall once and holds the shuttle once per start).
 
-    python scripts/bench_study.py [--serves 2000] [--study studies/hardware_mismatch.toml]
+    python scripts/bench_study.py [--serves 2000] [--study studies/hardware_mismatch.toml] [--seed N]
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import argparse
 import json
 import os
 import tempfile
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,6 @@ def _bench_serves(n: int) -> tuple[float, int, int, float, int, float]:
     per CPU-s of the shuttle alone) on the nominal twin (bang-bang, cached fall). A study
     serve's fall is the whole twin to the release, then the shuttle alone
     (``ServeRunner.fall_alone``)."""
-    import time
 
     import mujoco
 
@@ -100,7 +100,6 @@ def _bench_serves(n: int) -> tuple[float, int, int, float, int, float]:
 def interleaved(spec: Any, n: int, warm: int = 20) -> dict[str, float]:
     """Per-serve CPU of a benchmark serve and a study serve, taking turns (module docstring)."""
     import statistics
-    import time
 
     from badminton_twin.study.run import calibration_factors
     from badminton_twin.study.scenarios import make_jobs
@@ -145,10 +144,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", type=Path, default=ROOT / "studies" / "hardware_mismatch.toml")
     ap.add_argument("--serves", type=int, default=2000, help="scenarios to run (default 2000)")
+    ap.add_argument(
+        "--seed", type=int, default=None, help="the study's seed (default: drawn from the clock, printed)"
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     spec = load_study(args.study)
     spec = replace(spec, serves=args.serves) if spec.sampling == "random" else spec
+    seed = args.seed if args.seed is not None else time.time_ns() % 2**31  # fresh scenarios each run
+    spec = replace(spec, seed=seed)
     configs = [
         ("serial", "local", 1, "serial"),
         ("local x1", "local", 1, "pool"),
@@ -200,6 +204,7 @@ def main() -> int:
     s2 = results["local x2"]["serves_per_s"]
     summary = {
         "study": spec.name,
+        "seed": spec.seed,
         "serves": spec.n_serves,
         "cpus": os.cpu_count(),
         "results": results,
@@ -219,7 +224,9 @@ def main() -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
-    print(f"study {spec.name!r}: {spec.n_serves} serves, {os.cpu_count()} CPUs")
+    print(
+        f"study {spec.name!r}: {spec.n_serves} serves, {os.cpu_count()} CPUs, seed {spec.seed} (--seed repeats it)"
+    )
     la = summary["load_average_1min_before_after"]
     print(f"1-min load average before / after: {la[0]} / {la[1]} (other processes share the CPUs)")
     print(f"{'configuration':<12} {'serves/s':>10} {'elapsed [s]':>12} {'serves/CPU-s':>13}  rows identical")
