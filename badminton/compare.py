@@ -215,8 +215,8 @@ def _chain(
     save_model_file(ident.model, out / "model.json")
     # then the eq. (9) optimum in the second worker (it imports scipy.signal and cvxpy there)
     optimum = drawer.submit_on(1, _OPTIMUM, ident.model, task) if config.reward_optimum else None
-    drawer.submit_on(  # Figure 4 in the worker whose learner ends first (--quick: the first)
-        0 if mm_episodes < config.switching_episodes else 1,
+    drawer.submit_on(  # Figure 4 in the second worker: its learner ends first (matplotlib came with cma);
+        1,  # the first imports matplotlib after its own learner (warm_up)
         "badminton_twin.reports.model_figures:frf_figure",
         ident.frf.frequency_hz,
         ident.frf.g,
