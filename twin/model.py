@@ -313,12 +313,16 @@ class Twin:
             self._cork_hit = d.site_xpos[self.addresses.sweet_spot_site] + radius * normal
         return self._cork_hit.copy()
 
-    def release_shuttle(self, offset_m: np.ndarray | None = None, tilt_deg: float = 0.0) -> None:
+    def release_shuttle(
+        self, offset_m: np.ndarray | None = None, tilt_deg: float = 0.0, forward: bool = True
+    ) -> None:
         """Open the drop mechanism: the shuttle falls from rest.
 
         ``offset_m`` (3,) moves the point of release, for studies of release jitter;
         ``tilt_deg`` tilts the shuttle about its centre of mass and the world x axis (the
         racket's length at the hit), the skirt leaning towards +y (away from the racket).
+        ``forward=False`` leaves MuJoCo's derived quantities as they were (a caller that reads
+        only the state and sets it again, as the shuttle-alone fall does: serve_timeline).
         """
         a = self.addresses
         q = self.data.qpos
@@ -332,7 +336,8 @@ class Twin:
         self.data.eq_active[a.hold_eq] = 0
         self.contacts.clear()
         self.stepper.reset()
-        mujoco.mj_forward(self.model, self.data)
+        if forward:
+            mujoco.mj_forward(self.model, self.data)
 
     def first_racket_contact(self) -> RacketContact | None:
         """The first string-bed contact since the last reset or release (or None)."""

@@ -296,7 +296,8 @@ def simulate_fall(
             alone.held(twin, arrays, release_step, start, record)
         else:
             record(arrays, release_step)
-        twin.release_shuttle(release_offset_m, release_tilt_deg)
+        # the state only: _fall_alone reads it, ServeRunner._wait sets and forwards it again
+        twin.release_shuttle(release_offset_m, release_tilt_deg, forward=False)
         _fall_alone(twin, alone, arrays, release_step)
         return Fall(qpos, qdot, states, wrenches, key, counts)
     to_start()
