@@ -1,20 +1,24 @@
 """Calibration: the twin's physical factors fitted to measured logs by output error (issue 22).
 
 Each log's command is replayed (:func:`.twin.experiment.replay_input`: the same MuJoCo physics
-as a serve, through the drive delay, with a weak correction towards the measured angle) on
-the twin with a candidate :class:`ModelVariation`; the residual of a log is
-``(q_sim - q_meas) / (range(q_meas) sqrt(N))``, so its sum of squares is the log's NRMSE^2
-and every log weighs the same.
+as a serve, through the drive delay) on the twin with a candidate :class:`ModelVariation`; the
+residual of a log is ``(q_sim - q_meas) / (range(q_meas) sqrt(N))``, so its sum of squares is
+the log's NRMSE^2 and every log weighs the same.
 
-**The fit.** :func:`scipy.optimize.least_squares` (trust region, bounds) over the logarithms
-of the factors at a grid delay, with a forward-difference Jacobian (``DIFF_STEP``) and
-tolerances far below the parameters' statistical resolution. It starts where the logs'
-FRF says (:mod:`.calibrate_start`: a linear two-mass fit, milliseconds), because from the
-nominal twin the flex mode sits several bandwidths away and the search crawls. The dead
-time: the FRF's delay rounded to the 1 ms grid is fitted first; then the continuous delay
-one Gauss-Newton step away (the residual's one-sided derivative in the delay joins the
-Jacobian: the replay interpolates the command between grid delays) says whether a
-neighbouring grid delay is nearer, which is then fitted too, and the better fit is kept.
+**The search.** :func:`scipy.optimize.least_squares` (trust region, bounds) over the logarithms
+of the factors at a grid delay, the replay with a weak correction towards the measured angle
+(a near double integrator with factors several per cent off would drift away over a long
+log), with a forward-difference Jacobian (``DIFF_STEP``). It starts where the logs' FRF says
+(:mod:`.calibrate_start`: a linear two-mass fit, milliseconds), because from the nominal twin
+the flex mode sits several bandwidths away and the search crawls. The dead time: the FRF's
+delay rounded to the 1 ms grid is fitted first; then the continuous delay one Gauss-Newton
+step away (the residual's one-sided derivative in the delay joins the Jacobian: the replay
+interpolates the command between grid delays) says whether a neighbouring grid delay is
+nearer, which is then fitted too, and the better fit is kept.
+
+**The refinement** (:mod:`.calibrate_refine`) fits again from there at that delay with the
+plain replay (no correction: it would feed the quantised angle into the simulated axis) and
+each log's start angle fitted too; its factors are the result.
 
 **What the logs cannot separate.** Scaling the drive gain, both inertias, both frictions
 and the flex stiffness and damping by one common factor leaves q(t) unchanged but for the
@@ -39,10 +43,11 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.stats
 
-from badminton_twin.control.calibrate_stats import covariance, judge
+from badminton_twin.control.calibrate_refine import START_UNIT_RAD, Refinement
+from badminton_twin.control.calibrate_stats import covariance, interval_covariance, judge
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.measurement_log import MeasurementLog
-from badminton_twin.twin.experiment import HitAxis, replay_input
+from badminton_twin.twin.experiment import REPLAY_KD_V_S_RAD, REPLAY_KP_V_RAD, HitAxis, replay_input
 from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 _log = logging.getLogger(__name__)
@@ -67,8 +72,10 @@ MAX_DELAY_S = 0.02
 #: Forward-difference step of the log-factors. The replay is smooth far below it; the
 #: earlier 1e-3 made the racket and flex columns 5-20 % wrong, and the fit crawl.
 DIFF_STEP = 1e-5
-#: Most least-squares iterations of a fit (each one Jacobian: a replay per free factor).
+#: Most least-squares iterations of a fit (each one Jacobian: a replay per free factor),
+#: and of the refinement without the replay's corrector (:mod:`.calibrate_refine`).
 MAX_ITERATIONS = 20
+REFINE_ITERATIONS = 3
 
 
 @dataclass
@@ -112,8 +119,18 @@ class Replayer:
         self.evaluations = 0
         self._velocity: dict[int, float] = {}
 
-    def simulate(self, log: MeasurementLog, variation: ModelVariation, delay_steps: float) -> np.ndarray:
-        """The replayed q: the log's command through the drive delay (:func:`replay_input`)."""
+    def simulate(
+        self,
+        log: MeasurementLog,
+        variation: ModelVariation,
+        delay_steps: float,
+        *,
+        corrected: bool = True,
+        start_offset_rad: float = 0.0,
+    ) -> np.ndarray:
+        """The replayed q: the log's command through the drive delay (:func:`replay_input`),
+        with its correction towards the measured angle or (``corrected=False``) without,
+        from the first measured angle plus ``start_offset_rad`` at :func:`start_velocity`."""
         self.applier.apply(variation)
         self.evaluations += 1
         v0 = self._velocity.get(id(log))
@@ -126,6 +143,8 @@ class Replayer:
             log.sample_time_s,
             start_velocity_rad_s=v0,
             drive_delay_steps=delay_steps,
+            gains=(REPLAY_KP_V_RAD, REPLAY_KD_V_S_RAD) if corrected else (0.0, 0.0),
+            start_angle_rad=float(log.q_rad[0]) + start_offset_rad,
         )
 
 
@@ -135,13 +154,18 @@ VELOCITY_SMOOTHING_S = 0.02
 
 
 def start_velocity(log: MeasurementLog) -> float:
-    """The velocity the replay starts with: the mean measured qdot over a quiet lead-in (the
-    reference, or the command, constant; excite's files start at rest), else the first sample's."""
+    """The velocity the replay starts with: 0 when the angle reading holds one count over a quiet
+    lead-in (the reference, or the command, constant: the axis rests, friction holds it; excite's
+    files start so), else the mean measured qdot over the lead-in, else the first sample's."""
     v = log.qdot_rad_s if log.qdot_rad_s is not None else np.gradient(log.q_rad, log.sample_time_s)
     x = log.ref if log.ref is not None else log.u_v  # the input the loop was given
     changed = np.flatnonzero(x != x[0])
     quiet = int(changed[0]) if changed.size else log.u_v.size
-    return float(np.mean(v[:quiet])) if quiet >= 5 else float(v[0])
+    if quiet < 5:
+        return float(v[0])
+    if np.ptp(log.q_rad[:quiet]) == 0.0 and log.metadata.get("counts_per_rev") is not None:
+        return 0.0
+    return float(np.mean(v[:quiet]))
 
 
 def measured_velocity(log: MeasurementLog) -> np.ndarray:
@@ -155,7 +179,7 @@ def closed_loop(log: MeasurementLog) -> bool:
     return log.loop is not None and log.loop.kind != "open"
 
 
-def _variation(keys: tuple[str, ...], log_factors: np.ndarray, fixed: dict[str, float]) -> ModelVariation:
+def factors(keys: tuple[str, ...], log_factors: np.ndarray, fixed: dict[str, float]) -> ModelVariation:
     values = dict(fixed)
     values.update({k: float(math.exp(x)) for k, x in zip(keys, log_factors, strict=True)})
     return ModelVariation(**values)
@@ -177,7 +201,7 @@ class _Problem:
         self.scale = [1.0 / (max(float(np.ptp(lg.q_rad)), 1e-12) * math.sqrt(lg.q_rad.size)) for lg in logs]
 
     def raw(self, theta: np.ndarray, delay: float) -> list[np.ndarray]:
-        var = _variation(self.keys, theta, self.fixed)
+        var = factors(self.keys, theta, self.fixed)
         return [self.rep.simulate(lg, var, delay) - lg.q_rad for lg in self.logs]
 
     def residual(self, theta: np.ndarray, delay: float) -> np.ndarray:
@@ -204,7 +228,7 @@ class _Problem:
         x0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
         return scipy.optimize.least_squares(
             fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0,
-            xtol=1e-5, ftol=1e-6, gtol=1e-15, max_nfev=max_nfev,
+            xtol=1e-4, ftol=1e-5, gtol=1e-15, max_nfev=max_nfev,
         )  # fmt: skip
 
 
@@ -290,8 +314,10 @@ def calibrate(
     holdout: list[MeasurementLog] | None = None,
     free_keys: tuple[str, ...] = FREE_KEYS,
     fixed_delay_s: float | None = None,
+    seed: int = 0,
 ) -> CalibrationResult:
-    """Fit ``free_keys`` (and the delay, unless ``fixed_delay_s``) of ``twin`` to ``logs``."""
+    """Fit ``free_keys`` (and the delay, unless ``fixed_delay_s``) of ``twin`` to ``logs``;
+    ``seed`` seeds the intervals' sensor bootstrap (:mod:`.calibrate_stats`)."""
     if not logs:
         raise ControlError("calibrate needs at least one log")
     rep = Replayer(scene)
@@ -322,11 +348,18 @@ def calibrate(
         delay_ci = (delay_steps * dt, delay_steps * dt)
         d_cont, grid_fits = float(delay_steps), [delay_steps]
     stages["fit"] = rep.evaluations - stages["start"]
-    cov = covariance(prob.logs, prob.scale, sol.jac, sol.fun)
-    var = _variation(prob.keys, sol.x, fixed)
+    ref = Refinement(rep, logs, prob.keys, fixed, prob.scale, float(delay_steps))
+    fin = ref.fit(sol.x, REFINE_ITERATIONS)
+    stages["refine"] = rep.evaluations - stages["fit"] - stages["start"]
+    p = len(prob.keys)
+    cov_all, excess = interval_covariance(
+        logs, prob.scale, fin.jac, fin.fun, ref.simulated(fin), np.random.default_rng(seed)
+    )
+    cov = cov_all[:p, :p]
+    var = factors(prob.keys, fin.x[:p], fixed)
     resid, start = {}, 0
     for lg in logs:  # a log's scaled sum of squares is its NRMSE^2
-        resid[lg.name] = float(np.sqrt(np.sum(sol.fun[start : start + lg.q_rad.size] ** 2)))
+        resid[lg.name] = float(np.sqrt(np.sum(fin.fun[start : start + lg.q_rad.size] ** 2)))
         start += lg.q_rad.size
     held = {lg.name: nrmse(rep.simulate(lg, var, delay_steps), lg) for lg in holdout or []}
     unident, warns = judge(prob.keys, cov)
@@ -347,8 +380,12 @@ def calibrate(
             "continuous_delay_steps": d_cont,
             "frf_delay_steps": tau,
             "grid_delays_fitted": grid_fits,
-            "cost": float(sol.cost),
+            "search_cost": float(sol.cost),
+            "cost": float(fin.cost),
             "iterations": int(sol.nfev),
+            "refine_iterations": fin.iterations,
+            "start_offsets_rad": [float(x) * START_UNIT_RAD for x in fin.x[p:]],
+            "model_error_share": excess,
             "evaluations": stages,
         },
     )

@@ -98,3 +98,65 @@ def judge(keys: tuple[str, ...], cov: np.ndarray) -> tuple[list[str], list[str]]
     for w in warns:
         _log.warning(w)
     return out, warns
+
+
+#: Draws of the sensor bootstrap (:func:`sensor_covariance`).
+SENSOR_DRAWS = 400
+
+
+def sensor_covariance(
+    jac: np.ndarray,
+    q_fitted: list[np.ndarray],
+    logs: list[MeasurementLog],
+    scale: list[float],
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, float]:
+    """The fit's covariance under the sensor each log states, by a parametric bootstrap
+    conditioned on the logged commands: every draw reads the fitted trajectories
+    ``q_fitted`` through the encoder (its zero drawn uniformly within a count, as a real
+    encoder's sits anywhere relative to the axis) plus the stated white angle noise, and
+    takes the Gauss-Newton step (``jac``: the plain replay's, start angles included) that
+    those readings give. Also the 95th percentile of the draws' residual sum of squares."""
+    from badminton_twin.control.calibrate_refine import sensor_resolution_rad
+
+    pinv = np.linalg.pinv(jac)
+    steps = np.empty((SENSOR_DRAWS, jac.shape[1]))
+    ss = np.empty(SENSOR_DRAWS)
+    for b in range(SENSOR_DRAWS):
+        parts = []
+        for q, lg, s in zip(q_fitted, logs, scale, strict=True):
+            res = sensor_resolution_rad(lg)
+            noise = lg.metadata.get("angle_noise_std_rad")
+            qm = (
+                q + float(noise) * rng.standard_normal(q.size)
+                if isinstance(noise, int | float) and noise > 0
+                else q
+            )
+            if res > 0.0:
+                off = float(rng.uniform(-0.5, 0.5)) * res
+                qm = res * np.floor((qm + off) / res + 0.5) - off
+            parts.append((q - qm) * s)
+        r = np.concatenate(parts)
+        steps[b] = -(pinv @ r)
+        ss[b] = float(r @ r)
+    return np.atleast_2d(np.cov(steps, rowvar=False)), float(np.percentile(ss, 95))
+
+
+def interval_covariance(
+    logs: list[MeasurementLog],
+    scale: list[float],
+    jac: np.ndarray,
+    resid: np.ndarray,
+    q_fitted: list[np.ndarray],
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, float]:
+    """The intervals' covariance: the sensor's (:func:`sensor_covariance`) plus, for the share
+    ``f`` of the residual's sum of squares beyond the sensor's 95th percentile (model error:
+    0 on the twin's own logs but in one draw of twenty), ``f`` times the residual's
+    Newey-West sandwich (:func:`covariance`). Returns it and ``f``."""
+    cov_s, floor = sensor_covariance(jac, q_fitted, logs, scale, rng)
+    total = float(resid @ resid)
+    excess = max(0.0, 1.0 - floor / total) if total > 0.0 else 0.0
+    if excess == 0.0:
+        return cov_s, 0.0
+    return cov_s + excess * covariance(logs, scale, jac, resid), excess

@@ -4,7 +4,9 @@ Each run draws a variation the calibration is not told (every factor of ModelVar
 the common bearing factor uniform in +-20 %, a dead time from {0, 1, 2} ms), plays the three
 excitations of ``badminton excite`` (frf with a 5 s period x 2, friction, steps: about 10-14 s
 each) and a held-out steps log on that twin with a 4096-count encoder and 0.02 rad/s velocity
-noise, calibrates on the three and predicts the fourth.
+noise, calibrates on the three and predicts the fourth. Each log starts a random fraction of
+a count away from the excitation's start angle: where a robot's axis sits between two encoder
+counts is not known, and the calibration's intervals must not rely on it.
 
 The drive gain is held at nominal (control/calibrate.py), so the truth the fitted factors are
 compared with is the variation divided by its gain, the rotor absorbing the unscaled hub:
@@ -19,6 +21,7 @@ time, the held-out NRMSE and the CPU time of the calibration (time.process_time)
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -66,7 +69,9 @@ def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
         design_steps(nominal, ExcitationConfig(), peak_v=0.1),  # the held-out log
     ]
     logs = []
-    for exc in designs:
+    count = 2 * math.pi / 4096
+    for exc in designs:  # the robot's angle relative to the encoder's counts is unknown
+        exc = dataclasses.replace(exc, start_rad=exc.start_rad + float(rng.uniform(-0.5, 0.5)) * count)
         cols, meta, _ = run_on_twin(exc, robot, enc, rng, delay)
         logs.append(as_log(cols, meta, exc))
     t0 = time.process_time()

@@ -50,14 +50,18 @@ ENC = EncoderConfig(counts_per_rev=4096, velocity_noise_std_rad_s=0.02)
 
 
 def _velocity_log(tmp: Path, name: str, truth: ModelVariation, delay: int, seed: int):
-    """Up and back at 0.7 and 1.5 rad/s under a PI velocity loop (constant-speed stretches)."""
+    """Up and back at 0.7 and 1.5 rad/s under a PI velocity loop (constant-speed stretches),
+    from a start a random fraction of an encoder count away from -1.2 rad (where the axis
+    sits between two counts is the encoder's part of the sensor noise)."""
     parts = [np.zeros(200)]  # at rest first, as excite's files start
     for v in (0.7, 1.5):
         one = np.concatenate([np.linspace(0, v, 60), np.full(int(900 / v) - 60, v), np.linspace(v, 0, 60)])
         parts += [one, np.zeros(100), -one, np.zeros(100)]
     loop = ExperimentLoop("pi_velocity", kp=0.1, ki=2.0)
-    exc = Excitation("friction", np.concatenate(parts), loop, 0.001, -1.2, {})
-    cols, meta, _ = run_on_twin(exc, Twin(variation=truth), ENC, np.random.default_rng(seed), delay)
+    rng = np.random.default_rng(seed)
+    start = -1.2 + float(rng.uniform(-0.5, 0.5)) * 2 * math.pi / 4096
+    exc = Excitation("friction", np.concatenate(parts), loop, 0.001, start, {})
+    cols, meta, _ = run_on_twin(exc, Twin(variation=truth), ENC, rng, delay)
     write_log(tmp / name, cols, meta)
     return load_log(tmp / name, 0.2)
 
@@ -77,9 +81,11 @@ def test_calibrate_recovers_factors_and_the_delay_it_is_not_told(tmp_path: Path)
     assert "drive_gain_scale" in res.unidentifiable
 
 
-def test_jacobian_intervals_agree_with_a_parametric_bootstrap(tmp_path: Path):
+def test_intervals_agree_with_a_full_parametric_bootstrap(tmp_path: Path):
     """The intervals' standard deviations against the spread of refits on logs simulated with
-    the fitted factors and fresh sensor noise (a parametric bootstrap)."""
+    the fitted factors and fresh sensor noise, the encoder's counts shifted at random (a full
+    parametric bootstrap: the robot's loop run again, the fit from its start; the intervals
+    come from a linearised one that reads the fitted trajectory through the encoder)."""
     truth = ModelVariation(coulomb_friction_scale=1.2, viscous_friction_scale=0.9)
     keys = ("coulomb_friction_scale", "viscous_friction_scale")
     fit = calibrate([_velocity_log(tmp_path, "a.csv", truth, 0, 1)], free_keys=keys, fixed_delay_s=0.0)
@@ -166,7 +172,7 @@ def test_every_factor_fitted_ends_no_worse_than_the_truth_from_the_frf_start(tmp
     assert round(tau / 0.001) == 1  # the grid delay the fit starts at
     res = calibrate([log])
     assert res.drive_delay_s == pytest.approx(0.001)
-    truth_cost = nrmse(rep.simulate(log, truth, 1.0), log) ** 2
+    truth_cost = nrmse(rep.simulate(log, truth, 1.0, corrected=False), log) ** 2  # as the refinement
     assert res.residual_nrmse[log.name] ** 2 <= truth_cost * (1 + 1e-6)
     p = res.parameters()
     for k in FREE_KEYS:

@@ -222,6 +222,7 @@ def replay_input(
     start_velocity_rad_s: float = 0.0,
     drive_delay_steps: float = 0.0,
     gains: tuple[float, float] = (REPLAY_KP_V_RAD, REPLAY_KD_V_S_RAD),
+    start_angle_rad: float | None = None,
 ) -> np.ndarray:
     """The angle of ``axis`` driven by the logged command ``u_v`` (through the drive delay),
     plus a weak PD correction towards the measured angle so that a near double integrator
@@ -232,7 +233,8 @@ def replay_input(
 
     With the right factors the correction only carries the sensor's (filtered) noise; with
     wrong ones the angle departs from the measured one in proportion to the error. The loop
-    the robot ran needs no replaying: its command, the sensor noise it saw included, is u_v."""
+    the robot ran needs no replaying: its command, the sensor noise it saw included, is u_v.
+    ``start_angle_rad``: where the replay starts (default: the first measured angle)."""
     dt = axis.timestep_s
     sub = round(sample_time_s / dt)
     if sub < 1 or abs(sub * dt - sample_time_s) > 1e-9 * max(1.0, sample_time_s):
@@ -242,8 +244,8 @@ def replay_input(
     frac = delay - n_del
     n = u_v.size
     lo, hi = axis.hit_range_rad
-    q0 = min(max(float(q_meas[0]), lo), hi)
-    axis.prepare(q0, float(start_velocity_rad_s))
+    q0 = float(q_meas[0]) if start_angle_rad is None else float(start_angle_rad)
+    axis.prepare(min(max(q0, lo), hi), float(start_velocity_rad_s))
     m, d = axis.model, axis.data
     hq, act = axis.hit_qpos, axis.ctrl_hit
     qpos, ctrl = d.qpos, d.ctrl
