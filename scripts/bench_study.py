@@ -31,6 +31,7 @@ whose every serve draws its own tilt), and without it (the fall kept, ``ShuttleA
 upright release, as here, rolls the shuttle's fall once and holds the shuttle once per start).
 
     python scripts/bench_study.py [--serves 2000] [--study studies/hardware_mismatch.toml] [--seed N]
+    python scripts/bench_study.py --interleaved-only --serves 600 --seed 2026   # the ratio alone
 """
 
 from __future__ import annotations
@@ -147,6 +148,11 @@ def main() -> int:
     ap.add_argument(
         "--seed", type=int, default=None, help="the study's seed (default: drawn from the clock, printed)"
     )
+    ap.add_argument(
+        "--interleaved-only",
+        action="store_true",
+        help="only the warm, interleaved study/benchmark serves (runs on an older install too)",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     spec = load_study(args.study)
@@ -168,6 +174,10 @@ def main() -> int:
     reference = None
     load_before = os.getloadavg()
     pairs = interleaved(spec, min(args.serves, 1000))
+    if args.interleaved_only:
+        load = (round(load_before[0], 2), round(os.getloadavg()[0], 2))
+        print(json.dumps({"study": spec.name, "seed": spec.seed, "load_before_after": load, **pairs}))
+        return 0
     bench: list[tuple[float, int, int, float, int, float]] = []
     with tempfile.TemporaryDirectory() as tmp:
         for label, backend, workers, mode in configs:
