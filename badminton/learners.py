@@ -115,6 +115,11 @@ def parse_value(flag: str, annotation: str, raw: str) -> Any:
             if not parts or any(n < 2 for n in parts):
                 raise ValueError
             return parts
+        if annotation.startswith("tuple[tuple[float"):  # triples: 0.18,0,0.4;0.18,0.1,0.4 (or empty)
+            groups = tuple(tuple(float(v) for v in g.split(",")) for g in raw.split(";") if g.strip())
+            if not all(math.isfinite(v) for g in groups for v in g):
+                raise ValueError
+            return groups
         if annotation.startswith("tuple[float"):  # a corner of the feature box: comma separated
             vals = tuple(float(s) for s in raw.split(","))
             if not all(math.isfinite(v) for v in vals):

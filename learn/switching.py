@@ -174,6 +174,9 @@ def _policy_factory(env: gym.Env, config: SwitchingConfig) -> PolicyFactory:
         "angle_index": config.angle_index,
         "velocity_index": config.velocity_index,
     }
+    h = getattr(env.unwrapped, "dt", None)  # the control period, if the environment tells it
+    if config.switch_within_period and isinstance(h, int | float) and math.isfinite(h) and 0 < h <= 1:
+        fixed["period_s"] = float(h)
     return lambda x: SwitchingPolicy.from_search(x, **fixed)
 
 

@@ -66,11 +66,19 @@ def final_check(runner: Any, state: SwitchingState, first: int, C: int, sigma: f
 
 
 def shifted_candidates(
-    state: SwitchingState, pair: tuple[int, int], n: int, shift: float
+    state: SwitchingState,
+    pair: tuple[int, int],
+    n: int,
+    shift: float,
+    steps: tuple[tuple[float, float, float], ...] = (),
 ) -> list[np.ndarray]:
-    """The ``n`` candidates: the incumbent, then the last mean with v_c + k ``shift``, k = -1, 0, ..."""
+    """The ``n`` candidates: the incumbent, then the last mean with v_c + k ``shift``, k = -1, 0,
+    ..., then the last mean moved by each of ``steps`` (in the search coordinates; those that
+    fit beside the incumbent and at least one shifted mean)."""
     last, incumbent = (np.array(state.candidates[k], dtype=np.float64) for k in pair)
-    return [incumbent, *(last + np.array([0.0, k * shift, 0.0]) for k in range(-1, n - 2))]
+    steps = steps[: max(0, n - 2)]
+    shifted = [last + np.array([0.0, k * shift, 0.0]) for k in range(-1, n - 2 - len(steps))]
+    return [incumbent, *shifted, *(last + np.array(d, dtype=np.float64) for d in steps)]
 
 
 def shifted_check(runner: Any, state: SwitchingState, first: int, C: int, sigma: float) -> None:
@@ -85,7 +93,8 @@ def shifted_check(runner: Any, state: SwitchingState, first: int, C: int, sigma:
     n = C // len(CONDITIONS)
     i = first
     rows: list[tuple[float, float, int]] = []  # (miss, nominal return, its episode)
-    for x in shifted_candidates(state, pair, n, c.check_shift_rad_s):
+    steps = tuple(tuple(float(v) for v in d) for d in c.check_steps)
+    for x in shifted_candidates(state, pair, n, c.check_shift_rad_s, steps):
         start = i
         for condition in CONDITIONS:
             runner.run_kind(i, x, sigma, None, CHECK, condition)

@@ -25,6 +25,8 @@ LEGACY_VALUES: dict[str, Any] = {
     "check_episodes": 0,
     "strata_layout": "crossed",
     "final_check": "pair",
+    "switch_within_period": False,
+    "check_steps": (),
 }
 STRATA_LAYOUTS = ("crossed", "split")
 DRAW_SCOPES = ("episode", "generation")
@@ -52,7 +54,7 @@ class SwitchingConfig:
     action_noise: float = 0.0
     #: d: stratum j of m scales the exploring command by g = 1 - d (j + u) / m, u ~ U[0, 1]: a
     #: weaker drive, as a drive-gain or inertia mismatch looks to the policy (a fraction)
-    action_gain_spread: float = 0.15
+    action_gain_spread: float = 0.1
     #: L: stratum j's velocity reading lags by L (m - 1 - j + u) / m control steps (0.5: about
     #: what a backward difference lags)
     velocity_lag_steps: float = 0.5
@@ -82,7 +84,7 @@ class SwitchingConfig:
     #: "shifted": C a multiple of 3 in [6, 60], C / 3 candidates (the incumbent and the last mean
     #: with v_c shifted), each nominal, read by backward difference and weakened; "pair": C even
     #: in [2, 40], the last mean and the incumbent under the strata's perturbations, C / 2 each
-    check_episodes: int = 15
+    check_episodes: int = 21
     #: how the final check chooses: "shifted" (issue 25's second release) or "pair" (its first)
     final_check: str = "shifted"
     #: the shifted check's step of v_c (the velocity's unit): the last mean's v_c - 1, 0, +1, ...
@@ -91,6 +93,11 @@ class SwitchingConfig:
     #: the shifted check's margin: the candidates whose largest |hit velocity error| over
     #: their three episodes is within it compete on nominal return (2/3 of validate's 0.3 rad/s)
     check_margin_rad_s: float = 0.2
+    #: the shifted check's further candidates: the last mean moved by each (d ln a_c, d v_c, d ln
+    #: K) (on the command line: ``0.18,0,0.4;0.18,0.1,0.4``)
+    check_steps: tuple[tuple[float, ...], ...] = ((0.18, 0.0, 0.4), (0.18, 0.1, 0.4))
+    #: the policy switches within the control period (``SwitchingPolicy.period_s``, the env's dt)
+    switch_within_period: bool = True
     max_episode_steps: int = 1000  #: used only if the environment has no TimeLimit
 
     def __post_init__(self) -> None:
@@ -163,6 +170,8 @@ def _check_exploration(c: SwitchingConfig) -> None:
         raise LearnError(f"strata_layout must be one of {', '.join(STRATA_LAYOUTS)}, got {c.strata_layout!r}")
     if c.draw_scope not in DRAW_SCOPES:
         raise LearnError(f"draw_scope must be one of {', '.join(DRAW_SCOPES)}, got {c.draw_scope!r}")
+    if not isinstance(c.switch_within_period, bool):
+        raise LearnError(f"switch_within_period must be true or false, got {c.switch_within_period!r}")
     if not isinstance(c.worst_stratum, bool):
         raise LearnError(f"worst_stratum must be true or false, got {c.worst_stratum!r}")
     if c.final_check not in FINAL_CHECKS:
@@ -174,6 +183,17 @@ def _check_exploration(c: SwitchingConfig) -> None:
         raise LearnError(
             f"check_episodes must be 0 or {what} in [{lo}, {hi}] ({c.final_check} check), got {C}"
         )
+    steps = c.check_steps
+    ok = isinstance(steps, list | tuple) and all(
+        isinstance(d, list | tuple)
+        and len(d) == 3
+        and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in d)
+        for d in steps
+    )
+    if not ok:
+        raise LearnError(f"check_steps must be a list of [d ln a_c, d v_c, d ln K] triples, got {steps!r}")
+    # as tuples (a checkpoint's JSON gives lists): a resumed run's configuration equals its own
+    object.__setattr__(c, "check_steps", tuple(tuple(float(v) for v in d) for d in steps))
     r = c.mean_learning_rate
     if not (isinstance(r, int | float) and 0.0 < r <= 1.0):
         raise LearnError(f"mean_learning_rate must be in (0, 1], got {r}")

@@ -43,6 +43,9 @@ class SwitchingPolicy:
     target_angle: float = 0.0  #: q_c
     angle_index: int = 0
     velocity_index: int = 1
+    #: h, the control period the policy switches within (None: at the readings only, the
+    #: releases before issue 25's third; see the module)
+    period_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("accel_rad_s2", "gain_per_rad_s"):
@@ -54,6 +57,9 @@ class SwitchingPolicy:
                 raise LearnError(f"switching policy: {name} must be finite, got {getattr(self, name)!r}")
         if not self.u_high > self.u_low:
             raise LearnError(f"switching policy: need u_high > u_low, got {self.u_low}, {self.u_high}")
+        h = self.period_s
+        if h is not None and (isinstance(h, bool) or not isinstance(h, int | float) or not 0 < h <= 1):
+            raise LearnError(f"switching policy: period_s must be a number in (0, 1] s or null, got {h!r}")
 
     @classmethod
     def from_search(cls, x: np.ndarray, **fixed: Any) -> SwitchingPolicy:
@@ -72,7 +78,15 @@ class SwitchingPolicy:
         """The deterministic action u(x) (saturated to the bounds)."""
         q, qdot = float(obs[self.angle_index]), float(obs[self.velocity_index])
         s = 0.5 * (self.u_high - self.u_low)
-        u = self.gain_per_rad_s * s * (self.reference_velocity(q) - qdot)
+        gap = self.reference_velocity(q) - qdot
+        h = self.period_s
+        if h is None:
+            u = self.gain_per_rad_s * s * gap
+        else:  # the sampled law (see the module): the gain capped, the switch within the period
+            a_h = self.accel_rad_s2 * h
+            u = min(self.gain_per_rad_s, 1.0 / a_h) * s * gap
+            if gap > 0.0:
+                u = max(u, self.u_high * gap / (2.0 * a_h))
         return min(self.u_high, max(self.u_low, u))
 
     def mean(self, x: np.ndarray) -> float:
@@ -80,7 +94,8 @@ class SwitchingPolicy:
         return self.action(x)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        period = {} if self.period_s is None else {"period_s": self.period_s}
+        return period | {
             "accel_rad_s2": self.accel_rad_s2,
             "velocity_rad_s": self.velocity_rad_s,
             "gain_per_rad_s": self.gain_per_rad_s,
@@ -107,7 +122,10 @@ class SwitchingPolicy:
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise LearnError(f"{where}: {k!r} must be a non-negative integer, got {v!r}")
             kw[k] = v
-        return cls(**kw)
+        h = d.get("period_s")
+        if h is not None and (isinstance(h, bool) or not isinstance(h, int | float)):
+            raise LearnError(f"{where}: 'period_s' must be a number or null, got {h!r}")
+        return cls(**kw, period_s=None if h is None else float(h))
 
 
 def action_bounds(env: gym.Env) -> tuple[float, float]:

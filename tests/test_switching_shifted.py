@@ -47,8 +47,14 @@ def test_the_weak_condition_scales_the_command() -> None:
     assert x2[1] - x[1] == pytest.approx(Slider.ACCEL * 0.85 * pol.action(x) * Slider.H)
 
 
-def test_the_shifted_check_returns_the_policy_its_rule_picks_from_the_logged_episodes() -> None:
-    cfg = SwitchingConfig(**SLIDER, check_episodes=12, check_shift_rad_s=0.2, check_margin_rad_s=0.3)
+STEPS = ((0.18, 0.0, 0.4), (0.18, 0.1, 0.4))
+
+
+@pytest.mark.parametrize("steps", [(), STEPS])
+def test_the_shifted_check_returns_the_policy_its_rule_picks_from_the_logged_episodes(steps) -> None:
+    cfg = SwitchingConfig(
+        **SLIDER, check_episodes=12, check_shift_rad_s=0.2, check_margin_rad_s=0.3, check_steps=steps
+    )
     st = train_switching(ErrSlider(), cfg, 60, seed=4).state
     assert st.episode == 60  # every rollout counted, the check's too
     assert st.kinds[-12:] == [CHECK] * 12
@@ -59,8 +65,9 @@ def test_the_shifted_check_returns_the_policy_its_rule_picks_from_the_logged_epi
         assert st.candidates[i] == st.candidates[i + 1] == st.candidates[i + 2]
     assert any(np.array_equal(xs[0], st.candidates[k]) for k in means)  # the incumbent
     last = np.array(st.candidates[means[-1]])
-    for k, x in zip((-1, 0, 1), xs[1:], strict=True):  # the last mean, v_c shifted by k steps
-        np.testing.assert_allclose(x, last + np.array([0.0, 0.2 * k, 0.0]))
+    moves = [(0.0, 0.2 * k, 0.0) for k in (-1, 0, 1)[: 3 - len(steps)]] + list(steps)
+    for d, x in zip(moves, xs[1:], strict=True):  # the last mean, v_c shifted by k steps, then moved
+        np.testing.assert_allclose(x, last + np.array(d))
     # the nominal episode of a candidate is its deterministic episode
     pol = SwitchingPolicy.from_search(xs[2], u_low=-1.0, u_high=1.0, target_angle=0.5)
     assert run_episode(ErrSlider(), pol.action, 200, 0).total_reward == pytest.approx(st.returns[first + 6])
