@@ -41,6 +41,8 @@ class ConfigField:
 def _show(value: Any) -> str:
     if isinstance(value, tuple) and value and all(isinstance(v, int) for v in value):
         return "x".join(str(v) for v in value)  # an RBF grid, as its flag takes it: 9x17
+    if isinstance(value, tuple) and all(isinstance(v, tuple) for v in value):  # triples: a,b,c;d,e,f
+        return ";".join(",".join(str(x) for x in v) for v in value)
     return str(value)
 
 

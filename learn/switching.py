@@ -16,36 +16,38 @@ tells CMA-ES their returns (it minimizes -return); then one deterministic, unper
 episode of the new distribution mean: the learned policy. **Every rollout is an episode**
 and is counted, the mean's evaluations included.
 
-**Robust search.** The exploring episodes are perturbed the way a user could perturb them
-on hardware (:mod:`badminton_twin.learn.switching_explore`), in two strata per candidate
-(``strata_layout="split"``): a *lagging* stratum reads the velocity ``velocity_lag_steps``
-= 0.5 control steps late at full drive, which is what ``badminton validate``'s
+**Robust search.** The exploring episodes are perturbed the way a user could perturb them on
+hardware (:mod:`badminton_twin.learn.switching_explore`), in two strata per candidate
+(``strata_layout="split"``): a *lagging* stratum reads the velocity ``velocity_lag_steps`` =
+0.5 control steps late at full drive, which is what ``badminton validate``'s
 backward-difference sweep does (the difference of two angle readings is the mean velocity
 over the period: measured on one policy, -0.467 rad/s of hit error with the emulated lag,
 -0.450 with the twin's own backward-difference encoder); a *weakened* stratum scales the
-command by g ~ U[1 - d, 1 - d/2] (``action_gain_spread`` d = 0.15) with an undelayed
-reading. Both read with ``velocity_noise_rad_s`` of noise; a candidate's return is its
-worst stratum's (``worst_stratum``). Why: the best return of the unperturbed task sits
-where the hit velocity error is cheap (-100 e^2 against -1 per ms) and braking saturates,
-so a weaker drive hits too fast and a lagging reading too slow; the worst case of the two
-centres the hit velocity between them. Why split, not crossed (the first robust release:
-each stratum both weakened and lagging, the lag drawn in U[0, L]): the lag's effect on the
-hit is steep and not monotonic (one policy: -0.17, -0.47, -0.62, +0.48 rad/s at 0.25, 0.5,
-0.75, 1 step), so a lag drawn below the backward difference's half step, or cancelled by
-a weaker drive in the same episode, missed it: crossed, 10 of 16 development seeds passed
-``badminton validate``, 6 failing the backward-difference sweep; split with the lag drawn
-in U[0.4, 0.8], 16 of 18. The candidates of a generation share the draws of each stratum
-(common random numbers, ``draw_scope``), and CMA-ES's mean moves half way each generation
-(``mean_learning_rate``), averaging over the generations' draws.
+command by g ~ U[1 - d, 1 - d/2] (``action_gain_spread`` d = 0.1; 0.15 before the third
+release) with an undelayed reading. Both read with ``velocity_noise_rad_s`` of noise; a
+candidate's return is its worst stratum's (``worst_stratum``). Why: the best return of the
+unperturbed task sits where the hit velocity error is cheap (-100 e^2 against -1 per ms) and
+braking saturates, so a weaker drive hits too fast and a lagging reading too slow; the worst
+case of the two centres the hit velocity between them. Why split, not crossed (the first
+robust release: each stratum both weakened and lagging, the lag drawn in U[0, L]): the lag's
+effect on the hit is steep and not monotonic (one policy: -0.17, -0.47, -0.62, +0.48 rad/s
+at 0.25, 0.5, 0.75, 1 step), so a lag drawn below the backward difference's half step, or
+cancelled by a weaker drive in the same episode, missed it: crossed, 10 of 16 development
+seeds passed ``badminton validate``, 6 failing the backward-difference sweep; split with the
+lag drawn in U[0.4, 0.8], 16 of 18. The candidates of a generation share the draws of each
+stratum (common random numbers, ``draw_scope``), and CMA-ES's mean moves half way each
+generation (``mean_learning_rate``), averaging over the generations' draws.
 
-**The returned policy is checked** (``final_check="shifted"``, ``check_episodes`` C = 15,
-:mod:`badminton_twin.learn.switching_check`): the last C episodes of the budget run C / 3 = 5
-candidates, the incumbent (the best-scoring other evaluated mean) and the last mean with its
-v_c moved by -1, 0, +1, +2 ``check_shift_rad_s`` (0.1), three deterministic episodes each:
-nominal, the velocity read as the backward difference of the angle readings over the control
-period (the environment's ``dt``), and the command weakened by 1 - d. The returned policy is
-the one with the best nominal return among those whose largest |hit velocity error| of the
-three is within ``check_margin_rad_s`` (0.2), else the one whose largest error is least. Why:
+**The returned policy is checked** (``final_check="shifted"``, ``check_episodes`` C = 15 in
+the second release, 21 with the third's two ``check_steps`` candidates below,
+:mod:`badminton_twin.learn.switching_check`): the last C episodes of the budget run C / 3
+candidates (5 in the second release), the incumbent (the best-scoring other evaluated mean)
+and the last mean with its v_c moved by -1, 0, +1, +2 ``check_shift_rad_s`` (0.1), three
+deterministic episodes each: nominal, the velocity read as the backward difference of the
+angle readings over the control period (the environment's ``dt``), and the command weakened
+by 1 - d. The returned policy is the one with the best nominal return among those whose
+largest |hit velocity error| of the three is within ``check_margin_rad_s`` (0.2), else the
+one whose largest error is least. Why:
 
 * on the first fresh draw of 40 seeds (``scripts/seeds/model_free_20261221-230547.json``) the
   first robust release passed ``badminton validate`` on 35; the five failing seeds failed only
@@ -73,6 +75,39 @@ three is within ``check_margin_rad_s`` (0.2), else the one whose largest error i
 On the second fresh draw of 40 seeds (``scripts/seeds/model_free_20261222-012736.json``) 38
 passed ``badminton validate``, none failing the backward-difference sweep; 28 were within 2 %
 of T* after 200 episodes (the first release: 36 on the first draw): the price of the check.
+
+**The sampled law** (``switch_within_period``, the third release; the policy's ``period_s``
+= the environment's ``dt``, h): the policy acts once per period, so its braking is a velocity
+loop closed once per h. Read only at the samples, a high gain makes it a limit cycle: seed
+5000's policy (K s = 0.97 V per rad/s) commanded -0.04, -0.11, +0.02, -0.20, +0.08, -0.20, ...
+while braking, and its hit error jumped between drive gains 0.98 and 0.99 from -0.13 to +0.23
+rad/s (with K halved: +0.113 and +0.111): that, not the switch, was the "one
+control step of braking" of the failures. Two changes, both from the policy's own a_c and h
+(a drive taken as strong as its braking curve, the double integrator of the structure; no
+plant parameter): the gain is capped at K <= 1 / (a_c h), the gain that closes a gap of a_c h
+in one period, and below the curve the command is at least u_high gap / (2 a_c h), the
+fraction of full drive of the period before the estimated crossing (the gap closes at about
+2 a_c at full drive), so the switch falls within the period. On the twin, K s = 1 and a_c =
+32: hit errors over drive gains 0.95-1.05 jump by 0.30 rad/s between neighbours at the
+samples, by 0.035 with the period (``tests/test_switching_sampled.py``).
+
+The third release's settings, each with its figure on development seeds 5000-5079 (training
+only; "screen": an episode-level screen of the hit environment, drive gain and both inertias
+over 0.9-1.1, the backward difference, velocity noise, 20 combined draws: harsher than
+``validate``, 1 of 6 flagged policies failed it): the second release was within 2 % of T* on
+66 of 80 (7 flagged); ``action_gain_spread`` 0.15 -> 0.1 (the check's weakened episode at
+0.9, validate's weakest drive; 0.15 made the slow low-a_c policies' miss spread 0.3 rad/s
+and the margin left none faster) 70 (7); with the switch within the period 74 (6); with the
+cap too 71 (1; those flagged with the switch alone had K s 0.78-1.02); the slow ones had
+a_c <= 27 rad/s^2,
+and faster policies within the margin lay along a_c and K up (seed 5041: a_c x 1.2, K x 1.5,
+v_c + 0.1: T 210.9 ms against 215.8, miss 0.16 rad/s), so the check also tries the last mean
+moved by ``check_steps`` (d ln a_c, d v_c, d ln K) = (0.18, 0, 0.4) and (0.18, 0.1, 0.4)
+(``check_episodes`` 15 -> 21): 78 (13 flagged without the cap), **75 (3) with it**, the
+default. Not taken: margin 0.25 (66, 8), ``mean_learning_rate`` 1 (61, 10), spread 0.07 (76,
+10). On seeds 5100-5139, not used for any choice, the full benchmark (``bench_model_free.py
+--seeds 5100-5139 --learners switching``): 40/40 validate, 40/40 within 2 %, median 13.5
+episodes to 5 % (the second release's settings, training only: 37/40 within 2 %).
 
 ``final_check="pair"`` (the first release's check: the last mean and the incumbent, C / 2
 perturbed episodes each, the one whose worst score is higher) is kept for its checkpoints:
@@ -341,6 +376,11 @@ def train_switching(
         raise LearnError(
             f"a finished run is extended by at least its {C} check episodes and a generation "
             f"({C + config.popsize * m + 1} episodes)"
+        )
+    if C and 0 < search < runner.logged and CHECK not in state.kinds:  # too short for a check before
+        raise LearnError(
+            f"a finished run of {runner.logged} episodes (too short for a final check) is extended "
+            f"to at least {runner.logged + C} episodes, its search and the {C} check episodes"
         )
     i = generation = 0  # episodes consumed, replayed or live
 

@@ -9,7 +9,9 @@ policy (why, with the figures: :mod:`badminton_twin.learn.switching`).
   the angle readings, and its command weakened by 1 - ``action_gain_spread``. A candidate's
   miss is its largest |hit velocity error| of the three (a run that does not hit: infinite).
   Among the candidates missing by at most ``check_margin_rad_s`` the one with the best
-  nominal return is returned; if none, the one that misses least.
+  nominal return is returned; if none, the one that misses least. Since issue 25's third
+  release the last candidates are the last mean moved by each of ``check_steps`` (d ln a_c,
+  d v_c, d ln K) (with fewer episodes, in place of the largest v_c shifts).
 
 Both use only the episodes' returns and their reported hit velocity errors: no plant
 parameter. Every episode is counted (kind ``CHECK``) and replays on resume.
@@ -70,7 +72,7 @@ def shifted_candidates(
     pair: tuple[int, int],
     n: int,
     shift: float,
-    steps: tuple[tuple[float, float, float], ...] = (),
+    steps: tuple[tuple[float, ...], ...] = (),
 ) -> list[np.ndarray]:
     """The ``n`` candidates: the incumbent, then the last mean with v_c + k ``shift``, k = -1, 0,
     ..., then the last mean moved by each of ``steps`` (in the search coordinates; those that

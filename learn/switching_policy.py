@@ -11,6 +11,19 @@ a large gain K this is the bang-bang law with one switch (on the braking parabol
 Pontryagin's principle gives for a double integrator; the three parameters (a_c, v_c, K)
 are what is learned. No model of the plant is used: a_c, v_c and K are found from episode
 returns alone.
+
+**The sampled law** (``period_s`` = h, the control period the policy acts at; written by
+``train --algo switching`` since issue 25's third release, absent in earlier files, which
+keep the law above): the gain is capped, K <= 1 / (a_c h), and below the curve the command is
+at least u_high (v_ref - qdot) / (2 a_c h):
+
+    u = clip(max(min(K, 1/(a_c h)) s g,  u_high g / (2 a_c h) if g > 0),  u_low, u_high),  g = v_ref(q) - qdot
+
+The second term is the time-weighted mix of full drive and the curve's command over the
+period in which the state crosses the curve (the fraction before the crossing, the gap
+closing at about 2 a_c at full drive), so the switch falls within the period; the cap keeps
+the braking loop, closed once per h, from a limit cycle. Both use only the policy's own a_c
+and h (why, with the figures: :mod:`badminton_twin.learn.switching`).
 """
 
 from __future__ import annotations

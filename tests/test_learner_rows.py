@@ -24,6 +24,8 @@ def test_flags_are_the_config_fields_with_their_defaults() -> None:
         for name in mine:  # the default shown is the class's own
             default = fields[name].default
             shown = "x".join(map(str, default)) if isinstance(default, tuple) else str(default)
+            if isinstance(default, tuple) and all(isinstance(v, tuple) for v in default):
+                shown = ";".join(",".join(map(str, v)) for v in default)  # as --check-steps takes it
             assert flags[name].default == shown, name
 
 

@@ -2,16 +2,16 @@
 tests, learns a serve that passes a reduced ``badminton validate``.
 
 The budget is the learner's real one, 200 episodes (``train --algo switching``'s default, its
-final check's 15 included): a twin episode costs about 3 ms, so the whole run is about a
+final check's 21 included): a twin episode costs about 3 ms, so the whole run is about a
 second, and a shorter budget would test another policy than the one a user gets. What is
 reduced is the validation: the nominal serve, the sweeps that failed on the learner's earlier
 releases (the backward-difference velocity estimator, the drive gain, both inertias and the
 velocity noise at their extremes: a policy hitting too slow or too fast fails these first)
 and 60 combined-mismatch serves (the Wilson bound >= 0.9 then allows no miss) instead of
-every sweep and 300. Why it predicts the full verdict: on both 40-seed fresh draws of
+every sweep and 300. Why it predicts the full verdict: on the first two 40-seed fresh draws of
 docs/learning_benchmark.md every seed that failed the full validation fails this reduced one
 too (the first draw's five in the backward-difference sweep, the second draw's two in the
-combined draw).
+combined draw; the third draw had no failing seed).
 """
 
 from __future__ import annotations

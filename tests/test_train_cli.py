@@ -277,7 +277,8 @@ def test_the_switching_robust_search_is_set_from_the_command_line(tmp_path: Path
     off = json.loads(capsys.readouterr().out)
     assert off["final_total_reward"] != default["final_total_reward"]
     # the checkpoint records them: a resume goes on with them and refuses another value
-    more = [*base, "--episodes", "40", "--out", str(tmp_path / "plain"), "--resume"]
+    # 20 episodes are too short for the final check (21): extended past it, 41 at least
+    more = [*base, "--episodes", "45", "--out", str(tmp_path / "plain"), "--resume"]
     assert main([*more, "--velocity-noise", "0.1"]) == 2
     assert "velocity_noise_rad_s=0.0" in capsys.readouterr().err
     assert main(more) == 0
