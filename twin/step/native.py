@@ -78,6 +78,15 @@ class _Motion(ctypes.Structure):
         *((name, _D) for name in ("u_cmd", "q_prev", "qd_prev", "t_prev")),
         ("reason", _I),
         ("changed", _I),
+        ("shuttle_body", _I),
+        ("spin_adr", _I),
+        ("grid_tol", _D),
+        ("first_seen", _I),
+        ("settled_at", _I),
+        *(
+            (name, _D)
+            for name in ("settle_v0", "settle_v1", "settle_v2", "settle_w0", "settle_w1", "settle_w2")
+        ),
     ]
 
 

@@ -14,20 +14,25 @@
 // encoder changes nothing here: Python draws its noise, twin/step/serve_loops.py); phase 1,
 // _after_hit (coast, then the proportional brake). The drive delay is a ring of n_delay
 // commands (Python's delay line from its oldest, at delay_pos). The contact log gathers over
-// the steps of one call; the loop stops where Python must look (watch_contact: the first
-// contact, or the shuttle settled after it). Keep in step with _Motion in twin/step/native.py.
+// the steps of one call; the loop notes the contact's looks of watch_contact for Python to
+// take afterwards (first_contact_step, note_settled) and stops only where Python must look
+// at once (a first contact whose settling look could come at its own step). Keep in step
+// with _Motion in twin/step/native.py.
 // inputs: the profile's voltages, the serve's recording (rows of nq), the loop's constants;
 // in and out: the step, the next control period, the loop's state; out: the reason it
 // stopped (0 the cap, 1 q crossed q_hit, 2 a buffer, 3 a contact for Python to watch, 4 a
 // reading Python must take (a non-finite angle at a quantized encoder), 5 the log's rows
-// nearly full) and whether it logged something (then read the Guard)
+// nearly full), whether it logged something (then read the Guard), and the looks it went on
+// past (first_seen, the step of a first contact, and the C loop's first_step for it;
+// settled_at, the step the flight was read, and it: settle_v*, settle_w*; -1 for none)
 #define MOTION_FIELDS(P, I, D)                                                              \
   P(u) P(r_qpos) P(r_qd) P(r_ucmd) P(r_uapp) P(delay)                                       \
   I(nu) I(i_start) I(n_ctrl) I(n_max) I(act) I(hq) I(hv) I(nq) I(logging)                   \
   I(phase) I(n_delay) I(i_brake) I(quantized) I(settle_steps) I(first_step) I(watching)     \
   I(want_first) D(q_hit) D(buffer_low) D(buffer_high) D(limit) D(brake_gain) I(i) I(k)     \
   I(delay_pos) I(in_buffer_after) I(touching) D(u_cmd) D(q_prev) D(qd_prev) D(t_prev)      \
-  I(reason) I(changed)
+  I(reason) I(changed) I(shuttle_body) I(spin_adr) D(grid_tol) I(first_seen) I(settled_at)   \
+  D(settle_v0) D(settle_v1) D(settle_v2) D(settle_w0) D(settle_w1) D(settle_w2)
 
 typedef struct {
   MOTION_FIELDS(AS_PTR, AS_INT, AS_DBL)
@@ -61,9 +66,33 @@ static double command(const mjData* d, Motion* mo, int i, int* k, double u_cmd) 
   return b < mo->limit ? b : mo->limit;
 }
 
+// The looks of watch_contact (twin/serve_contact.py) the loop takes itself and goes on past,
+// for Python to take afterwards at their steps (twin/step/serve_loops.py: _looked_back): the
+// first contact (its step, Python's min(i - 1, floor(t / dt + GRID_TOL_S)); only where the
+// settling look cannot come at that same step) and the shuttle's flight once it has
+// settled (its velocity as Twin.shuttle_com_velocity reads it, its angular velocity).
+static int first_contact_step(const mjModel* m, const Guard* g, const Motion* mo, int i) {
+  double f = floor(g->first_time / m->opt.timestep + mo->grid_tol);
+  return (double)(i - 1) < f ? i - 1 : (int)f;
+}
+
+static void note_settled(const mjModel* m, mjData* d, Motion* mo, int i) {
+  double v[6];
+  mj_objectVelocity(m, d, mjOBJ_BODY, mo->shuttle_body, v, 0);
+  mo->settle_v0 = v[3];
+  mo->settle_v1 = v[4];
+  mo->settle_v2 = v[5];
+  mo->settle_w0 = d->qvel[mo->spin_adr];
+  mo->settle_w1 = d->qvel[mo->spin_adr + 1];
+  mo->settle_w2 = d->qvel[mo->spin_adr + 2];
+  mo->settled_at = i;
+}
+
 static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
   int i = mo->i, k = mo->k, pos = mo->delay_pos, reason = 0, noted = 0;
   int touching = mo->touching, in_after = mo->in_buffer_after;
+  int first_known = !mo->want_first, watching = mo->watching, first_step = mo->first_step;
+  mo->first_seen = mo->settled_at = -1;
   double u_cmd = mo->u_cmd, q_prev = mo->q_prev, qd_prev = mo->qd_prev, t_prev = mo->t_prev;
   double limit = mo->limit;
   // a step closes at most two contacts per (sub)step noted
@@ -114,8 +143,22 @@ static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
     } else if (buffer) {
       in_after = 1;
     }
-    int look = (mo->want_first && g->has_first) ||
-               (mo->watching && !touching && i - 1 - mo->first_step >= mo->settle_steps);
+    int look = 0;
+    if (!first_known && g->has_first) {  // the first contact: noted here, looked at later
+      first_known = 1;
+      int at = first_contact_step(m, g, mo, i);
+      if (i - 1 - at < mo->settle_steps) {
+        mo->first_seen = i;
+        first_step = at;
+        watching = 1;
+      } else {
+        look = 1;
+      }
+    }
+    if (!look && watching && !touching && i - 1 - first_step >= mo->settle_steps) {
+      note_settled(m, d, mo, i);  // the flight read; nothing more to watch
+      watching = 0;
+    }
     q_prev = q;
     qd_prev = vel;
     t_prev = d->time;
@@ -136,6 +179,7 @@ static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
   mo->t_prev = t_prev;
   mo->reason = reason;
   mo->changed = noted || g->substeps_taken;
+  mo->first_step = first_step;
 }
 
 // A phase of the serve (see serve_phase); -1 after a MuJoCo error (the serve is then given

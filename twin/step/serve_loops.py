@@ -30,7 +30,7 @@ from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD
 from badminton_twin.twin.score import ServeRecording
 from badminton_twin.twin.sensors import Encoder
 from badminton_twin.twin.serve_contact import watch_contact
-from badminton_twin.twin.serve_timeline import Schedule
+from badminton_twin.twin.serve_timeline import GRID_TOL_S, Schedule
 from badminton_twin.twin.step.native import NativeGuard
 from badminton_twin.twin.step.stepper import ShuttleStepper
 
@@ -132,6 +132,9 @@ def _loop_constants(twin: Twin, plan: Schedule, n_delay: int) -> dict[str, Any]:
         "buffer_high": UPPER_BUFFER_RAD[0],
         "settle_steps": plan.settle_steps,
         "n_delay": n_delay,
+        "shuttle_body": a.shuttle_body,
+        "spin_adr": a.shuttle_qvel + 3,
+        "grid_tol": GRID_TOL_S,
     }
 
 
@@ -140,6 +143,26 @@ def _watch(twin: Twin, rec: ServeRecording, i: int, settle_steps: int, watching:
     contact, log = rec.contact, twin.contacts
     if watching or (log.first is not None and contact.first_step < 0):
         return watch_contact(twin, contact, i, settle_steps)
+    return watching
+
+
+def _looked_back(twin: Twin, rec: ServeRecording, mo: Any, settle_steps: int, watching: bool) -> bool:
+    """The looks of :func:`watch_contact` the C loop went on past, taken as the Python loop
+    takes them at their steps: the first contact (at ``mo.first_seen``; the C loop goes on
+    only where that look cannot also read the flight) and the flight once settled (read by
+    the C loop at ``mo.settled_at`` as ``Twin.shuttle_com_velocity`` and
+    ``Twin.shuttle_spin_rad_s`` read it). Returns whether to go on watching."""
+    c = rec.contact
+    if mo.first_seen >= 0:
+        watching = watch_contact(twin, c, mo.first_seen, settle_steps)
+        if c.first_step != mo.first_step or not watching:
+            raise RuntimeError("the C loop's first contact is not the one Python notes")
+    if mo.settled_at >= 0:
+        if not c.pending:
+            raise RuntimeError("the C loop read the shuttle's flight where Python would not")
+        c.shuttle_velocity_m_s = np.array([mo.settle_v0, mo.settle_v1, mo.settle_v2])
+        c.shuttle_spin_rad_s = float(np.linalg.norm(np.array([mo.settle_w0, mo.settle_w1, mo.settle_w2])))
+        watching = c.pending
     return watching
 
 
@@ -179,6 +202,7 @@ def profile_motion(
     while True:  # the loop's state stays in mo from one call to the next
         _contact_inputs(twin, rec, watching, mo)
         native.run_phase(mo, twin.contacts)
+        watching = _looked_back(twin, rec, mo, plan.settle_steps, watching)
         encoder.skip(mo.k - k)  # the readings the profile did not need
         i, k, u_cmd, pos, q, vel = mo.i, mo.k, mo.u_cmd, mo.delay_pos, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
         if mo.reason == 1:  # q crossed the hit angle
@@ -223,6 +247,7 @@ def after_hit(
     while i < i_end:  # the loop's state stays in mo from one call to the next
         _contact_inputs(twin, rec, watching, mo)
         native.run_phase(mo, twin.contacts)
+        watching = _looked_back(twin, rec, mo, plan.settle_steps, watching)
         i, in_buffer_after = mo.i, mo.in_buffer_after
         watching = _watch(twin, rec, i, plan.settle_steps, watching)
     _unring(ring, mo.delay_pos, delay)
