@@ -9,12 +9,12 @@ from pathlib import Path
 
 from badminton_twin.cli_types import seed
 
-#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner 60 and mNAC on the
+#: ``--quick``: mNAC trains 30 episodes (200 without it), the switching learner 80 and mNAC on the
 #: time-optimal task 30 (200 each), no column is validated (100 combined serves and every sweep
 #: each without it), no optimum of eq. (9), Figures 8, 9 and the MPC's own motion are not drawn
 #: (compare_figures.QUICK_LEFT_OUT), nor the training runs' own hit_motion.png (docs/speed.md).
 QUICK_EPISODES = 30
-QUICK_SWITCHING_EPISODES = 60
+QUICK_SWITCHING_EPISODES = 80  # its check takes 21: at 60, seed 3 stopped short of 5 % of T*
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
