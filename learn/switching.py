@@ -107,7 +107,9 @@ moved by ``check_steps`` (d ln a_c, d v_c, d ln K) = (0.18, 0, 0.4) and (0.18, 0
 default. Not taken: margin 0.25 (66, 8), ``mean_learning_rate`` 1 (61, 10), spread 0.07 (76,
 10). On seeds 5100-5139, not used for any choice, the full benchmark (``bench_model_free.py
 --seeds 5100-5139 --learners switching``): 40/40 validate, 40/40 within 2 %, median 13.5
-episodes to 5 % (the second release's settings, training only: 37/40 within 2 %).
+episodes to 5 % (the second release's settings, training only: 37/40 within 2 %). On the
+third fresh draw of 40 seeds (``scripts/seeds/model_free_20261222-042301.json``): 40 passed
+``badminton validate``, 36 were within 2 % of T*, median 9 episodes to 5 %.
 
 ``final_check="pair"`` (the first release's check: the last mean and the incumbent, C / 2
 perturbed episodes each, the one whose worst score is higher) is kept for its checkpoints:
