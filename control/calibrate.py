@@ -43,7 +43,7 @@ import scipy.ndimage
 import scipy.optimize
 import scipy.stats
 
-from badminton_twin.control.calibrate_refine import START_UNIT_RAD, Refinement
+from badminton_twin.control.calibrate_refine import START_UNIT_RAD, Refinement, factors
 from badminton_twin.control.calibrate_stats import covariance, interval_covariance, judge
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.measurement_log import MeasurementLog
@@ -177,12 +177,6 @@ def measured_velocity(log: MeasurementLog) -> np.ndarray:
 
 def closed_loop(log: MeasurementLog) -> bool:
     return log.loop is not None and log.loop.kind != "open"
-
-
-def factors(keys: tuple[str, ...], log_factors: np.ndarray, fixed: dict[str, float]) -> ModelVariation:
-    values = dict(fixed)
-    values.update({k: float(math.exp(x)) for k, x in zip(keys, log_factors, strict=True)})
-    return ModelVariation(**values)
 
 
 def nrmse(q_sim: np.ndarray, log: MeasurementLog) -> float:

@@ -22,13 +22,34 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from badminton_twin.control.calibrate import Replayer
-    from badminton_twin.control.measurement_log import MeasurementLog
+from badminton_twin.control.measurement_log import MeasurementLog
+from badminton_twin.twin.variation import ModelVariation
+
+
+class Replayer(Protocol):
+    """What the refinement needs of :class:`.calibrate.Replayer`: the replayed q of a log."""
+
+    def simulate(
+        self,
+        log: MeasurementLog,
+        variation: ModelVariation,
+        delay_steps: float,
+        *,
+        corrected: bool = True,
+        start_offset_rad: float = 0.0,
+    ) -> np.ndarray: ...
+
+
+def factors(keys: tuple[str, ...], log_factors: np.ndarray, fixed: dict[str, float]) -> ModelVariation:
+    """The variation of the log-factors ``log_factors`` of ``keys``, the others ``fixed``."""
+    values = dict(fixed)
+    values.update({k: float(math.exp(x)) for k, x in zip(keys, log_factors, strict=True)})
+    return ModelVariation(**values)
+
 
 #: A log's start angle is fitted in these units (rad), from its first reading.
 START_UNIT_RAD = 1e-3
@@ -67,8 +88,6 @@ class Refinement:
     def one(self, j: int, theta: np.ndarray, start: float) -> np.ndarray:
         """Log ``j``'s scaled residual at the log-factors ``theta`` and its start offset (in
         START_UNIT_RAD)."""
-        from badminton_twin.control.calibrate import factors
-
         lg = self.logs[j]
         q = self.rep.simulate(
             lg,
@@ -135,9 +154,3 @@ class Refinement:
             out.append(fit.fun[start : start + lg.q_rad.size] / s + lg.q_rad)
             start += lg.q_rad.size
         return out
-
-
-def sensor_resolution_rad(log: MeasurementLog) -> float:
-    """One count of the log's encoder (0 when the metadata states none)."""
-    cpr = log.metadata.get("counts_per_rev")
-    return 2.0 * math.pi / cpr if isinstance(cpr, int) and cpr > 0 else 0.0

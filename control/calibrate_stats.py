@@ -24,7 +24,7 @@ import math
 import numpy as np
 import scipy.stats
 
-from badminton_twin.control.measurement_log import MeasurementLog
+from badminton_twin.control.measurement_log import MeasurementLog, sensor_resolution_rad
 
 _log = logging.getLogger(__name__)
 
@@ -117,8 +117,6 @@ def sensor_covariance(
     encoder's sits anywhere relative to the axis) plus the stated white angle noise, and
     takes the Gauss-Newton step (``jac``: the plain replay's, start angles included) that
     those readings give. Also the 95th percentile of the draws' residual sum of squares."""
-    from badminton_twin.control.calibrate_refine import sensor_resolution_rad
-
     pinv = np.linalg.pinv(jac)
     steps = np.empty((SENSOR_DRAWS, jac.shape[1]))
     ss = np.empty(SENSOR_DRAWS)

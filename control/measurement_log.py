@@ -313,3 +313,9 @@ def log_text(columns: dict[str, np.ndarray], metadata: dict[str, Any]) -> str:
 def write_log(path: str | Path, columns: dict[str, np.ndarray], metadata: dict[str, Any]) -> Path:
     """Write a log atomically."""
     return write_text_atomic(path, log_text(columns, metadata))
+
+
+def sensor_resolution_rad(log: MeasurementLog) -> float:
+    """One count of the log's encoder (0 when the metadata states none)."""
+    cpr = log.metadata.get("counts_per_rev")
+    return 2.0 * math.pi / cpr if isinstance(cpr, int) and cpr > 0 else 0.0

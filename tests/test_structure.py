@@ -7,6 +7,7 @@ Read from the source (AST), so a later change that breaks a rule fails here:
 * ``control`` imports only ``twin``;
 * nothing imports ``badminton_twin.commands`` but ``badminton_twin.cli``;
 * no ``_private`` name is imported from another of our modules;
+* no import circle, counting imports inside functions and under ``TYPE_CHECKING``;
 * no module is over 450 lines, no function over cyclomatic complexity 15 (ruff's C901);
 * the edge's rooms stand on floors (:data:`EDGE_FLOORS`) and no import runs up them:
   ``reports/`` are leaves (the layers and the base only), ``controllers/`` stand below
@@ -292,3 +293,52 @@ def test_edge_imports_its_own_modules_at_the_top() -> None:
     assert not stale, "listed in INNER_IMPORTS but gone: " + "; ".join(stale)
     statements = sum(len(ls) for ls in found.values())
     assert statements <= MAX_INNER_IMPORTS, f"{statements} own-module imports inside functions"
+
+
+def _module_edges() -> dict[str, set[str]]:
+    """Every own-module import of every module, at the top, inside functions or under
+    ``TYPE_CHECKING`` alike, resolved to modules (``from package import module`` to the
+    module); imports of a package's ``__init__`` (its re-exports) are left out."""
+    packages = {n for n, p in MODULES.items() if p.name == "__init__.py"}
+    edges: dict[str, set[str]] = {}
+    for name, path in MODULES.items():
+        out = edges.setdefault(name, set())
+        for target, names, _ in _imports(name, path):
+            for t in [f"{target}.{n}" for n in names if f"{target}.{n}" in MODULES] or [target]:
+                if t in MODULES and t not in packages and t != name:
+                    out.add(t)
+    return edges
+
+
+def test_no_import_circles() -> None:
+    """No module imports (even lazily, or for types only) one that imports it back: a circle
+    ties modules into one job (the shared structure check's rule)."""
+    edges = _module_edges()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[list[str]] = []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            part = []
+            while True:
+                w = stack.pop()
+                part.append(w)
+                if w == v:
+                    break
+            if len(part) > 1:
+                circles.append(sorted(part))
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    assert not circles, "import circles: " + "; ".join(" <-> ".join(c) for c in circles)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -25,10 +25,27 @@ import numpy as np
 from badminton_twin.twin.step.backend import StepBackend, choose_step
 from badminton_twin.twin.step.plugin import library
 
-if TYPE_CHECKING:
-    from badminton_twin.twin.flight import FlightWatch
-
 __all__ = ["FlightLoop", "flight_backend", "flight_loop_available"]
+
+
+class FlightWatch(Protocol):
+    """What the loop reads of :class:`badminton_twin.twin.flight.FlightWatch`: the court's
+    frame, the shuttle's reach and the floor, and the look that decides."""
+
+    sy: float
+    cy: float
+    ry: float
+    reach: float
+    floor: float
+    prev_y: float
+
+    @property
+    def crossed(self) -> bool: ...
+
+    def court_y(self, p: tuple[float, ...]) -> float: ...
+
+    def look(self, k: int, p: Any, ax: Any, prev: Any) -> bool: ...
+
 
 _I, _D = ctypes.c_int, ctypes.c_double
 
