@@ -83,6 +83,50 @@ def test_changing_the_calibration_is_another_study_for_resume(tmp_path, capsys):
     assert "different study file" in capsys.readouterr().err
 
 
+def test_study_calibration_flag_is_the_study_key(tmp_path, capsys):
+    """``study --calibration FILE`` runs the serves the key ``calibration = "FILE"`` runs, records
+    the same calibration, and is the same study for ``--resume`` (its content digested)."""
+    cal = tmp_path / "c.json"
+    cal.write_text(json.dumps(calibration_doc(rotor=1.08, delay_s=0.001)))
+    common = ["--workers", "1", "--no-progress", "--json"]
+    keyed = _study(tmp_path, 'calibration = "c.json"\n')
+    assert main(["study", str(keyed), "--out", str(tmp_path / "a"), *common]) == 0
+    by_key = json.loads(capsys.readouterr().out)
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    flagged = _study(plain, "")
+    argv = ["study", str(flagged), "--calibration", str(cal), "--out", str(tmp_path / "b"), *common]
+    assert main(argv) == 0
+    by_flag = json.loads(capsys.readouterr().out)
+    assert by_flag["calibration"] == by_key["calibration"]
+    rows_a, rows_b = _rows(tmp_path / "a"), _rows(tmp_path / "b")
+    assert [r["hit_velocity_rad_s"] for r in rows_a] == [r["hit_velocity_rad_s"] for r in rows_b]
+    assert [float(r["drive_delay_s"]) for r in rows_b] == [0.001, 0.001]
+    assert main([*argv, "--resume"]) == 0  # the same calibration: nothing left to do
+    capsys.readouterr()
+    no_flag = ["study", str(flagged), "--out", str(tmp_path / "b"), "--workers", "1", "--no-progress"]
+    assert main([*no_flag, "--resume"]) == 2  # without it, another study
+    assert "different study file" in capsys.readouterr().err
+
+
+def test_study_calibration_flag_refuses_a_missing_file_and_a_second_calibration(tmp_path, capsys):
+    cal = tmp_path / "c.json"
+    cal.write_text(json.dumps(calibration_doc()))
+    other = tmp_path / "d.json"
+    other.write_text(json.dumps(calibration_doc(rotor=1.1)))
+    out = tmp_path / "out"
+    study = _study(tmp_path, "")
+    assert main(["study", str(study), "--calibration", str(tmp_path / "nope.json"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"badminton: error: --calibration: file not found: {tmp_path / 'nope.json'}"]
+    keyed = _study(tmp_path, 'calibration = "c.json"\n')
+    assert main(["study", str(keyed), "--calibration", str(other), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "names its own calibration (c.json)" in err[0]
+    assert not out.exists()
+
+
 def _bad_calibrations() -> dict[str, dict]:
     from test_adversarial_logs import CALIBRATIONS  # the bad contents serve, plan and validate refuse
 
@@ -90,7 +134,7 @@ def _bad_calibrations() -> dict[str, dict]:
 
 
 @pytest.mark.parametrize("case", sorted(_bad_calibrations()))
-@pytest.mark.parametrize("command", ["study", "compare"])
+@pytest.mark.parametrize("command", ["study", "study --calibration", "compare"])
 def test_a_bad_calibration_is_refused_before_any_work(command, case, tmp_path, capsys):
     cal = tmp_path / "c.json"
     cal.write_text(json.dumps(_bad_calibrations()[case]))
@@ -99,6 +143,16 @@ def test_a_bad_calibration_is_refused_before_any_work(command, case, tmp_path, c
         argv = [
             "study",
             str(_study(tmp_path, 'calibration = "c.json"\n')),
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    elif command == "study --calibration":
+        argv = [
+            "study",
+            str(_study(tmp_path, "")),
+            "--calibration",
+            str(cal),
             "--out",
             str(out),
             "--no-progress",

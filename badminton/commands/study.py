@@ -32,6 +32,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="print the JSON Schema of study files (for editors: e.g. taplo, VS Code) and exit",
     )
     p.add_argument("--out", type=Path, help="result directory (default runs/study/<name>)")
+    p.add_argument(
+        "--calibration",
+        type=Path,
+        metavar="FILE",
+        help="run on the calibrated twin of FILE (badminton calibrate --out), as the study key "
+        'calibration = "FILE" does',
+    )
     p.add_argument("--workers", type=int, help="parallel workers (default: all cores)")
     p.add_argument(
         "--backend",
@@ -117,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.file is None:
         raise StudyError("give a study FILE (see studies/*.toml), or --schema for the file format")
-    spec = load_study(args.file)
+    spec = load_study(args.file, args.calibration)
     dask = _dask_settings(args)
     out = args.out if args.out is not None else Path("runs") / "study" / spec.name
     from badminton_twin.outputs import gate, output

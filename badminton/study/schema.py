@@ -287,8 +287,11 @@ def _fingerprint(
     return json.dumps({"settings": settings, "files": files}, sort_keys=True, default=str)
 
 
-def load_study(path: str | Path) -> StudySpec:
-    """Read and validate a study file; StudyError (naming the key) for any problem."""
+def load_study(path: str | Path, calibration: str | Path | None = None) -> StudySpec:
+    """Read and validate a study file; StudyError (naming the key) for any problem.
+    ``calibration`` (``study --calibration FILE``, relative to the working directory) stands
+    for the file's ``calibration`` key, checked, recorded and digested alike; a file that names
+    another calibration of its own is refused."""
     path = Path(path)
     if not path.is_file():
         raise StudyError(f"study file not found: {path}")
@@ -297,4 +300,12 @@ def load_study(path: str | Path) -> StudySpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"{path}: not valid TOML: {exc}") from None
+    if calibration is not None:
+        given = Path(calibration).resolve()
+        if not given.is_file():
+            raise StudyError(f"--calibration: file not found: {calibration}")
+        own = data.get("calibration")
+        if own is not None and (path.resolve().parent / str(own)).resolve() != given:
+            raise StudyError(f"--calibration: {path} names its own calibration ({own}): give one of the two")
+        data["calibration"] = str(given)
     return parse_study(data, path.resolve().parent, text)
