@@ -139,24 +139,11 @@ def test_a_bad_calibration_is_refused_before_any_work(command, case, tmp_path, c
     cal = tmp_path / "c.json"
     cal.write_text(json.dumps(_bad_calibrations()[case]))
     out = tmp_path / "out"
-    if command == "study":
-        argv = [
-            "study",
-            str(_study(tmp_path, 'calibration = "c.json"\n')),
-            "--out",
-            str(out),
-            "--no-progress",
-        ]
-    elif command == "study --calibration":
-        argv = [
-            "study",
-            str(_study(tmp_path, "")),
-            "--calibration",
-            str(cal),
-            "--out",
-            str(out),
-            "--no-progress",
-        ]
+    if command.startswith("study"):
+        flag = command == "study --calibration"  # the file's key, or the flag
+        study = _study(tmp_path, "" if flag else 'calibration = "c.json"\n')
+        given = ["--calibration", str(cal)] if flag else []
+        argv = ["study", str(study), *given, "--out", str(out), "--no-progress"]
     else:
         argv = ["compare", "--quick", "--calibration", str(cal), "--out", str(out)]
     before = sorted(p.name for p in tmp_path.iterdir())
