@@ -23,6 +23,7 @@ from typing import Literal
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from badminton_twin.twin._assets import default_scene_path
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative
@@ -54,30 +55,44 @@ class ExperimentLoop:
         return {"kind": self.kind, "kp": self.kp, "kd": self.kd, "ki": self.ki, "centre_rad": self.centre_rad}
 
 
+def reduced_spec(scene_path: str | Path | None = None) -> mujoco.MjSpec:
+    """The scene's spec without the shuttle, the rail and roll joints, the other actuators, the
+    sensors and equalities; every geom without contacts (:class:`HitAxis` before its geoms go)."""
+    spec = mujoco.MjSpec.from_file(str(Path(scene_path) if scene_path is not None else default_scene_path()))
+    try:
+        spec.delete(spec.body("shuttle"))
+        for j in ("rail", "roll"):
+            spec.delete(spec.joint(j))
+        for act in list(spec.actuators):
+            if act.name != "hit_motor":
+                spec.delete(act)
+        for sensor in list(spec.sensors):
+            spec.delete(sensor)
+        for eq in list(spec.equalities):
+            spec.delete(eq)
+        for geom in list(spec.geoms):
+            geom.contype = 0
+            geom.conaffinity = 0
+    except (ValueError, AttributeError, TypeError) as exc:
+        raise TwinError(
+            f"cannot reduce the scene to its hit axis: {' '.join(str(exc).split())[:200]}"
+        ) from None
+    return spec
+
+
 class HitAxis:
     """The hit axis alone, for fast replays: the twin's MJCF with the shuttle, the linear and
     rotation axes (their joints: the bodies welded, as the locks hold them) and every contact
-    removed. Over a 10 s log it follows the full twin (axes locked) to about 3e-7 rad."""
+    removed. Over a 10 s log it follows the full twin (axes locked) to about 3e-7 rad.
+
+    What no replay reads goes too, to make a physics step cheaper (about 17 %, to the last bit
+    the same motion): every geom, site, camera and light (each body keeps the mass and inertia
+    the twin compiles, stated explicitly), and the contact and sensor stages are disabled."""
 
     def __init__(self, scene_path: str | Path | None = None) -> None:
-        spec = mujoco.MjSpec.from_file(
-            str(Path(scene_path) if scene_path is not None else default_scene_path())
-        )
+        spec = reduced_spec(scene_path)
         try:
-            spec.delete(spec.body("shuttle"))
-            for j in ("rail", "roll"):
-                spec.delete(spec.joint(j))
-            for act in list(spec.actuators):
-                if act.name != "hit_motor":
-                    spec.delete(act)
-            for sensor in list(spec.sensors):
-                spec.delete(sensor)
-            for eq in list(spec.equalities):
-                spec.delete(eq)
-            for geom in list(spec.geoms):
-                geom.contype = 0
-                geom.conaffinity = 0
-            self.model = spec.compile()
+            self.model = _without_geoms(spec, spec.compile())
         except (ValueError, AttributeError, TypeError) as exc:
             raise TwinError(
                 f"cannot reduce the scene to its hit axis: {' '.join(str(exc).split())[:200]}"
@@ -98,6 +113,26 @@ class HitAxis:
         self.data.qpos[self.hit_qpos] = q_rad
         self.data.qvel[self.hit_qvel] = qdot_rad_s
         mujoco.mj_forward(self.model, self.data)
+
+
+def _without_geoms(spec: mujoco.MjSpec, compiled: mujoco.MjModel) -> mujoco.MjModel:
+    """``spec`` without geoms, sites, cameras and lights, each body's inertia as ``compiled``
+    has it (from its geoms, where the MJCF states none), contact and sensors disabled."""
+    for body in spec.bodies:
+        if body.name == "world":
+            continue
+        i = compiled.body(body.name).id
+        body.explicitinertial = True
+        body.mass = float(compiled.body_mass[i])
+        body.ipos = compiled.body_ipos[i].copy()
+        body.iquat = compiled.body_iquat[i].copy()
+        body.inertia = compiled.body_inertia[i].copy()
+    for item in [*spec.geoms, *spec.sites, *spec.cameras, *spec.lights]:
+        spec.delete(item)
+    model = spec.compile()
+    off = mujoco.mjtDisableBit
+    model.opt.disableflags |= off.mjDSBL_CONTACT | off.mjDSBL_SENSOR
+    return model
 
 
 class _TwinAxis:
@@ -240,40 +275,100 @@ def replay_input(
     if sub < 1 or abs(sub * dt - sample_time_s) > 1e-9 * max(1.0, sample_time_s):
         raise TwinError(f"sample time {sample_time_s:g} s is not a multiple of the physics step {dt:g} s")
     delay = require_non_negative("drive delay (steps)", drive_delay_steps)
-    n_del = math.floor(delay)
-    frac = delay - n_del
     n = u_v.size
     lo, hi = axis.hit_range_rad
     q0 = float(q_meas[0]) if start_angle_rad is None else float(start_angle_rad)
     axis.prepare(min(max(q0, lo), hi), float(start_velocity_rad_s))
+    applied = drive_commands(u_v, sub, delay)
+    if gains == (0.0, 0.0):
+        q = _plain_rollout(axis, applied, n, sub)
+    else:
+        q = _corrected_loop(axis, applied, np.asarray(q_meas, dtype=float), sample_time_s, sub, gains)
+    axis.data.ctrl[axis.ctrl_hit] = 0.0
+    if not np.all(np.isfinite(q)):
+        raise TwinError("the replay diverged on the twin (non-finite angle)")
+    return q
+
+
+def drive_commands(u_v: np.ndarray, sub: int, delay_steps: float) -> np.ndarray:
+    """What the drive gets every physics step: each sample's command held for ``sub`` steps,
+    ``delay_steps`` late (a fractional delay interpolates between its two whole neighbours)."""
+    held = np.repeat(np.asarray(u_v, dtype=float), sub)
+    if delay_steps == 0.0:
+        return held
+    n_del = math.floor(delay_steps)
+    frac = delay_steps - n_del
+    shifted = np.concatenate([np.zeros(n_del), held])[: held.size]
+    before = np.concatenate([np.zeros(n_del + 1), held])[: held.size]
+    return (1 - frac) * shifted + frac * before
+
+
+def _corrected_loop(
+    axis: HitAxis,
+    applied: np.ndarray,
+    q_meas: np.ndarray,
+    sample_time_s: float,
+    sub: int,
+    gains: tuple[float, float],
+) -> np.ndarray:
+    """:func:`replay_input`'s loop: the corrector once a sample, ``applied`` plus the correction
+    into the drive every physics step (the axis prepared). Python floats and memoryviews of
+    the data's arrays keep the interpreter's work per step small; the arithmetic is the one
+    written, in that order."""
     m, d = axis.model, axis.data
     hq, act = axis.hit_qpos, axis.ctrl_hit
-    qpos, ctrl = d.qpos, d.ctrl
-    kp, kd = gains
-    held = np.repeat(np.asarray(u_v, dtype=float), sub)
-    if delay == 0.0:
-        applied = held
-    else:
-        shifted = np.concatenate([np.zeros(n_del), held])[: held.size]
-        before = np.concatenate([np.zeros(n_del + 1), held])[: held.size]
-        applied = (1 - frac) * shifted + frac * before
-    applied_l = applied.tolist()
-    qm = np.asarray(q_meas, dtype=float).tolist()
+    qpos, ctrl = memoryview(d.qpos), memoryview(d.ctrl)
+    step = mujoco.mj_step
+    kp, kd = float(gains[0]), float(gains[1])
     alpha = sample_time_s / (REPLAY_FILTER_S + sample_time_s)
-    q = np.empty(n)
+    out: list[float] = []
+    keep = out.append
     ef = 0.0
+    if sub == 1:
+        for u, qm in zip(applied.tolist(), q_meas.tolist(), strict=True):
+            qk = qpos[hq]
+            keep(qk)
+            ef_new = ef + alpha * (qk - qm - ef)
+            corr = -kp * ef_new - kd * (ef_new - ef) / sample_time_s
+            ef = ef_new
+            ctrl[act] = u + corr
+            step(m, d)
+        return np.array(out)
+    applied_l = applied.tolist()
     i = 0
-    for k in range(n):
+    for qm in q_meas.tolist():
         qk = qpos[hq]
-        q[k] = qk
-        ef_new = ef + alpha * (qk - qm[k] - ef)
+        keep(qk)
+        ef_new = ef + alpha * (qk - qm - ef)
         corr = -kp * ef_new - kd * (ef_new - ef) / sample_time_s
         ef = ef_new
         for _ in range(sub):
             ctrl[act] = applied_l[i] + corr
-            mujoco.mj_step(m, d)
+            step(m, d)
             i += 1
-    ctrl[act] = 0.0
-    if not np.all(np.isfinite(q)):
-        raise TwinError("the replay diverged on the twin (non-finite angle)")
+    return np.array(out)
+
+
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _plain_rollout(axis: HitAxis, applied: np.ndarray, n: int, sub: int) -> np.ndarray:
+    """:func:`replay_input` without a correction (gains 0: the drive gets ``applied``, known in
+    advance) as one :func:`mujoco.rollout.rollout` from the prepared axis: MuJoCo's own loop
+    of the same steps, no Python per step. The angle before each sample's steps, as the
+    corrected loop records it; ``tests/test_replay.py`` holds the two to the last bit."""
+    m, d = axis.model, axis.data
+    q = np.empty(n)
+    q[0] = d.qpos[axis.hit_qpos]
+    if n == 1:
+        return q
+    size = mujoco.mj_stateSize(m, _STATE.value)
+    start = np.empty(size)
+    mujoco.mj_getState(m, d, start, _STATE.value)
+    nstep = (n - 1) * sub
+    control = np.zeros((1, nstep, m.nu))
+    control[0, :, axis.ctrl_hit] = applied[:nstep]
+    states, _ = rollout.rollout(m, d, start[None], control, initial_warmstart=d.qacc_warmstart[None].copy())
+    at = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME.value) + axis.hit_qpos  # (time, qpos, ...)
+    q[1:] = states[0, sub - 1 :: sub, at]
     return q

@@ -1,0 +1,134 @@
+"""The calibration's replay (twin/experiment.replay_input) on its fast paths, held to the plain loop.
+
+A random sweep, as MuJoCo's own rollout_test.py does: the plain replay (no correction: the
+drive's commands known in advance) run by mujoco.rollout must give the angle of the
+step-by-step loop to the last bit; the loop must do the arithmetic this file writes out; and
+the hit axis without its geoms, sites, cameras and lights must move as the one with them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pytest
+
+from badminton_twin.twin import ModelVariation
+from badminton_twin.twin.experiment import (
+    REPLAY_FILTER_S,
+    HitAxis,
+    _corrected_loop,
+    _plain_rollout,
+    drive_commands,
+    reduced_spec,
+    replay_input,
+)
+from badminton_twin.twin.variation import VariationApplier
+
+
+@dataclass
+class Case:
+    sub: int  #: physics steps per sample
+    u: np.ndarray  #: the logged command
+    delay: float  #: drive delay (steps)
+    variation: ModelVariation
+    start: tuple[float, float]  #: (q, qdot)
+    q_meas: np.ndarray
+
+    @property
+    def sample_time_s(self) -> float:
+        return self.sub * 0.001
+
+
+def _case(rng: np.random.Generator) -> Case:
+    n = int(rng.integers(2, 300))
+    return Case(
+        sub=int(rng.choice([1, 2, 5])),
+        u=rng.normal(0.0, 0.3, n) * (rng.uniform(size=n) < 0.7),  # zeros among them
+        delay=float(rng.choice([0.0, float(rng.integers(1, 4)), float(rng.uniform(0.0, 3.0))])),
+        variation=ModelVariation(
+            **{k: float(rng.uniform(0.7, 1.3)) for k in ModelVariation.KEYS if k != "bearing_friction_scale"}
+        ),
+        start=(float(rng.uniform(-1.2, 0.5)), float(rng.normal(0.0, 0.5))),
+        q_meas=float(rng.uniform(-1.0, 0.3)) + np.cumsum(rng.normal(0.0, 1e-3, n)),
+    )
+
+
+def _reference_loop(axis: HitAxis, c: Case, gains: tuple[float, float], dt_sample: float) -> np.ndarray:
+    """The corrected replay written out plainly: numpy scalars, the data's arrays indexed."""
+    m, d = axis.model, axis.data
+    applied = drive_commands(c.u, c.sub, c.delay)
+    alpha = dt_sample / (REPLAY_FILTER_S + dt_sample)
+    q = np.empty(c.u.size)
+    ef, i = 0.0, 0
+    for k in range(q.size):
+        q[k] = d.qpos[axis.hit_qpos]
+        ef_new = ef + alpha * (q[k] - c.q_meas[k] - ef)
+        corr = -gains[0] * ef_new - gains[1] * (ef_new - ef) / dt_sample
+        ef = ef_new
+        for _ in range(c.sub):
+            d.ctrl[axis.ctrl_hit] = applied[i] + corr
+            mujoco.mj_step(m, d)
+            i += 1
+    return q
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_plain_replay_by_rollout_is_the_loop_to_the_last_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    axis = HitAxis()
+    applier = VariationApplier(axis.model)
+    for _ in range(4):
+        c = _case(rng)
+        applier.apply(c.variation)
+        applied = drive_commands(c.u, c.sub, c.delay)
+        dt_sample = c.sample_time_s
+        axis.prepare(*c.start)
+        loop = _corrected_loop(axis, applied, c.q_meas, dt_sample, c.sub, (0.0, 0.0))
+        axis.prepare(*c.start)
+        fast = _plain_rollout(axis, applied, c.u.size, c.sub)
+        assert np.ptp(loop) > 0.0
+        np.testing.assert_array_equal(fast, loop)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_corrected_loop_does_the_written_arithmetic(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    axis = HitAxis()
+    gains = (float(rng.uniform(0.005, 0.05)), float(rng.uniform(0.005, 0.05)))
+    for _ in range(3):
+        c = _case(rng)
+        VariationApplier(axis.model).apply(c.variation)
+        dt_sample = c.sample_time_s
+        axis.prepare(*c.start)
+        ref = _reference_loop(axis, c, gains, dt_sample)
+        q = replay_input(
+            axis,
+            c.u,
+            c.q_meas,
+            dt_sample,
+            start_velocity_rad_s=c.start[1],
+            drive_delay_steps=c.delay,
+            gains=gains,
+            start_angle_rad=c.start[0],
+        )
+        np.testing.assert_array_equal(q, ref)
+
+
+def test_hit_axis_without_its_geoms_moves_as_with_them() -> None:
+    rng = np.random.default_rng(7)
+    bare = HitAxis()
+    full = HitAxis()
+    full.model = reduced_spec().compile()
+    full.data = mujoco.MjData(full.model)
+    assert bare.model.ngeom == 0 < full.model.ngeom
+    u = np.repeat(rng.uniform(-0.4, 0.4, 30), 100)  # 3 s of random voltage steps
+    q_meas = np.full(u.size, -0.4)
+    for gains in ((0.0, 0.0), (0.015, 0.011)):
+        a, b = (
+            replay_input(axis, u, q_meas, 0.001, drive_delay_steps=1.5, gains=gains, start_velocity_rad_s=0.1)
+            for axis in (bare, full)
+        )
+        assert np.ptp(a) > 0.05
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12)
