@@ -1,5 +1,5 @@
-"""The compiled parts of the package: the shuttle's aerodynamics as a MuJoCo plugin, and
-the MPC's remaining problem.
+"""The compiled parts of the package: the shuttle's aerodynamics as a MuJoCo plugin, the
+MPC's remaining problem, and the calibration's corrected replay loop.
 
 Everything else is in ``pyproject.toml``. The plugin (``twin/step/plugin.c``) is built
 against the headers and library of the ``mujoco`` package in the build environment; it is
@@ -7,7 +7,9 @@ optional: where it cannot be built (no C compiler, a platform whose MuJoCo libra
 differently), the package installs without it and the twin applies the same force law from
 Python (``badminton_twin.twin.step.plugin``). The MPC's solve (``control/mpc_solve.c``)
 needs only Python's headers; it is optional too (without it the MPC solves with numpy,
-``badminton_twin.control.mpc_solver``).
+``badminton_twin.control.mpc_solver``). The replay loop (``twin/replay_loop.c``) links MuJoCo
+as the plugin does and is optional as well (without it the loop runs in Python,
+``badminton_twin.twin.experiment``).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ class BuildMujocoPlugin(build_ext):
 
         root = Path(mujoco.__file__).resolve().parent
         library = f"libmujoco.so.{mujoco.__version__}"
-        aero = [ext for ext in self.extensions if ext.name.endswith("_shuttle_aero")]
+        aero = [ext for ext in self.extensions if ext.name.endswith(("_shuttle_aero", "_replay_loop"))]
         if sys.platform.startswith("linux") and (root / library).is_file():
             for ext in aero:
                 ext.include_dirs.append(str(root / "include"))
@@ -36,7 +38,10 @@ class BuildMujocoPlugin(build_ext):
                 ext.extra_link_args.append(f"-l:{library}")
         else:  # optional: a warning, and the pure-Python force law
             self.extensions = [ext for ext in self.extensions if ext not in aero]
-            warnings.warn(f"no {library} in {root}: the aerodynamics plugin is not built", stacklevel=1)
+            warnings.warn(
+                f"no {library} in {root}: the aerodynamics plugin and the replay loop are not built",
+                stacklevel=1,
+            )
         super().build_extensions()
 
 
@@ -52,6 +57,13 @@ setup(
             ],
             depends=["twin/step/stepper.h"],
             # no FMA contraction: the C guard decides as twin/step/stepper.py does, to the last bit
+            extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
+            optional=True,
+        ),
+        Extension(
+            "badminton_twin.twin._replay_loop",
+            sources=["twin/replay_loop.c"],
+            # no FMA contraction: the loop's arithmetic is the Python loop's, to the last bit
             extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
             optional=True,
         ),

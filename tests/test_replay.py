@@ -1,13 +1,15 @@
 """The calibration's replay (twin/experiment.replay_input) on its fast paths, held to the plain loop.
 
 A random sweep, as MuJoCo's own rollout_test.py does: the plain replay (no correction: the
-drive's commands known in advance) run by mujoco.rollout must give the angle of the
-step-by-step loop to the last bit; the loop must do the arithmetic this file writes out; and
-the hit axis without its geoms, sites, cameras and lights must move as the one with them.
+drive's commands known in advance) run by mujoco.rollout, and the corrected one run by the
+compiled loop (twin/replay_loop.c), must give the angle of the Python loop to the last bit;
+that loop must do the arithmetic this file writes out; and the hit axis without its geoms,
+sites, cameras and lights must move as the one with them.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import mujoco
@@ -16,9 +18,11 @@ import pytest
 
 from badminton_twin.twin import ModelVariation
 from badminton_twin.twin.experiment import (
+    _NATIVE,
     REPLAY_FILTER_S,
     HitAxis,
     _corrected_loop,
+    _corrected_loop_python,
     _plain_rollout,
     drive_commands,
     reduced_spec,
@@ -85,7 +89,7 @@ def test_plain_replay_by_rollout_is_the_loop_to_the_last_bit(seed: int) -> None:
         applied = drive_commands(c.u, c.sub, c.delay)
         dt_sample = c.sample_time_s
         axis.prepare(*c.start)
-        loop = _corrected_loop(axis, applied, c.q_meas, dt_sample, c.sub, (0.0, 0.0))
+        loop = _corrected_loop_python(axis, applied, c.q_meas, dt_sample, c.sub, (0.0, 0.0))
         axis.prepare(*c.start)
         fast = _plain_rollout(axis, applied, c.u.size, c.sub)
         assert np.ptp(loop) > 0.0
@@ -114,6 +118,29 @@ def test_corrected_loop_does_the_written_arithmetic(seed: int) -> None:
             start_angle_rad=c.start[0],
         )
         np.testing.assert_array_equal(q, ref)
+
+
+@pytest.mark.skipif(
+    _NATIVE is None and os.environ.get("BADMINTON_TWIN_REQUIRE_NATIVE") != "1",
+    reason="installed without the compiled replay loop",
+)
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_corrected_loop_is_the_python_loop_to_the_last_bit(seed: int) -> None:
+    assert _NATIVE is not None, "BADMINTON_TWIN_REQUIRE_NATIVE=1: the compiled replay loop must be installed"
+    rng = np.random.default_rng(200 + seed)
+    axis = HitAxis()
+    applier = VariationApplier(axis.model)
+    for _ in range(4):
+        c = _case(rng)
+        gains = (float(rng.uniform(0.0, 0.05)), float(rng.uniform(0.0, 0.05)))
+        applier.apply(c.variation)
+        applied = drive_commands(c.u, c.sub, c.delay)
+        axis.prepare(*c.start)
+        ref = _corrected_loop_python(axis, applied, c.q_meas, c.sample_time_s, c.sub, gains)
+        axis.prepare(*c.start)
+        fast = _corrected_loop(axis, applied, c.q_meas, c.sample_time_s, c.sub, gains)
+        assert np.ptp(ref) > 0.0
+        np.testing.assert_array_equal(fast, ref)
 
 
 def test_hit_axis_without_its_geoms_moves_as_with_them() -> None:

@@ -16,10 +16,11 @@ commands n and n + 1 steps back (the calibration's continuous search; a robot's 
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -269,7 +270,13 @@ def replay_input(
     With the right factors the correction only carries the sensor's (filtered) noise; with
     wrong ones the angle departs from the measured one in proportion to the error. The loop
     the robot ran needs no replaying: its command, the sensor noise it saw included, is u_v.
-    ``start_angle_rad``: where the replay starts (default: the first measured angle)."""
+    ``start_angle_rad``: where the replay starts (default: the first measured angle).
+
+    Three ways run it, the same angle to the last bit (``tests/test_replay.py``): the compiled
+    loop (``twin/replay_loop.c``) where it is built, about 2.9 us a physics step on the bench's
+    machine; else :func:`mujoco.rollout.rollout` for the plain replay (gains 0: the drive's
+    commands known in advance), about 3.2 us, and :func:`_corrected_loop_python`, the reference,
+    about 3.7 us (the loop before them, on the axis with its geoms: about 5.5 us)."""
     dt = axis.timestep_s
     sub = round(sample_time_s / dt)
     if sub < 1 or abs(sub * dt - sample_time_s) > 1e-9 * max(1.0, sample_time_s):
@@ -280,7 +287,7 @@ def replay_input(
     q0 = float(q_meas[0]) if start_angle_rad is None else float(start_angle_rad)
     axis.prepare(min(max(q0, lo), hi), float(start_velocity_rad_s))
     applied = drive_commands(u_v, sub, delay)
-    if gains == (0.0, 0.0):
+    if _NATIVE is None and gains == (0.0, 0.0):  # the compiled loop is the faster where built
         q = _plain_rollout(axis, applied, n, sub)
     else:
         q = _corrected_loop(axis, applied, np.asarray(q_meas, dtype=float), sample_time_s, sub, gains)
@@ -303,6 +310,23 @@ def drive_commands(u_v: np.ndarray, sub: int, delay_steps: float) -> np.ndarray:
     return (1 - frac) * shifted + frac * before
 
 
+def _native_loop() -> Any:
+    """The compiled corrected loop (``twin/replay_loop.c``), or None: not installed, built for
+    another MuJoCo, or ``BADMINTON_TWIN_STEP=python`` (which keeps every compiled part away)."""
+    from badminton_twin.twin.step.backend import library_allowed
+
+    if not library_allowed():
+        return None
+    try:
+        return importlib.import_module("badminton_twin.twin._replay_loop")
+    except ImportError:
+        return None
+
+
+#: Chosen once, at import: the corrected replay runs in C where this is not None.
+_NATIVE = _native_loop()
+
+
 def _corrected_loop(
     axis: HitAxis,
     applied: np.ndarray,
@@ -311,9 +335,40 @@ def _corrected_loop(
     sub: int,
     gains: tuple[float, float],
 ) -> np.ndarray:
-    """:func:`replay_input`'s loop: the corrector once a sample, ``applied`` plus the correction
-    into the drive every physics step (the axis prepared). Python floats and memoryviews of
-    the data's arrays keep the interpreter's work per step small; the arithmetic is the one
+    """:func:`replay_input`'s loop with its corrector: in C where it is built (the same
+    operations in the same order, no interpreter per step), else :func:`_corrected_loop_python`."""
+    if _NATIVE is None:
+        return _corrected_loop_python(axis, applied, q_meas, sample_time_s, sub, gains)
+    out = np.empty(q_meas.size)
+    model, data = axis.model, axis.data
+    _NATIVE.corrected(
+        model._address,
+        data._address,
+        axis.hit_qpos,
+        axis.ctrl_hit,
+        np.ascontiguousarray(applied, dtype=float),
+        np.ascontiguousarray(q_meas, dtype=float),
+        out,
+        sub,
+        sample_time_s / (REPLAY_FILTER_S + sample_time_s),
+        float(gains[0]),
+        float(gains[1]),
+        float(sample_time_s),
+    )
+    return out
+
+
+def _corrected_loop_python(
+    axis: HitAxis,
+    applied: np.ndarray,
+    q_meas: np.ndarray,
+    sample_time_s: float,
+    sub: int,
+    gains: tuple[float, float],
+) -> np.ndarray:
+    """The reference loop: the corrector once a sample, ``applied`` plus the correction into
+    the drive every physics step (the axis prepared). Python floats and memoryviews of the
+    data's arrays keep the interpreter's work per step small; the arithmetic is the one
     written, in that order."""
     m, d = axis.model, axis.data
     hq, act = axis.hit_qpos, axis.ctrl_hit
