@@ -1,7 +1,7 @@
 """Atomic output files and folders: the one writer every command's result files go through.
 
-A file is written to a temporary file in the same folder, flushed and fsynced, then
-renamed over the target, so a reader sees the old file or the complete new one, never half
+A file is written to a temporary file in the same folder (created if missing), flushed and
+fsynced, then renamed over the target, so a reader sees the old file or the complete new one, never half
 of one; on any failure the temporary file is removed. The file gets the permissions a plain
 ``open(path, "w")`` would (``0o666`` less the umask), not ``mkstemp``'s ``0o600``. A
 temporary file a killed writer left behind (SIGKILL) is removed by the next write of the
@@ -67,6 +67,7 @@ def _remove_stale(path: Path) -> None:
 
 @contextlib.contextmanager
 def _atomic(path: Path, mode: str, newline: str | None) -> Iterator[IO]:  # type: ignore[type-arg]
+    path.parent.mkdir(parents=True, exist_ok=True)  # a new folder, as every writer makes it
     _remove_stale(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     tmp = Path(tmp_name)

@@ -44,6 +44,9 @@ KIND_NAMES = {
     "controller": "an exported controller file",
     "study-manifest": "a study manifest",
     "calibration": "a calibration file",
+    "measurement-log": "a measurement log (a robot's data)",
+    "twin-log": "a log of the twin's run (excite --run-on-twin)",
+    "excitation": "an excitation file",
     "json": "a JSON file",
     "text": "a text file",
     "binary": "a binary file",
@@ -116,11 +119,26 @@ def sniff(path: Path) -> str | None:
         return "json"
     if head.split(b"\n", 1)[0].strip().replace(b" ", b"") == b"k,t_s,u_v":
         return "plan-csv"
+    if text.startswith((b"# badminton-log:", b"\xef\xbb\xbf# badminton-log:")):
+        return _log_kind(text.split(b"\n", 1)[0])
     try:
         head.decode("utf-8")
     except UnicodeDecodeError:
         return "binary"
     return "text"
+
+
+#: The ``source`` a log made by ``excite --run-on-twin`` states (control/excite.py).
+TWIN_LOG_SOURCE = b'"source": "badminton excite --run-on-twin'
+
+
+def _log_kind(meta_line: bytes) -> str:
+    """A measurement-log CSV's kind by its metadata line: an excitation, a log of the twin's
+    run, or a measurement log of the robot (whatever else: a robot's data is never replaced
+    unasked)."""
+    if re.search(rb'"kind"\s*:\s*"excitation"', meta_line):
+        return "excitation"
+    return "twin-log" if TWIN_LOG_SOURCE in meta_line else "measurement-log"
 
 
 def _describe(kind: str | None) -> str:

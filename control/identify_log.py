@@ -60,7 +60,16 @@ class LogIdentification:
 def _lines(log: MeasurementLog, period: int) -> np.ndarray:
     band = log.metadata.get("excited_band_hz")
     period_s = period * log.sample_time_s
-    if isinstance(band, list) and len(band) == 2 and all(isinstance(b, int | float) for b in band):
+    if band is not None and not (
+        isinstance(band, list)
+        and len(band) == 2
+        and all(isinstance(b, int | float) and not isinstance(b, bool) and math.isfinite(b) for b in band)
+        and 0 <= band[0] < band[1]
+    ):
+        raise LogError(
+            f"log {log.name}: metadata excited_band_hz must be [lo, hi] Hz, 0 <= lo < hi, got {band!r}"
+        )
+    if isinstance(band, list):
         k_lo = max(1, math.ceil(float(band[0]) * period_s - 1e-9))
         k_hi = min(period // 2 - 1, math.floor(float(band[1]) * period_s + 1e-9))
         if k_hi >= k_lo:
@@ -89,9 +98,15 @@ def frf_from_log(
     p_s = period_s if period_s is not None else log.metadata.get("period_s")
     if isinstance(p_s, bool) or not isinstance(p_s, int | float) or not p_s > 0:
         raise LogError(f"log {log.name}: the multisine period is not known (metadata period_s, or --period)")
+    if not p_s <= log.duration_s / 2:  # also inf: two whole periods at least
+        log.require_duration(2 * float(p_s), f"an FRF over whole {p_s:g} s periods (two at least)")
     period = round(float(p_s) / log.sample_time_s)
     lead = log.metadata.get("lead_in_s", 0.0)
-    if isinstance(lead, int | float) and not isinstance(lead, bool) and 0 < lead < log.duration_s:
+    if isinstance(lead, bool) or not isinstance(lead, int | float) or not 0 <= lead < log.duration_s:
+        raise LogError(
+            f"log {log.name}: metadata lead_in_s must be in [0, {log.duration_s:g}) s, got {lead!r}"
+        )
+    if lead > 0:
         log = _skip(log, round(float(lead) / log.sample_time_s))
     log.require_duration(
         2 * period * log.sample_time_s, f"an FRF over whole {p_s:g} s periods (two at least)"

@@ -41,6 +41,9 @@ MAX_ABS_Q_RAD = 2.0 * math.pi
 MAX_U_LIMITS = 50.0
 #: A run of at least this many samples at the drive limit (or at the angle's extreme) is warned of.
 MIN_RUN = 5
+#: The sensor noise a log may state (std): the ranges of serve's --angle-noise and
+#: --velocity-noise (the parameter registry's angle_noise_std_rad, velocity_noise_std_rad_s).
+NOISE_RANGES = {"angle_noise_std_rad": 1.0, "velocity_noise_std_rad_s": 10.0}
 
 
 class LogError(ControlError):
@@ -90,6 +93,8 @@ def _read_meta(path: str, first: str, kind: str) -> dict[str, Any]:
         meta = json.loads(first[len(META_PREFIX) :], parse_constant=lambda c: float("nan"))
     except json.JSONDecodeError as exc:
         raise _fail(path, f"the metadata line is not JSON ({exc.msg})") from None
+    except RecursionError:
+        raise _fail(path, "the metadata line is nested too deeply") from None
     if not isinstance(meta, dict):
         raise _fail(path, "the metadata must be a JSON object")
     if meta.get("format") != LOG_FORMAT:
@@ -123,6 +128,10 @@ def _read_meta(path: str, first: str, kind: str) -> dict[str, Any]:
     lim = meta.get("drive_limit_v")
     if lim is not None and (isinstance(lim, bool) or not isinstance(lim, int | float) or not 0 < lim < 1e4):
         raise _fail(path, f"metadata drive_limit_v must be a positive number of volts, got {lim!r}")
+    for key, top in NOISE_RANGES.items():
+        v = meta.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= top):
+            raise _fail(path, f"metadata {key} must be a number in [0, {top:g}], got {v!r}")
     return meta
 
 
@@ -134,6 +143,14 @@ def _parse_loop(path: str, raw: object) -> ExperimentLoop | None:
     unknown = set(raw) - {"kind", "kp", "kd", "ki", "centre_rad"}
     if unknown:
         raise _fail(path, f"metadata loop: unknown key {sorted(unknown)[0]!r}")
+    for key in ("kp", "kd", "ki", "centre_rad"):
+        v = raw.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise _fail(path, f"metadata loop {key} must be a number, got {v!r}")
+    if abs(raw.get("centre_rad", 0.0)) > MAX_ABS_Q_RAD:
+        raise _fail(
+            path, f"metadata loop centre_rad {raw['centre_rad']:.4g} is not an angle of the hit joint"
+        )
     try:
         return ExperimentLoop(**raw)
     except (TypeError, ValueError) as exc:
@@ -209,6 +226,25 @@ def _check_units(path: str, cols: dict[str, np.ndarray], dt: float, limit: float
                 )
 
 
+def _check_counts(path: str, q: np.ndarray, counts_per_rev: object) -> None:
+    """The angles of a log that states its encoder lie on that encoder's grid of counts (an
+    offset allowed; 2 urad of printing tolerated): a wrong counts_per_rev would mislead the
+    calibration's intervals."""
+    if not isinstance(counts_per_rev, int) or isinstance(counts_per_rev, bool):
+        return
+    res = 2.0 * math.pi / counts_per_rev
+    span = float(np.ptp(q))
+    d = q - q[0]
+    off = float(np.max(np.abs(d - res * np.round(d / res))))
+    if off > max(0.01 * res, 2e-6) or 0.0 < span < 0.99 * res:
+        raise _fail(
+            path,
+            f"q_rad is not on the grid of counts_per_rev {counts_per_rev} (one count {res:.4g} rad; "
+            f"the angles move by {span:.4g} rad and lie up to {off:.3g} rad off it): the metadata "
+            "states another encoder",
+        )
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) of the runs of True at least MIN_RUN long."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
@@ -249,7 +285,7 @@ def load_log(path: str | Path, drive_limit_v: float | None = None, *, kind: str 
     if p.stat().st_size > MAX_BYTES:
         raise _fail(name, f"larger than {MAX_BYTES} bytes")
     try:
-        text = p.read_bytes().decode("utf-8")
+        text = p.read_bytes().decode("utf-8-sig")  # a spreadsheet's byte-order mark is no error
     except UnicodeDecodeError:
         raise _fail(name, "not a text (UTF-8) file") from None
     lines = [ln for ln in text.splitlines() if ln.strip()]
@@ -279,6 +315,7 @@ def load_log(path: str | Path, drive_limit_v: float | None = None, *, kind: str 
         )
     limit = drive_limit_v if drive_limit_v is not None else meta.get("drive_limit_v")
     _check_units(name, cols, dt, None if limit is None else float(limit))
+    _check_counts(name, cols["q_rad"], meta.get("counts_per_rev"))
     if loop is not None and loop.kind != "open" and "ref" not in cols:
         raise _fail(name, f"a {loop.kind} loop log needs its ref column (the loop's reference)")
     log = MeasurementLog(

@@ -35,6 +35,12 @@ EXPLORE, MEAN, CHECK = 0.0, 1.0, 2.0  #: the kinds of episode (``SwitchingState.
 CHECK_KEY = 2**30  #: the final check's draws are keyed CHECK_KEY + j (apart from the search's)
 
 
+#: The largest popsize (candidates per generation).
+MAX_POPSIZE = 10_000
+#: The largest check step of ln a_c or ln K: a factor of 100.
+MAX_LOG_STEP = math.log(100.0)
+
+
 @dataclass(frozen=True)
 class SwitchingConfig:
     """Settings of the switching learner. The initial values are orders of magnitude; the
@@ -108,8 +114,11 @@ class SwitchingConfig:
         for name in ("initial_velocity_rad_s", "target_angle"):
             if not math.isfinite(getattr(self, name)):
                 raise LearnError(f"{name} must be finite")
-        if not (isinstance(self.popsize, int) and self.popsize >= 2):
-            raise LearnError(f"popsize must be an integer >= 2, got {self.popsize}")
+        if not abs(self.target_angle) <= math.pi:  # beyond a half turn: not an angle of a joint
+            raise LearnError(f"target_angle must be in [-pi, pi] rad, got {self.target_angle}")
+        if not (isinstance(self.popsize, int) and 2 <= self.popsize <= MAX_POPSIZE):
+            # a generation beyond this is more episodes than any budget (--episodes <= 1e6) holds
+            raise LearnError(f"popsize must be an integer in [2, {MAX_POPSIZE}], got {self.popsize}")
         if self.angle_index == self.velocity_index or min(self.angle_index, self.velocity_index) < 0:
             raise LearnError("angle_index and velocity_index must be two different entries")
         if self.max_episode_steps < 1:
@@ -192,6 +201,12 @@ def _check_exploration(c: SwitchingConfig) -> None:
     )
     if not ok:
         raise LearnError(f"check_steps must be a list of [d ln a_c, d v_c, d ln K] triples, got {steps!r}")
+    # a step moves a_c and K by at most x100 and v_c by the registry's 20 rad/s: beyond, the
+    # candidate overflows (exp) only in the final check, after the whole search
+    if any(abs(d[0]) > MAX_LOG_STEP or abs(d[1]) > 20.0 or abs(d[2]) > MAX_LOG_STEP for d in steps):
+        raise LearnError(
+            f"check_steps: each |d ln a_c| and |d ln K| must be <= {MAX_LOG_STEP:.3g} (x100) and |d v_c| <= 20, got {steps!r}"
+        )
     # as tuples (a checkpoint's JSON gives lists): a resumed run's configuration equals its own
     object.__setattr__(c, "check_steps", tuple(tuple(float(v) for v in d) for d in steps))
     r = c.mean_learning_rate

@@ -54,7 +54,9 @@ def test_excite_writes_a_file_that_keeps_the_joint_range_and_a_log_that_loads(
 ):
     out, log = tmp_path / "e.csv", tmp_path / "log.csv"
     args = ["excite", "--experiment", experiment, "--out", str(out), "--run-on-twin", "--log", str(log)]
-    args += ["--period", "1", "--periods", "2", "--counts-per-rev", "4096", "--velocity-noise", "0.02"]
+    if experiment == "frf":  # the multisine's options (refused with the other experiments)
+        args += ["--period", "1", "--periods", "2"]
+    args += ["--counts-per-rev", "4096", "--velocity-noise", "0.02"]
     args += ["--variation", "rotor_inertia_scale=1.1", "--variation", "drive_delay_s=0.001", "--json"]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)

@@ -44,7 +44,8 @@ def test_identify_log_gives_the_varied_twins_model(tmp_path: Path, reference, no
     )
     out = tmp_path / "m.json"
     capsys.readouterr()
-    assert main(["identify", "--log", str(log), "--out", str(out), "--json", *EXC]) == 0
+    # the log's own period (its metadata); --periods and the design options are refused with --log
+    assert main(["identify", "--log", str(log), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     gain, res = _velocity_gain_and_resonance(load_model_file(out))
     assert gain == pytest.approx(reference[0], rel=tol)

@@ -19,6 +19,8 @@ COV = [[4e-4, -3e-4], [-3e-4, 9e-4]]  # correlation -0.5
 def _calibration_file(tmp: Path) -> Path:
     params = {k: {"value": 1.0, "ci_low": 1.0, "ci_high": 1.0} for k in ModelVariation.KEYS}
     params["rotor_inertia_scale"] = {"value": 1.05, "ci_low": 1.01, "ci_high": 1.09}
+    # the covariance's own 95 % interval (a file whose interval is not its covariance's is refused)
+    params["coulomb_friction_scale"] = {"value": 1.0, "ci_low": 0.9429, "ci_high": 1.0606}
     params["drive_delay_s"] = {"value": 0.001, "ci_low": 0.001, "ci_high": 0.001}
     doc = {
         "format": "badminton-twin/calibration",

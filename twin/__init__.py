@@ -10,7 +10,8 @@ from badminton_twin.twin.controllers import (
     nominal_bang_bang,
 )
 from badminton_twin.twin.drop import measure_drop_time
-from badminton_twin.twin.env import ENV_ID, MIN_TIME_ENV_ID, HitEnvConfig, HitMotionEnv, make_env, register
+from badminton_twin.twin.env import ENV_ID, MIN_TIME_ENV_ID, HitEnvConfig, HitMotionEnv
+from badminton_twin.twin.env_make import make_env, register
 from badminton_twin.twin.errors import TwinError, TwinWarning
 from badminton_twin.twin.model import Twin, TwinAddresses
 from badminton_twin.twin.rewards import MinTimeReward, ServeTask, in_buffer

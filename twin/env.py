@@ -92,6 +92,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -101,6 +102,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from badminton_twin.twin.calibration_doc import read_calibration
 from badminton_twin.twin.errors import TwinError, require_positive
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.render import (
@@ -113,7 +115,7 @@ from badminton_twin.twin.render import (
 )
 from badminton_twin.twin.rewards import LOWER_BUFFER_RAD, UPPER_BUFFER_RAD, MinTimeReward, ServeTask
 from badminton_twin.twin.sensors import Encoder, EncoderConfig
-from badminton_twin.twin.variation import ModelVariation, VariationApplier, read_calibration
+from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 OBS_LOW = np.array([-math.pi / 2.0, -5.0 * math.pi])
 OBS_HIGH = np.array([math.pi / 4.0, 5.0 * math.pi])
@@ -173,6 +175,11 @@ class HitMotionEnv(gym.Env[np.ndarray, np.ndarray]):
         super().__init__()
         self.config = config_with(config, fields)
         if calibration is not None:
+            if not isinstance(calibration, str | os.PathLike):
+                raise TwinError(
+                    "calibration must be the path of a calibration file (badminton calibrate --out), "
+                    f"got {type(calibration).__name__} {calibration!r}"
+                )
             if twin is not None:
                 raise TwinError("give the environment either a twin or a calibration, not both")
             factors, _delay, fingerprint = read_calibration(str(calibration))
@@ -414,36 +421,7 @@ def config_with(config: HitEnvConfig | None, fields: dict[str, Any]) -> HitEnvCo
     unknown = sorted(k for k in fields if k not in known)
     if unknown:
         raise TypeError(
-            f"unknown option(s) {', '.join(unknown)} of {ENV_ID}; known: config, twin, calibration, render_mode, "
-            f"camera, width, height, {', '.join(known)}"
+            f"unknown option(s) {', '.join(unknown)} of {MIN_TIME_ENV_ID if base.min_time else ENV_ID}; known: "
+            f"config, twin, calibration, sensing, render_mode, camera, width, height, {', '.join(known)}"
         )
     return dataclasses.replace(base, **fields) if fields else base
-
-
-def make_env(
-    config: HitEnvConfig | None = None,
-    twin: Twin | None = None,
-    render_mode: str | None = None,
-    **kwargs: Any,
-) -> gym.Env:
-    """The environment with gymnasium's TimeLimit at ``config.max_episode_s``; the entry point
-    of the registered ids (``gym.make`` passes its keyword options, ``kwargs``: HitMotionEnv's)."""
-    env = HitMotionEnv(config, twin, render_mode, **kwargs)
-    return gym.wrappers.TimeLimit(env, max_episode_steps=env.max_episode_steps)
-
-
-def register() -> None:
-    """Register ``BadmintonHit-v0`` and ``BadmintonHitMinTime-v0`` with gymnasium; done on
-    ``import twin``. Their entry point adds the TimeLimit itself, from the options' episode
-    duration and control period (a fixed ``max_episode_steps`` would double the 3 s limit
-    at ``control_dt_s=0.02``)."""
-    entry = "badminton_twin.twin.env:make_env"
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point=entry, max_episode_steps=None)
-    if MIN_TIME_ENV_ID not in gym.registry:
-        gym.register(
-            id=MIN_TIME_ENV_ID,
-            entry_point=entry,
-            max_episode_steps=None,
-            kwargs={"config": HitEnvConfig(min_time=MinTimeReward())},
-        )

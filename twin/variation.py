@@ -141,37 +141,3 @@ class VariationApplier:
         variation.apply(self.model, self._where)
         self._current = variation
         return self.model
-
-
-def read_calibration(path: str) -> tuple[ModelVariation, float, str | None]:
-    """(factors, drive delay in s, base twin fingerprint) of a calibration file
-    (``badminton calibrate --out``; its full check is control.calibration_file's): what the
-    environment's ``calibration`` option and the twin's other readers apply."""
-    from badminton_twin.atomic import JsonFileError, read_json
-    from badminton_twin.twin.errors import TwinError
-
-    try:
-        doc = read_json(path, "calibration file", max_bytes=16 * 1024 * 1024)
-    except JsonFileError as exc:
-        raise TwinError(str(exc)) from None
-    if not isinstance(doc, dict) or doc.get("format") != "badminton-twin/calibration":
-        raise TwinError(f"calibration file {path}: not a badminton-twin/calibration file")
-    params = doc.get("parameters")
-    if not isinstance(params, dict):
-        raise TwinError(f"calibration file {path}: parameters must be an object")
-    values: dict[str, float] = {}
-    for key in (*ModelVariation.KEYS, "drive_delay_s"):
-        entry = params.get(key)
-        v = entry.get("value") if isinstance(entry, dict) else None
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise TwinError(f"calibration file {path}: parameters.{key}.value must be a number")
-        values[key] = float(v)
-    delay = values.pop("drive_delay_s")
-    if not 0.0 <= delay <= 0.1:
-        raise TwinError(f"calibration file {path}: drive_delay_s {delay:g} outside [0, 0.1] s")
-    fp = doc.get("twin_fingerprint")
-    try:
-        variation = ModelVariation(**values)
-    except ValueError as exc:
-        raise TwinError(f"calibration file {path}: {exc}") from None
-    return variation, delay, fp if isinstance(fp, str) else None

@@ -58,6 +58,32 @@ def add_multisine_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: (flag, attribute, default) of the sensing options and of the multisine's design.
+SENSING_FLAGS = (
+    ("--counts-per-rev", "counts_per_rev", None),
+    ("--angle-noise", "angle_noise", 0.0),
+    ("--velocity-noise", "velocity_noise", 0.0),
+    ("--noise-seed", "noise_seed", 0),
+)
+MULTISINE_FLAGS = (
+    ("--seed", "seed", 0),
+    ("--period", "period", 10.0),
+    ("--periods", "periods", 4),
+    ("--band", "band", (0.5, 50.0)),
+)
+
+
+def refuse_unused(args: argparse.Namespace, flags, why: str) -> None:  # type: ignore[no-untyped-def]
+    """ControlError naming the first of ``flags`` given a value other than its default: an
+    option that does nothing here is refused, never silently ignored (``why``: where it applies)."""
+    from badminton_twin.control.errors import ControlError
+
+    for flag, attr, default in flags:
+        value = getattr(args, attr, default)
+        if (tuple(value) if isinstance(value, list) else value) != default:
+            raise ControlError(f"{flag} {why}")
+
+
 #: The highest frequency a 1 ms sample grid carries.
 NYQUIST_HZ = 500.0
 
@@ -118,6 +144,14 @@ def run(args: argparse.Namespace) -> int:
         raise ControlError("--log and --run-on-twin go together (the log is of the twin's run)")
     if args.variation and not args.run_on_twin:
         raise ControlError("--variation needs --run-on-twin (it varies the twin the excitation is played on)")
+    if not args.run_on_twin:
+        refuse_unused(args, SENSING_FLAGS, "applies only with --run-on-twin (the sensor of the twin's run)")
+    if args.experiment != "frf":
+        refuse_unused(args, MULTISINE_FLAGS, "applies only with --experiment frf (the multisine)")
+    if args.experiment == "friction":
+        refuse_unused(
+            args, (("--amplitude", "amplitude", 0.15),), "applies only with --experiment frf or steps"
+        )
     for flag, path in (("--out", args.out), ("--log", args.log)):
         if path is not None and path.suffix.lower() != ".csv":
             raise ControlError(f"{flag} {path}: expected a .csv file")
@@ -126,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     variation, delay = parse_variation(args.variation)
     gate(
         args,
-        [output("--out", args.out, "text"), output("--log", args.log, "text")],
+        [output("--out", args.out, "excitation"), output("--log", args.log, "twin-log")],
         [("--scene", args.scene)],
     )
     summary = excite(

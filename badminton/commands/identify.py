@@ -142,6 +142,15 @@ def run(args: argparse.Namespace) -> int:
     measured = args.log is not None or args.variation or args.counts_per_rev is not None
     measured = measured or args.calibration is not None
     measured = measured or bool(args.angle_noise or args.velocity_noise)
+    if args.log is not None:
+        from badminton_twin.commands.excite import SENSING_FLAGS, refuse_unused
+
+        design = (("--seed", "seed", 0), ("--periods", "periods", 4), ("--amplitude", "amplitude", 0.15))
+        refuse_unused(
+            args,
+            (*design, *SENSING_FLAGS),
+            "does not apply with --log: the log was measured (its excitation and sensor are in it)",
+        )
     if args.friction_log is not None and args.log is None:
         raise ControlError("--friction-log goes with --log (the frf log)")
     if args.log is not None and (args.variation or (args.no_friction and args.friction_log is not None)):
