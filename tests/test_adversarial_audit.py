@@ -334,3 +334,15 @@ def test_a_switching_option_out_of_range_is_refused_before_training(case, tmp_pa
 def test_case_count():
     cases = [LOG_CASES, IDENTIFY_CASES, EXCITE_CASES, CALIBRATION_CASES, TRAIN_CASES]
     assert sum(len(c) for c in cases) >= 30
+
+
+def test_validate_mismatch_calibration_refuses_a_file_that_fits_nothing(tmp_path, capsys):
+    """Before: accepted, and the combined draws carried no model mismatch at all ("its 99 %
+    ellipsoid of 0 fitted factors"): a validation weaker than --mismatch stated, silently."""
+    doc = _calibration(**{"covariance.keys": [], "covariance.log_factors": []})
+    for k in ("rotor_inertia_scale", "racket_inertia_scale"):
+        doc["parameters"][k] = {"value": 1.05, "ci_low": 1.05, "ci_high": 1.05}
+    cal = tmp_path / "cal.json"
+    cal.write_text(json.dumps(doc))
+    argv = ["validate", "--controller", "bangbang", "--calibration", str(cal), "--mismatch", "calibration"]
+    assert "fits no factor" in refused(capsys, [*argv, "--no-rrd"], tmp_path)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
+from badminton_twin.study.errors import StudyError
 from badminton_twin.study.parameters import Distribution, Values
 from badminton_twin.twin import ModelVariation
 
@@ -38,6 +39,11 @@ class CalibratedMismatch:
 
     @classmethod
     def of(cls, calibration: Any, mismatch: str) -> CalibratedMismatch:
+        if mismatch == "calibration" and not calibration.free_keys:
+            raise StudyError(
+                f"--mismatch calibration: {calibration.path} fits no factor (every one held, its covariance "
+                "empty): there is no confidence region to draw the model mismatch from; use --mismatch stated"
+            )
         factors = tuple(zip(ModelVariation.KEYS, calibration.variation.as_tuple(), strict=True))
         cov = tuple(tuple(float(x) for x in row) for row in np.asarray(calibration.covariance))
         return cls(
