@@ -57,9 +57,10 @@ def equivalent(truth: ModelVariation, nominal: Twin) -> dict[str, float]:
     return out
 
 
-def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
-    truth = ModelVariation(**{k: float(rng.uniform(0.8, 1.2)) for k in DRAWN})
-    delay = int(rng.integers(0, 3))
+def robot_logs(
+    rng: np.random.Generator, nominal: Twin, truth: ModelVariation, delay: int
+) -> list[MeasurementLog]:
+    """The three fitted logs and the held-out one, played on the robot ``truth``."""
     robot = Twin(variation=truth)
     enc = EncoderConfig(counts_per_rev=4096, velocity_noise_std_rad_s=0.02)
     designs = [
@@ -74,13 +75,27 @@ def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
         exc = dataclasses.replace(exc, start_rad=exc.start_rad + float(rng.uniform(-0.5, 0.5)) * count)
         cols, meta, _ = run_on_twin(exc, robot, enc, rng, delay)
         logs.append(as_log(cols, meta, exc))
+    return logs
+
+
+def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
+    truth = ModelVariation(**{k: float(rng.uniform(0.8, 1.2)) for k in DRAWN})
+    delay = int(rng.integers(0, 3))
+    logs = robot_logs(rng, nominal, truth, delay)
     t0 = time.process_time()
     res = calibrate(logs[:3], holdout=logs[3:])
     cpu = time.process_time() - t0
+    return evaluate(truth, delay, res, nominal, cpu)
+
+
+def evaluate(truth: ModelVariation, delay: int, res, nominal: Twin, cpu: float) -> dict[str, object]:  # type: ignore[no-untyped-def]
+    """The recovery errors, interval coverage, delay and held-out error of ``res``."""
     eq = equivalent(truth, nominal)
     params = res.parameters()
     errors = {k: params[k]["value"] / eq[k] - 1.0 for k in FREE_KEYS}
     covered = {k: params[k]["ci_low"] <= eq[k] <= params[k]["ci_high"] for k in FREE_KEYS}
+    sd = np.sqrt(np.diag(res.covariance))
+    z_scores = {k: math.log(params[k]["value"] / eq[k]) / sd[i] for i, k in enumerate(res.free_keys)}
     j_true = Twin(variation=truth).hit_inertia_kg_m2()
     j_fit = Twin(variation=res.variation).hit_inertia_kg_m2()
     f = res.variation
@@ -98,10 +113,13 @@ def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
         - 1.0,
     }
     return {
+        "truth": dataclasses.asdict(truth),
+        "delay_steps": delay,
         "delay_ok": abs(res.drive_delay_s - delay * 1e-3) < 1e-9,
         "holdout": max(res.holdout_nrmse.values()),
         "errors": errors,
         "covered": covered,
+        "z": z_scores,
         "ratios": ratios,
         "cpu_s": cpu,
         "unidentifiable": res.unidentifiable,
