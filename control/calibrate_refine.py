@@ -56,6 +56,14 @@ START_UNIT_RAD = 1e-3
 #: Forward-difference steps of a log-factor and of a start angle (in START_UNIT_RAD).
 DIFF_STEP = 1e-5
 START_STEP = 1e-3
+#: Step of the central differences of the last Jacobian (the one the intervals use). The
+#: plain replay's response to the inertias and the flex stiffness has kinks finer than this
+#: (each shift of a stick-slip transition of the Coulomb friction over a 10 s log), and a
+#: least-squares optimum sits at one: there a one-sided slope over 1e-5 was 11-13 % off in
+#: the racket and flex columns, and the intervals 3.7 times too narrow along the shallow
+#: rotor/racket direction (docs/robot_data.md). The symmetric difference over 1e-4 is the
+#: slope across the kink, within 5 % of those over 1e-5 and 1e-3.
+CENTRAL_STEP = 1e-4
 #: A Gauss-Newton step that moves no log-factor by more than this ends the refinement.
 TOL = 2e-5
 
@@ -105,47 +113,64 @@ class Refinement:
         p = len(self.keys)
         return np.concatenate([self.one(j, x[:p], self._start(x, j)) for j in range(len(self.logs))])
 
-    def jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Forward differences: a full replay per factor, one log's replay per start angle."""
+    def jacobian(self, x: np.ndarray, r: np.ndarray, *, central: bool = False) -> np.ndarray:
+        """Forward differences (``DIFF_STEP``) or ``central`` ones (``CENTRAL_STEP``, twice the
+        replays): a full replay per factor, one log's replay per start angle."""
         p = len(self.keys)
+        h = CENTRAL_STEP if central else DIFF_STEP
         out = np.zeros((r.size, x.size))
         for i in range(p):
             e = np.zeros_like(x)
-            e[i] = DIFF_STEP
-            out[:, i] = (self.residual(x + e) - r) / DIFF_STEP
+            e[i] = h
+            out[:, i] = (self.residual(x + e) - (self.residual(x - e) if central else r)) / (
+                (2.0 if central else 1.0) * h
+            )
         start = 0
         for j, n in enumerate(self.sizes):
             rows = slice(start, start + n)
             start += n
-            out[rows, p + j] = (self.one(j, x[:p], self._start(x, j) + START_STEP) - r[rows]) / START_STEP
+            s0 = self._start(x, j)
+            below = self.one(j, x[:p], s0 - START_STEP) if central else r[rows]
+            out[rows, p + j] = (self.one(j, x[:p], s0 + START_STEP) - below) / (
+                (2.0 if central else 1.0) * START_STEP
+            )
         return out
+
+    def step(self, x: np.ndarray, r: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The Gauss-Newton step of ``jac`` from ``x``, halved until it lowers the cost: the
+        new (x, r), or None when no step does (at the optimum to the replay's resolution)."""
+        step = -np.linalg.lstsq(jac, r, rcond=None)[0]
+        cost = float(r @ r)
+        for _ in range(6):
+            r_new = self.residual(x + step)
+            if float(r_new @ r_new) < cost:
+                return x + step, r_new
+            step = 0.5 * step
+        return None
 
     def fit(self, theta0: np.ndarray, max_iterations: int) -> Refined:
         """Gauss-Newton from ``theta0`` and zero start offsets (the search leaves the factors
-        near the optimum, where the problem is all but linear), each step halved until it
-        lowers the cost; it stops when a step moves no factor by more than ``TOL``."""
+        near the optimum), forward-difference Jacobians, until a step moves no factor by more
+        than ``TOL``; then one step of the central-difference Jacobian (``CENTRAL_STEP``),
+        which is the Jacobian returned (a step before x: the intervals use it)."""
         p = len(self.keys)
         x = np.concatenate([theta0, np.zeros(len(self.logs))])
         r = self.residual(x)
         iterations = 0
-        jac = np.zeros((r.size, x.size))
         while iterations < max_iterations:
             iterations += 1
-            jac = self.jacobian(x, r)  # the last one is a step before x: the factors moved < TOL
-            step = -np.linalg.lstsq(jac, r, rcond=None)[0]
-            cost = float(r @ r)
-            for _ in range(6):
-                x_new = x + step
-                r_new = self.residual(x_new)
-                if float(r_new @ r_new) < cost:
-                    break
-                step = 0.5 * step
-            else:
-                break  # no step lowers the cost: at the optimum to the replay's resolution
-            x, r = x_new, r_new
-            if np.max(np.abs(step[:p])) < TOL:
+            new = self.step(x, r, self.jacobian(x, r))
+            if new is None:
                 break
-        return Refined(x, r, jac, 0.5 * float(r @ r), iterations)
+            moved = float(np.max(np.abs(new[0][:p] - x[:p])))
+            x, r = new
+            if moved < TOL:
+                break
+        jac = self.jacobian(x, r, central=True)
+        new = self.step(x, r, jac)
+        if new is not None:
+            x, r = new
+        return Refined(x, r, jac, 0.5 * float(r @ r), iterations + 1)
 
     def simulated(self, fit: Refined) -> list[np.ndarray]:
         """Each log's replayed q (unscaled) of ``fit``, from its residual."""

@@ -100,8 +100,9 @@ def judge(keys: tuple[str, ...], cov: np.ndarray) -> tuple[list[str], list[str]]
     return out, warns
 
 
-#: Draws of the sensor bootstrap (:func:`sensor_covariance`).
+#: Draws of the sensor bootstrap (:func:`sensor_covariance`), taken in chunks of _CHUNK.
 SENSOR_DRAWS = 400
+_CHUNK = 100
 
 
 def sensor_covariance(
@@ -118,25 +119,25 @@ def sensor_covariance(
     takes the Gauss-Newton step (``jac``: the plain replay's, start angles included) that
     those readings give. Also the 95th percentile of the draws' residual sum of squares."""
     pinv = np.linalg.pinv(jac)
-    steps = np.empty((SENSOR_DRAWS, jac.shape[1]))
-    ss = np.empty(SENSOR_DRAWS)
-    for b in range(SENSOR_DRAWS):
-        parts = []
-        for q, lg, s in zip(q_fitted, logs, scale, strict=True):
-            res = sensor_resolution_rad(lg)
-            noise = lg.metadata.get("angle_noise_std_rad")
-            qm = (
-                q + float(noise) * rng.standard_normal(q.size)
-                if isinstance(noise, int | float) and noise > 0
-                else q
-            )
+    steps = np.zeros((SENSOR_DRAWS, jac.shape[1]))
+    ss = np.zeros(SENSOR_DRAWS)
+    start = 0
+    for q, lg, s in zip(q_fitted, logs, scale, strict=True):
+        res = sensor_resolution_rad(lg)
+        noise = lg.metadata.get("angle_noise_std_rad")
+        p_log = pinv[:, start : start + q.size].T
+        start += q.size
+        for b in range(0, SENSOR_DRAWS, _CHUNK):  # a chunk of draws at once
+            rows = slice(b, min(b + _CHUNK, SENSOR_DRAWS))
+            qm = np.broadcast_to(q, (rows.stop - b, q.size))
+            if isinstance(noise, int | float) and noise > 0:
+                qm = qm + float(noise) * rng.standard_normal(qm.shape)
             if res > 0.0:
-                off = float(rng.uniform(-0.5, 0.5)) * res
+                off = rng.uniform(-0.5, 0.5, (rows.stop - b, 1)) * res
                 qm = res * np.floor((qm + off) / res + 0.5) - off
-            parts.append((q - qm) * s)
-        r = np.concatenate(parts)
-        steps[b] = -(pinv @ r)
-        ss[b] = float(r @ r)
+            r = (q - qm) * s
+            steps[rows] -= r @ p_log
+            ss[rows] += np.einsum("ij,ij->i", r, r)
     return np.atleast_2d(np.cov(steps, rowvar=False)), float(np.percentile(ss, 95))
 
 

@@ -10,7 +10,14 @@ counts is not known, and the calibration's intervals must not rely on it.
 
 The drive gain is held at nominal (control/calibrate.py), so the truth the fitted factors are
 compared with is the variation divided by its gain, the rotor absorbing the unscaled hub:
-``rotor_eq = (s_r R + hub (1 - g)) / (g R)``. Printed per run and summarised: the recovery
+``rotor_eq = (s_r R + hub (1 - g)) / (g R)``. That equivalence is not exact in MuJoCo: the
+softness of the friction constraint comes from the inverse inertia of the model as compiled
+(``dof_invweight0``), which a variation applied at run time does not rescale, so the gain-1
+twin of the same q(t) has Coulomb and viscous factors about 0.01 % off ``equivalent`` (a
+standard deviation of theirs). The coverage is therefore also printed against the gain-1
+factors fitted to the robot's noise-free angle under the very commands it logged (the
+plain-replay refinement from ``equivalent``, with an ideal sensor): the factors a calibration
+could recover with a perfect encoder. Printed per run and summarised: the recovery
 error of every fitted factor, the ratios the logs determine (acceleration per volt, friction
 per inertia, flex per racket inertia), whether each 95 % interval holds the truth, the dead
 time, the held-out NRMSE and the CPU time of the calibration (time.process_time).
@@ -29,7 +36,8 @@ import time
 
 import numpy as np
 
-from badminton_twin.control.calibrate import FREE_KEYS, calibrate
+from badminton_twin.control.calibrate import FREE_KEYS, Replayer, calibrate
+from badminton_twin.control.calibrate_refine import Refinement
 from badminton_twin.control.excite import design_frf, design_friction, design_steps, run_on_twin
 from badminton_twin.control.friction import FrictionConfig
 from badminton_twin.control.identify import ExcitationConfig
@@ -59,8 +67,9 @@ def equivalent(truth: ModelVariation, nominal: Twin) -> dict[str, float]:
 
 def robot_logs(
     rng: np.random.Generator, nominal: Twin, truth: ModelVariation, delay: int
-) -> list[MeasurementLog]:
-    """The three fitted logs and the held-out one, played on the robot ``truth``."""
+) -> tuple[list[MeasurementLog], list[MeasurementLog]]:
+    """The three fitted logs and the held-out one, played on the robot ``truth``, and the same
+    with the robot's true angle (an ideal sensor, the same commands)."""
     robot = Twin(variation=truth)
     enc = EncoderConfig(counts_per_rev=4096, velocity_noise_std_rad_s=0.02)
     designs = [
@@ -69,23 +78,46 @@ def robot_logs(
         design_steps(nominal, ExcitationConfig()),
         design_steps(nominal, ExcitationConfig(), peak_v=0.1),  # the held-out log
     ]
-    logs = []
+    logs, clean = [], []
     count = 2 * math.pi / 4096
     for exc in designs:  # the robot's angle relative to the encoder's counts is unknown
         exc = dataclasses.replace(exc, start_rad=exc.start_rad + float(rng.uniform(-0.5, 0.5)) * count)
-        cols, meta, _ = run_on_twin(exc, robot, enc, rng, delay)
+        cols, meta, run = run_on_twin(exc, robot, enc, rng, delay)
         logs.append(as_log(cols, meta, exc))
-    return logs
+        ideal = {**meta, "counts_per_rev": None, "velocity_noise_std_rad_s": 0.0}
+        clean.append(as_log({**cols, "q_rad": run.q_true_rad, "qdot_rad_s": None}, ideal, exc))
+    return logs, clean
+
+
+def fitted_truth(clean: list[MeasurementLog], eq: dict[str, float], delay: int) -> dict[str, float]:
+    """The gain-1 factors that replay the robot's true angle best (module doc)."""
+    fixed = {k: 1.0 for k in ModelVariation.KEYS if k not in FREE_KEYS}
+    scale = [1.0 / (float(np.ptp(lg.q_rad)) * math.sqrt(lg.q_rad.size)) for lg in clean]
+    ref = Refinement(Replayer(), clean, FREE_KEYS, fixed, scale, float(delay))
+    fit = ref.fit(np.log([eq[k] for k in FREE_KEYS]), 4)
+    return {k: math.exp(float(x)) for k, x in zip(FREE_KEYS, fit.x, strict=False)}
 
 
 def one_run(rng: np.random.Generator, nominal: Twin) -> dict[str, object]:
     truth = ModelVariation(**{k: float(rng.uniform(0.8, 1.2)) for k in DRAWN})
     delay = int(rng.integers(0, 3))
-    logs = robot_logs(rng, nominal, truth, delay)
+    logs, clean = robot_logs(rng, nominal, truth, delay)
     t0 = time.process_time()
     res = calibrate(logs[:3], holdout=logs[3:])
     cpu = time.process_time() - t0
-    return evaluate(truth, delay, res, nominal, cpu)
+    out = evaluate(truth, delay, res, nominal, cpu)
+    fitted = fitted_truth(clean[:3], equivalent(truth, nominal), delay)
+    params = res.parameters()
+    out["fitted_truth"] = fitted
+    out["covered_fitted"] = {k: params[k]["ci_low"] <= fitted[k] <= params[k]["ci_high"] for k in FREE_KEYS}
+    out["z_fitted"] = z_scores(res, fitted)
+    return out
+
+
+def z_scores(res, truth: dict[str, float]) -> dict[str, float]:  # type: ignore[no-untyped-def]
+    """Each fitted log-factor's error over its standard deviation."""
+    sd = np.sqrt(np.diag(res.covariance))
+    return {k: math.log(getattr(res.variation, k) / truth[k]) / sd[i] for i, k in enumerate(res.free_keys)}
 
 
 def evaluate(truth: ModelVariation, delay: int, res, nominal: Twin, cpu: float) -> dict[str, object]:  # type: ignore[no-untyped-def]
@@ -94,8 +126,6 @@ def evaluate(truth: ModelVariation, delay: int, res, nominal: Twin, cpu: float) 
     params = res.parameters()
     errors = {k: params[k]["value"] / eq[k] - 1.0 for k in FREE_KEYS}
     covered = {k: params[k]["ci_low"] <= eq[k] <= params[k]["ci_high"] for k in FREE_KEYS}
-    sd = np.sqrt(np.diag(res.covariance))
-    z_scores = {k: math.log(params[k]["value"] / eq[k]) / sd[i] for i, k in enumerate(res.free_keys)}
     j_true = Twin(variation=truth).hit_inertia_kg_m2()
     j_fit = Twin(variation=res.variation).hit_inertia_kg_m2()
     f = res.variation
@@ -119,7 +149,7 @@ def evaluate(truth: ModelVariation, delay: int, res, nominal: Twin, cpu: float) 
         "holdout": max(res.holdout_nrmse.values()),
         "errors": errors,
         "covered": covered,
-        "z": z_scores,
+        "z": z_scores(res, eq),
         "ratios": ratios,
         "cpu_s": cpu,
         "unidentifiable": res.unidentifiable,
@@ -161,6 +191,12 @@ def main() -> int:
         print(f"  {k:26s} median {100 * np.median(e):.2f} %  max {100 * e.max():.2f} %")
     coverage = np.mean([c for r in runs for c in r["covered"].values()])  # type: ignore[attr-defined]
     print(f"coverage of the 95 % intervals over all factors: {100 * coverage:.0f} % (target >= 90 %)")
+    fitted = {k: np.mean([r["covered_fitted"][k] for r in runs]) for k in FREE_KEYS}  # type: ignore[index]
+    print(
+        "  against the gain-1 twin fitted to the true angle: "
+        + ", ".join(f"{k.removesuffix('_scale')} {100 * v:.0f} %" for k, v in fitted.items())
+        + f"; all {100 * np.mean(list(fitted.values())):.0f} %"
+    )
     print(f"dead time exact: {sum(bool(r['delay_ok']) for r in runs)} / {len(runs)}")
     hold = [float(r["holdout"]) for r in runs]  # type: ignore[arg-type]
     print(
