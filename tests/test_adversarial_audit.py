@@ -346,3 +346,33 @@ def test_validate_mismatch_calibration_refuses_a_file_that_fits_nothing(tmp_path
     cal.write_text(json.dumps(doc))
     argv = ["validate", "--controller", "bangbang", "--calibration", str(cal), "--mismatch", "calibration"]
     assert "fits no factor" in refused(capsys, [*argv, "--no-rrd"], tmp_path)
+
+
+DUPLICATE_CASES = {  # before: argparse kept the last value silently
+    "serve-calibration-twice": (
+        ["serve", "--calibration", "a.json", "--calibration", "b.json"],
+        "--calibration",
+    ),
+    "excite-experiment-twice": (
+        ["excite", "--experiment", "frf", "--experiment", "steps", "--out", "e.csv"],
+        "--experiment",
+    ),
+    "calibrate-out-twice": (["calibrate", "l.csv", "--out", "a.json", "--out", "b.json"], "--out"),
+    "validate-mismatch-twice": (
+        ["validate", "--mismatch", "stated", "--mismatch", "calibration"],
+        "--mismatch",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DUPLICATE_CASES))
+def test_a_single_option_given_twice_with_two_values_is_refused(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv, flag = DUPLICATE_CASES[case]
+    assert f"{flag} given twice" in refused(capsys, argv, tmp_path)
+
+
+def test_the_same_value_twice_is_no_conflict(tmp_path, capsys):
+    out = str(tmp_path / "e.csv")
+    assert main(["excite", "--experiment", "steps", "--experiment", "steps", "--out", out, "--json"]) == 0
+    capsys.readouterr()
