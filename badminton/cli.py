@@ -35,32 +35,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so cleanups run as for Ctrl-C."""
 
 
-class _StoreOnce(argparse._StoreAction):
-    """A single-valued option given twice with two different values is refused: argparse would
-    keep the last one silently (``--calibration a.json ... --calibration b.json``)."""
-
-    given: tuple[object, ...] = ()
-
-    def __call__(self, parser, namespace, values, option_string=None):  # type: ignore[no-untyped-def]
-        if self.given and self.given[0] != values:
-            shown = [str(v) for v in (self.given[0], values)]
-            parser.error(f"{option_string} given twice ({shown[0]} and {shown[1]}): give it once")
-        self.given = (values,)
-        super().__call__(parser, namespace, values, option_string)
-
-
 class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
-        super().__init__(*args, **kwargs)
-        self.register("action", None, _StoreOnce)
-        self.register("action", "store", _StoreOnce)
-
-    def parse_known_args(self, args=None, namespace=None):  # type: ignore[no-untyped-def,override]
-        for action in self._actions:  # a fresh parse: no option given yet
-            if isinstance(action, _StoreOnce):
-                action.given = ()
-        return super().parse_known_args(args, namespace)
-
     def error(self, message: str) -> None:  # one line, exit 2, as argparse does
         self.exit(2, f"badminton: error: {message}\n")
 

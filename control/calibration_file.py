@@ -104,8 +104,15 @@ def calibration_document(
 
 
 def write_calibration(path: str | Path, document: dict[str, Any]) -> Path:
+    """Write ``document`` atomically, once it passes the readers' own check: a calibration every
+    command would refuse (a factor the logs cannot determine, its region beyond the factor
+    range) is not written; the message says which factor to hold."""
     import json
 
+    try:
+        check_calibration(document, str(path))
+    except TwinError as exc:
+        raise CalibrationFileError(f"not written, every reader would refuse it: {exc}") from None
     return write_text_atomic(path, json.dumps(document, indent=1) + "\n")
 
 

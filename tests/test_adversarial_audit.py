@@ -348,31 +348,19 @@ def test_validate_mismatch_calibration_refuses_a_file_that_fits_nothing(tmp_path
     assert "fits no factor" in refused(capsys, [*argv, "--no-rrd"], tmp_path)
 
 
-DUPLICATE_CASES = {  # before: argparse kept the last value silently
-    "serve-calibration-twice": (
-        ["serve", "--calibration", "a.json", "--calibration", "b.json"],
-        "--calibration",
-    ),
-    "excite-experiment-twice": (
-        ["excite", "--experiment", "frf", "--experiment", "steps", "--out", "e.csv"],
-        "--experiment",
-    ),
-    "calibrate-out-twice": (["calibrate", "l.csv", "--out", "a.json", "--out", "b.json"], "--out"),
-    "validate-mismatch-twice": (
-        ["validate", "--mismatch", "stated", "--mismatch", "calibration"],
-        "--mismatch",
-    ),
-}
+def test_calibrate_does_not_write_a_file_every_reader_would_refuse(tmp_path):
+    """Before: a factor the logs could not determine (its interval +-1.6e6 %) was written, and
+    (now) every reader refuses such a file; the writer applies the readers' check first."""
+    from badminton_twin.control.calibration_file import CalibrationFileError, write_calibration
 
-
-@pytest.mark.parametrize("case", sorted(DUPLICATE_CASES))
-def test_a_single_option_given_twice_with_two_values_is_refused(case, tmp_path, capsys, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    argv, flag = DUPLICATE_CASES[case]
-    assert f"{flag} given twice" in refused(capsys, argv, tmp_path)
-
-
-def test_the_same_value_twice_is_no_conflict(tmp_path, capsys):
-    out = str(tmp_path / "e.csv")
-    assert main(["excite", "--experiment", "steps", "--experiment", "steps", "--out", out, "--json"]) == 0
-    capsys.readouterr()
+    doc = _calibration(**{"covariance.log_factors": [[100.0, 0.0], [0.0, 4e-4]]})
+    s = 10.0
+    doc["parameters"]["rotor_inertia_scale"].update(
+        ci_low=1.05 * math.exp(-1.96 * s), ci_high=1.05 * math.exp(1.96 * s)
+    )
+    out = tmp_path / "c.json"
+    with pytest.raises(CalibrationFileError, match=r"not written.*rotor_inertia_scale.*--hold"):
+        write_calibration(out, doc)
+    assert not out.exists()
+    write_calibration(out, _calibration())
+    assert out.exists()
