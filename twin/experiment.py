@@ -273,8 +273,8 @@ def replay_input(
     ``start_angle_rad``: where the replay starts (default: the first measured angle).
 
     Three ways run it, the same angle to the last bit (``tests/test_replay.py``): the compiled
-    loop (``twin/replay_loop.c``) where it is built, about 2.9 us a physics step on the bench's
-    machine; else :func:`mujoco.rollout.rollout` for the plain replay (gains 0: the drive's
+    loop (``twin/replay_loop.c``) where it is built, about 2.0 us a physics step on the bench's
+    machine (MuJoCo's profiling clock stopped while it runs: 2.9 us with it); else :func:`mujoco.rollout.rollout` for the plain replay (gains 0: the drive's
     commands known in advance), about 3.2 us, and :func:`_corrected_loop_python`, the reference,
     about 3.7 us (the loop before them, on the axis with its geoms: about 5.5 us)."""
     dt = axis.timestep_s

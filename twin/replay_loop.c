@@ -6,6 +6,11 @@
 //   corr   = -kp ef_new - kd (ef_new - ef) / T
 // then, every physics step of the sample, ctrl = applied[i] + corr and mj_step.
 // tests/test_replay.py holds it to the Python loop to the last bit.
+//
+// While it runs, MuJoCo's profiling clock (mjcb_time, which MuJoCo reads twice per pipeline
+// stage, about 30 times a step, when none is set) is a function returning 0: on the bench's
+// machine that clock was a third of a step's cost. Only d->timer, a diagnostic, sees it (its
+// durations do not grow during a replay); the previous callback is put back on return.
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
@@ -22,6 +27,8 @@ static int take(PyObject* obj, Py_buffer* view, int writable, const char* name) 
   }
   return 0;
 }
+
+static mjtNum no_clock(void) { return 0; }
 
 static void loop(mjModel* m, mjData* d, long hq, long act, const double* applied, const double* qm,
                  double* out, Py_ssize_t n, long sub, double alpha, double kp, double kd,
@@ -79,7 +86,12 @@ static PyObject* py_corrected(PyObject* self, PyObject* const* args, Py_ssize_t 
   }
   Py_ssize_t n = qm.len / (Py_ssize_t)sizeof(double);
   int fits = out.len == qm.len && applied.len / (Py_ssize_t)sizeof(double) >= n * sub;
-  if (fits) loop(m, d, hq, act, applied.buf, qm.buf, out.buf, n, sub, alpha, kp, kd, sample_time);
+  if (fits) {
+    mjfTime clock = mjcb_time;
+    mjcb_time = no_clock;
+    loop(m, d, hq, act, applied.buf, qm.buf, out.buf, n, sub, alpha, kp, kd, sample_time);
+    mjcb_time = clock;
+  }
   PyBuffer_Release(&applied);
   PyBuffer_Release(&qm);
   PyBuffer_Release(&out);
