@@ -1,5 +1,5 @@
 """The compiled parts of the package: the shuttle's aerodynamics as a MuJoCo plugin, the
-MPC's remaining problem, and the calibration's corrected replay loop.
+MPC's remaining problem, and the calibration's replay loop.
 
 Everything else is in ``pyproject.toml``. The plugin (``twin/step/plugin.c``) is built
 against the headers and library of the ``mujoco`` package in the build environment; it is
@@ -7,9 +7,9 @@ optional: where it cannot be built (no C compiler, a platform whose MuJoCo libra
 differently), the package installs without it and the twin applies the same force law from
 Python (``badminton_twin.twin.step.plugin``). The MPC's solve (``control/mpc_solve.c``)
 needs only Python's headers; it is optional too (without it the MPC solves with numpy,
-``badminton_twin.control.mpc_solver``). The replay loop (``twin/replay_loop.c``) links MuJoCo
+``badminton_twin.control.mpc_solver``). The replay loop (``twin/step/replay_loop.c``) links MuJoCo
 as the plugin does and is optional as well (without it the loop runs in Python,
-``badminton_twin.twin.experiment``).
+``badminton_twin.twin.replay``).
 """
 
 from __future__ import annotations
@@ -61,8 +61,8 @@ setup(
             optional=True,
         ),
         Extension(
-            "badminton_twin.twin._replay_loop",
-            sources=["twin/replay_loop.c"],
+            "badminton_twin.twin.step._replay_loop",
+            sources=["twin/step/replay_loop.c"],
             # no FMA contraction: the loop's arithmetic is the Python loop's, to the last bit
             extra_compile_args=["-O2", "-std=c11", "-ffp-contract=off"],
             optional=True,

@@ -1,6 +1,6 @@
 """Calibration: the twin's physical factors fitted to measured logs by output error (issue 22).
 
-Each log's command is replayed (:func:`.twin.experiment.replay_input`: the same MuJoCo physics
+Each log's command is replayed (:func:`.twin.replay.replay_input`: the same MuJoCo physics
 as a serve, through the drive delay) on the twin with a candidate :class:`ModelVariation`; the
 residual of a log is ``(q_sim - q_meas) / (range(q_meas) sqrt(N))``, so its sum of squares is
 the log's NRMSE^2 and every log weighs the same.
@@ -47,7 +47,8 @@ from badminton_twin.control.calibrate_refine import START_UNIT_RAD, Refinement, 
 from badminton_twin.control.calibrate_stats import covariance, interval_covariance, judge
 from badminton_twin.control.errors import ControlError
 from badminton_twin.control.measurement_log import MeasurementLog
-from badminton_twin.twin.experiment import REPLAY_KD_V_S_RAD, REPLAY_KP_V_RAD, HitAxis, replay_input
+from badminton_twin.twin.experiment import HitAxis
+from badminton_twin.twin.replay import REPLAY_KD_V_S_RAD, REPLAY_KP_V_RAD, replay_input
 from badminton_twin.twin.variation import ModelVariation, VariationApplier
 
 _log = logging.getLogger(__name__)

@@ -1,10 +1,9 @@
-"""The calibration's replay (twin/experiment.replay_input) on its fast paths, held to the plain loop.
+"""The calibration's replay (twin/replay.py) on its compiled loop, held to the Python loop.
 
-A random sweep, as MuJoCo's own rollout_test.py does: the plain replay (no correction: the
-drive's commands known in advance) run by mujoco.rollout, and the corrected one run by the
-compiled loop (twin/replay_loop.c), must give the angle of the Python loop to the last bit;
-that loop must do the arithmetic this file writes out; and the hit axis without its geoms,
-sites, cameras and lights must move as the one with them.
+A random sweep, as MuJoCo's own rollout_test.py does: the compiled loop
+(twin/step/replay_loop.c), with and without the correction, must give the angle of the
+Python loop to the last bit; that loop must do the arithmetic this file writes out; and the
+hit axis without its geoms, sites, cameras and lights must move as the one with them.
 """
 
 from __future__ import annotations
@@ -17,17 +16,17 @@ import numpy as np
 import pytest
 
 from badminton_twin.twin import ModelVariation
-from badminton_twin.twin.experiment import (
-    _NATIVE,
+from badminton_twin.twin.errors import TwinError
+from badminton_twin.twin.experiment import HitAxis, reduced_spec
+from badminton_twin.twin.replay import (
     REPLAY_FILTER_S,
-    HitAxis,
     _corrected_loop,
     _corrected_loop_python,
-    _plain_rollout,
+    compiled_replay,
     drive_commands,
-    reduced_spec,
     replay_input,
 )
+from badminton_twin.twin.step.backend import STEP_ENV, choose_replay
 from badminton_twin.twin.variation import VariationApplier
 
 
@@ -78,32 +77,15 @@ def _reference_loop(axis: HitAxis, c: Case, gains: tuple[float, float], dt_sampl
     return q
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_plain_replay_by_rollout_is_the_loop_to_the_last_bit(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    axis = HitAxis()
-    applier = VariationApplier(axis.model)
-    for _ in range(4):
-        c = _case(rng)
-        applier.apply(c.variation)
-        applied = drive_commands(c.u, c.sub, c.delay)
-        dt_sample = c.sample_time_s
-        axis.prepare(*c.start)
-        loop = _corrected_loop_python(axis, applied, c.q_meas, dt_sample, c.sub, (0.0, 0.0))
-        axis.prepare(*c.start)
-        fast = _plain_rollout(axis, applied, c.u.size, c.sub)
-        assert np.ptp(loop) > 0.0
-        np.testing.assert_array_equal(fast, loop)
-
-
 @pytest.mark.parametrize("seed", range(3))
 def test_corrected_loop_does_the_written_arithmetic(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     axis = HitAxis()
+    applier = VariationApplier(axis.model)
     gains = (float(rng.uniform(0.005, 0.05)), float(rng.uniform(0.005, 0.05)))
     for _ in range(3):
         c = _case(rng)
-        VariationApplier(axis.model).apply(c.variation)
+        applier.apply(c.variation)
         dt_sample = c.sample_time_s
         axis.prepare(*c.start)
         ref = _reference_loop(axis, c, gains, dt_sample)
@@ -121,18 +103,18 @@ def test_corrected_loop_does_the_written_arithmetic(seed: int) -> None:
 
 
 @pytest.mark.skipif(
-    _NATIVE is None and os.environ.get("BADMINTON_TWIN_REQUIRE_NATIVE") != "1",
-    reason="installed without the compiled replay loop",
+    compiled_replay() is None and os.environ.get("BADMINTON_TWIN_REQUIRE_NATIVE") != "1",
+    reason="installed without the compiled replay loop, or BADMINTON_TWIN_STEP=python",
 )
-@pytest.mark.parametrize("seed", range(4))
-def test_compiled_corrected_loop_is_the_python_loop_to_the_last_bit(seed: int) -> None:
-    assert _NATIVE is not None, "BADMINTON_TWIN_REQUIRE_NATIVE=1: the compiled replay loop must be installed"
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_loop_is_the_python_loop_to_the_last_bit(seed: int) -> None:
+    assert compiled_replay() is not None, "BADMINTON_TWIN_REQUIRE_NATIVE=1: the compiled replay loop must run"
     rng = np.random.default_rng(200 + seed)
     axis = HitAxis()
     applier = VariationApplier(axis.model)
-    for _ in range(4):
+    for j in range(4):
         c = _case(rng)
-        gains = (float(rng.uniform(0.0, 0.05)), float(rng.uniform(0.0, 0.05)))
+        gains = (0.0, 0.0) if j % 2 else (float(rng.uniform(0.0, 0.05)), float(rng.uniform(0.0, 0.05)))
         applier.apply(c.variation)
         applied = drive_commands(c.u, c.sub, c.delay)
         axis.prepare(*c.start)
@@ -159,3 +141,15 @@ def test_hit_axis_without_its_geoms_moves_as_with_them() -> None:
         )
         assert np.ptp(a) > 0.05
         np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12)
+
+
+def test_the_replay_backend_follows_the_step_switch(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(STEP_ENV, raising=False)
+    assert choose_replay(True) == "c"
+    assert choose_replay(False) == "python"
+    monkeypatch.setenv(STEP_ENV, "python")
+    assert choose_replay(True) == "python"
+    monkeypatch.setenv(STEP_ENV, "c")
+    assert choose_replay(True) == "c"
+    with pytest.raises(TwinError, match="compiled replay loop is not installed"):
+        choose_replay(False)

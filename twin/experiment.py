@@ -1,8 +1,8 @@
 """An identification experiment played on the twin: a reference through a loop into the drive.
 
-The one loop both the stand-in robot (``badminton excite --run-on-twin``) and the
-calibration's replay run, so a log made on the twin and its replay differ only by the
-physics and the sensor. Three loop laws, all evaluated on the measured (q, qdot) at the
+The loop the stand-in robot (``badminton excite --run-on-twin``) runs, on the full twin or
+on :class:`HitAxis`, the hit axis alone that the calibration's replay (:mod:`.replay`) drives,
+so a log made on the twin and its replay differ only by the physics and the sensor. Three loop laws, all evaluated on the measured (q, qdot) at the
 log's sample rate, the hit axis alone (the other axes locked)::
 
     open          u = ref
@@ -16,15 +16,13 @@ commands n and n + 1 steps back (the calibration's continuous search; a robot's 
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from badminton_twin.twin._assets import default_scene_path
 from badminton_twin.twin.errors import TwinError, require_finite, require_non_negative
@@ -237,193 +235,3 @@ def run_experiment(
     if not np.all(np.isfinite(q_true)):
         raise TwinError("the experiment diverged on the twin (non-finite angle)")
     return ExperimentRun(u, qm_out, vm_out, q_true, np.abs(u) > limit)
-
-
-#: The replay's corrector (V/rad, V s/rad): identify's weak PD loop, about 0.3 Hz.
-REPLAY_KP_V_RAD = 0.015
-REPLAY_KD_V_S_RAD = 0.011
-
-
-#: The corrector sees the angle error low-passed at this time constant (s): the replayed
-#: axis's fast dynamics (the flex mode) stay its own.
-REPLAY_FILTER_S = 0.05
-
-
-def replay_input(
-    axis: HitAxis,
-    u_v: np.ndarray,
-    q_meas: np.ndarray,
-    sample_time_s: float,
-    *,
-    start_velocity_rad_s: float = 0.0,
-    drive_delay_steps: float = 0.0,
-    gains: tuple[float, float] = (REPLAY_KP_V_RAD, REPLAY_KD_V_S_RAD),
-    start_angle_rad: float | None = None,
-) -> np.ndarray:
-    """The angle of ``axis`` driven by the logged command ``u_v`` (through the drive delay),
-    plus a weak PD correction towards the measured angle so that a near double integrator
-    with slightly wrong factors does not drift away over a long log::
-
-        e_f = lowpass(q - q_meas)  (first order, REPLAY_FILTER_S)
-        u_drive = u_v(t - delay) - kp e_f - kd de_f/dt
-
-    With the right factors the correction only carries the sensor's (filtered) noise; with
-    wrong ones the angle departs from the measured one in proportion to the error. The loop
-    the robot ran needs no replaying: its command, the sensor noise it saw included, is u_v.
-    ``start_angle_rad``: where the replay starts (default: the first measured angle).
-
-    Three ways run it, the same angle to the last bit (``tests/test_replay.py``): the compiled
-    loop (``twin/replay_loop.c``) where it is built, about 2.0 us a physics step on the bench's
-    machine (MuJoCo's profiling clock stopped while it runs: 2.9 us with it); else :func:`mujoco.rollout.rollout` for the plain replay (gains 0: the drive's
-    commands known in advance), about 3.2 us, and :func:`_corrected_loop_python`, the reference,
-    about 3.7 us (the loop before them, on the axis with its geoms: about 5.5 us)."""
-    dt = axis.timestep_s
-    sub = round(sample_time_s / dt)
-    if sub < 1 or abs(sub * dt - sample_time_s) > 1e-9 * max(1.0, sample_time_s):
-        raise TwinError(f"sample time {sample_time_s:g} s is not a multiple of the physics step {dt:g} s")
-    delay = require_non_negative("drive delay (steps)", drive_delay_steps)
-    n = u_v.size
-    lo, hi = axis.hit_range_rad
-    q0 = float(q_meas[0]) if start_angle_rad is None else float(start_angle_rad)
-    axis.prepare(min(max(q0, lo), hi), float(start_velocity_rad_s))
-    applied = drive_commands(u_v, sub, delay)
-    if _NATIVE is None and gains == (0.0, 0.0):  # the compiled loop is the faster where built
-        q = _plain_rollout(axis, applied, n, sub)
-    else:
-        q = _corrected_loop(axis, applied, np.asarray(q_meas, dtype=float), sample_time_s, sub, gains)
-    axis.data.ctrl[axis.ctrl_hit] = 0.0
-    if not np.all(np.isfinite(q)):
-        raise TwinError("the replay diverged on the twin (non-finite angle)")
-    return q
-
-
-def drive_commands(u_v: np.ndarray, sub: int, delay_steps: float) -> np.ndarray:
-    """What the drive gets every physics step: each sample's command held for ``sub`` steps,
-    ``delay_steps`` late (a fractional delay interpolates between its two whole neighbours)."""
-    held = np.repeat(np.asarray(u_v, dtype=float), sub)
-    if delay_steps == 0.0:
-        return held
-    n_del = math.floor(delay_steps)
-    frac = delay_steps - n_del
-    shifted = np.concatenate([np.zeros(n_del), held])[: held.size]
-    before = np.concatenate([np.zeros(n_del + 1), held])[: held.size]
-    return (1 - frac) * shifted + frac * before
-
-
-def _native_loop() -> Any:
-    """The compiled corrected loop (``twin/replay_loop.c``), or None: not installed, built for
-    another MuJoCo, or ``BADMINTON_TWIN_STEP=python`` (which keeps every compiled part away)."""
-    from badminton_twin.twin.step.backend import library_allowed
-
-    if not library_allowed():
-        return None
-    try:
-        return importlib.import_module("badminton_twin.twin._replay_loop")
-    except ImportError:
-        return None
-
-
-#: Chosen once, at import: the corrected replay runs in C where this is not None.
-_NATIVE = _native_loop()
-
-
-def _corrected_loop(
-    axis: HitAxis,
-    applied: np.ndarray,
-    q_meas: np.ndarray,
-    sample_time_s: float,
-    sub: int,
-    gains: tuple[float, float],
-) -> np.ndarray:
-    """:func:`replay_input`'s loop with its corrector: in C where it is built (the same
-    operations in the same order, no interpreter per step), else :func:`_corrected_loop_python`."""
-    if _NATIVE is None:
-        return _corrected_loop_python(axis, applied, q_meas, sample_time_s, sub, gains)
-    out = np.empty(q_meas.size)
-    model, data = axis.model, axis.data
-    _NATIVE.corrected(
-        model._address,
-        data._address,
-        axis.hit_qpos,
-        axis.ctrl_hit,
-        np.ascontiguousarray(applied, dtype=float),
-        np.ascontiguousarray(q_meas, dtype=float),
-        out,
-        sub,
-        sample_time_s / (REPLAY_FILTER_S + sample_time_s),
-        float(gains[0]),
-        float(gains[1]),
-        float(sample_time_s),
-    )
-    return out
-
-
-def _corrected_loop_python(
-    axis: HitAxis,
-    applied: np.ndarray,
-    q_meas: np.ndarray,
-    sample_time_s: float,
-    sub: int,
-    gains: tuple[float, float],
-) -> np.ndarray:
-    """The reference loop: the corrector once a sample, ``applied`` plus the correction into
-    the drive every physics step (the axis prepared). Python floats and memoryviews of the
-    data's arrays keep the interpreter's work per step small; the arithmetic is the one
-    written, in that order."""
-    m, d = axis.model, axis.data
-    hq, act = axis.hit_qpos, axis.ctrl_hit
-    qpos, ctrl = memoryview(d.qpos), memoryview(d.ctrl)
-    step = mujoco.mj_step
-    kp, kd = float(gains[0]), float(gains[1])
-    alpha = sample_time_s / (REPLAY_FILTER_S + sample_time_s)
-    out: list[float] = []
-    keep = out.append
-    ef = 0.0
-    if sub == 1:
-        for u, qm in zip(applied.tolist(), q_meas.tolist(), strict=True):
-            qk = qpos[hq]
-            keep(qk)
-            ef_new = ef + alpha * (qk - qm - ef)
-            corr = -kp * ef_new - kd * (ef_new - ef) / sample_time_s
-            ef = ef_new
-            ctrl[act] = u + corr
-            step(m, d)
-        return np.array(out)
-    applied_l = applied.tolist()
-    i = 0
-    for qm in q_meas.tolist():
-        qk = qpos[hq]
-        keep(qk)
-        ef_new = ef + alpha * (qk - qm - ef)
-        corr = -kp * ef_new - kd * (ef_new - ef) / sample_time_s
-        ef = ef_new
-        for _ in range(sub):
-            ctrl[act] = applied_l[i] + corr
-            step(m, d)
-            i += 1
-    return np.array(out)
-
-
-_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-
-
-def _plain_rollout(axis: HitAxis, applied: np.ndarray, n: int, sub: int) -> np.ndarray:
-    """:func:`replay_input` without a correction (gains 0: the drive gets ``applied``, known in
-    advance) as one :func:`mujoco.rollout.rollout` from the prepared axis: MuJoCo's own loop
-    of the same steps, no Python per step. The angle before each sample's steps, as the
-    corrected loop records it; ``tests/test_replay.py`` holds the two to the last bit."""
-    m, d = axis.model, axis.data
-    q = np.empty(n)
-    q[0] = d.qpos[axis.hit_qpos]
-    if n == 1:
-        return q
-    size = mujoco.mj_stateSize(m, _STATE.value)
-    start = np.empty(size)
-    mujoco.mj_getState(m, d, start, _STATE.value)
-    nstep = (n - 1) * sub
-    control = np.zeros((1, nstep, m.nu))
-    control[0, :, axis.ctrl_hit] = applied[:nstep]
-    states, _ = rollout.rollout(m, d, start[None], control, initial_warmstart=d.qacc_warmstart[None].copy())
-    at = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME.value) + axis.hit_qpos  # (time, qpos, ...)
-    q[1:] = states[0, sub - 1 :: sub, at]
-    return q

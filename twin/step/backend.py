@@ -20,7 +20,9 @@ force law from Python -- exactly what an install without the library runs.
 (``tests/test_native.py`` fails instead of skipping).
 
 Whether a serve's motion phase runs in C as well is decided beside the C loop
-(:func:`.serve_loops.motion_runs_in_c`); it needs the C step.
+(:func:`.serve_loops.motion_runs_in_c`); it needs the C step. The calibration's replay loop
+(``twin/step/replay_loop.c``, :mod:`badminton_twin.twin.replay`) follows the same switch:
+:func:`choose_replay`.
 """
 
 from __future__ import annotations
@@ -30,7 +32,15 @@ from typing import Literal
 
 from badminton_twin.twin.errors import TwinError
 
-__all__ = ["BACKENDS", "STEP_ENV", "StepBackend", "choose_step", "library_allowed", "requested_step"]
+__all__ = [
+    "BACKENDS",
+    "STEP_ENV",
+    "StepBackend",
+    "choose_replay",
+    "choose_step",
+    "library_allowed",
+    "requested_step",
+]
 
 #: The environment switch of the step's backend.
 STEP_ENV = "BADMINTON_TWIN_STEP"
@@ -78,3 +88,15 @@ def choose_step(
     if wanted is not None:
         return wanted
     return "c" if possible else "python"
+
+
+def choose_replay(compiled: bool) -> StepBackend:
+    """The backend of the calibration's replay loop (:mod:`badminton_twin.twin.replay`): what
+    ``BADMINTON_TWIN_STEP`` asks for, else ``"c"`` where its compiled loop is installed
+    (``compiled``: ``twin/step/replay_loop.c`` imports and fits this MuJoCo)."""
+    wanted = requested_step()
+    if wanted == "c" and not compiled:
+        raise TwinError(f"{STEP_ENV}=c: the compiled replay loop is not installed: {_FIX}")
+    if wanted is not None:
+        return wanted
+    return "c" if compiled else "python"

@@ -1,4 +1,4 @@
-// The calibration's corrected replay (twin/experiment.py, _corrected_loop_python) in C: the same
+// The calibration's replay loop (twin/replay.py, _corrected_loop_python) in C: the same
 // loop, the same floating-point operations in the same order (compiled without FMA
 // contraction), no interpreter between the physics steps. Once a sample, from the angle
 // before its steps:
@@ -104,12 +104,12 @@ static PyObject* py_corrected(PyObject* self, PyObject* const* args, Py_ssize_t 
 
 static PyMethodDef replay_methods[] = {
     {"corrected", (PyCFunction)(void (*)(void))py_corrected, METH_FASTCALL,
-     "The corrected replay's loop on raw addresses (twin/experiment.py): internal."},
+     "The replay loop on raw addresses (twin/replay.py): internal."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef replay_module = {
     PyModuleDef_HEAD_INIT, "_replay_loop",
-    "The calibration's corrected replay loop in C (see badminton_twin.twin.experiment).", -1,
+    "The calibration's replay loop in C (see badminton_twin.twin.replay).", -1,
     replay_methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__replay_loop(void) {
