@@ -107,13 +107,24 @@ class SwitchingConfig:
     max_episode_steps: int = 1000  #: used only if the environment has no TimeLimit
 
     def __post_init__(self) -> None:
-        for name in ("initial_accel_rad_s2", "initial_gain_per_rad_s", "initial_step"):
+        # finite ranges, each a decision: a_c and K up to 1e6 (the search runs in their logarithms),
+        # sigma_0 up to 10 in those coordinates (a spread of e^10), v_c within the registry's
+        # 20 rad/s velocity bound; beyond, the first candidates overflow
+        for name, top in (
+            ("initial_accel_rad_s2", 1e6),
+            ("initial_gain_per_rad_s", 1e6),
+            ("initial_step", 10.0),
+        ):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise LearnError(f"{name} must be > 0, got {v}")
+            if not (isinstance(v, int | float) and math.isfinite(v) and 0 < v <= top):
+                raise LearnError(f"{name} must be in (0, {top:g}], got {v}")
         for name in ("initial_velocity_rad_s", "target_angle"):
             if not math.isfinite(getattr(self, name)):
                 raise LearnError(f"{name} must be finite")
+        if not abs(self.initial_velocity_rad_s) <= 20.0:
+            raise LearnError(
+                f"initial_velocity_rad_s must be in [-20, 20], got {self.initial_velocity_rad_s}"
+            )
         if not abs(self.target_angle) <= math.pi:  # beyond a half turn: not an angle of a joint
             raise LearnError(f"target_angle must be in [-pi, pi] rad, got {self.target_angle}")
         if not (isinstance(self.popsize, int) and 2 <= self.popsize <= MAX_POPSIZE):

@@ -319,6 +319,16 @@ TRAIN_CASES = {
     "popsize-1e9": (["--popsize", "1000000000"], "popsize must be an integer in [2, 10000]"),
     # before: refused only in the final check, after the search, checkpoint.npz written
     "check-step-1e300": (["--check-steps", "1e300,0,0"], "check_steps"),
+    # before: internal error (exit 3), OverflowError: Numerical result out of range
+    "initial-velocity-1e300": (
+        ["--initial-velocity", "1e300"],
+        "initial_velocity_rad_s must be in [-20, 20]",
+    ),
+    # before: trained from a_c = 1e300 (K = 1e300) without a word
+    "initial-accel-1e300": (["--initial-accel", "1e300"], "initial_accel_rad_s2 must be in (0, 1e+06]"),
+    "initial-gain-1e300": (["--initial-gain", "1e300"], "initial_gain_per_rad_s must be in (0, 1e+06]"),
+    # before: "switching policy: accel_rad_s2 must be a positive number, got inf" (another option named)
+    "initial-step-1e300": (["--initial-step", "1e300"], "initial_step must be in (0, 10]"),
     # before: trained towards a braking curve ending at 100 rad
     "target-angle-100-rad": (["--target-angle", "100"], "target_angle must be in [-pi, pi]"),
 }
