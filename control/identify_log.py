@@ -119,6 +119,12 @@ def frf_from_log(
     qd = log.qdot_rad_s if log.qdot_rad_s is not None else np.gradient(log.q_rad, log.sample_time_s)
     closed = log.ref is not None
     r = log.ref[:n] if log.ref is not None else log.u_v[:n]
+    spec = np.abs(np.fft.rfft(r[:period]))
+    if not spec[lines].max() > 1e-9 * max(float(spec.max()), 1e-300):  # zero, or no power on the lines
+        raise LogError(
+            f"log {log.name}: its {'ref' if closed else 'u_V'} column carries no multisine on the excited "
+            "lines: nothing to estimate an FRF from"
+        )
     data = ExcitationData(fs, period, r, log.u_v[:n], log.q_rad[:n], qd[:n], lines)
     if closed:
         return estimate_frf(data), "three-signal (indirect): G = S_rq / S_ru, Welch over whole periods", data

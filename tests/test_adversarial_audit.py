@@ -135,6 +135,21 @@ IDENTIFY_CASES = {
     # before: silently ignored
     "lead-in-1e308": (lambda: _frf_log(lead_in_s=1e308), [], "lead_in_s"),
     "band-reversed": (lambda: _frf_log(excited_band_hz=[60.0, 1.0]), [], "excited_band_hz"),
+    # before: internal error (exit 3), LinAlgError "SVD did not converge" and two LAPACK lines
+    "closed-loop-ref-all-zero": (
+        lambda: log_text(
+            {**_columns(), "ref": np.zeros(N)},
+            {
+                "sample_time_s": 0.001,
+                "loop": {"kind": "pd_position", "kp": 0.015, "kd": 0.011},
+                "experiment": "frf",
+                "period_s": 0.1,
+                "excited_band_hz": [10.0, 60.0],
+            },
+        ),
+        [],
+        "carries no multisine",
+    ),
     # before: each option silently ignored with --log (the log holds its own excitation and sensor)
     "seed-with-log": (_frf_log, ["--seed", "3"], "--seed does not apply with --log"),
     "periods-with-log": (_frf_log, ["--periods", "9"], "--periods does not apply"),
