@@ -396,7 +396,7 @@ def calibrate_to_file(
 ) -> dict[str, Any]:
     """Load and check the logs, calibrate, write the calibration file; its document."""
     from badminton_twin.control.calibration_file import calibration_document, write_calibration
-    from badminton_twin.control.measurement_log import load_log
+    from badminton_twin.control.measurement_log import load_log, refuse_same_samples
     from badminton_twin.twin.model import Twin
 
     bad = [k for k in hold or [] if k not in FREE_KEYS]
@@ -411,6 +411,7 @@ def calibrate_to_file(
         raise ControlError("a log is given twice (a holdout log must not also be fitted)")
     logs = [load_log(p, base.drive_limit_v) for p in log_paths]
     held = [load_log(p, base.drive_limit_v) for p in holdout or []]
+    refuse_same_samples([*logs, *held])
     result = calibrate(logs, holdout=held, scene=scene, free_keys=free)
     doc = calibration_document(
         result, base.physics_fingerprint(), [str(p) for p in log_paths], [str(p) for p in holdout or []]

@@ -335,6 +335,22 @@ def load_log(path: str | Path, drive_limit_v: float | None = None, *, kind: str 
     return log
 
 
+def refuse_same_samples(logs: list[MeasurementLog]) -> None:
+    """LogError when two logs hold the same samples (a copy, or a link under another name): a
+    held-out log that is also fitted would make its prediction error a fit residual."""
+    import hashlib
+
+    seen: dict[bytes, str] = {}
+    for lg in logs:
+        key = hashlib.sha256(lg.u_v.tobytes() + b"|" + lg.q_rad.tobytes()).digest()
+        if key in seen:
+            raise LogError(
+                f"logs {seen[key]} and {lg.name} hold the same samples (a copy or a link): give each "
+                "log once (a holdout log must not also be fitted)"
+            )
+        seen[key] = lg.name
+
+
 def log_text(columns: dict[str, np.ndarray], metadata: dict[str, Any]) -> str:
     """The CSV text of a log (or excitation file): metadata line, header, rows (%.9g)."""
     meta = {"format": LOG_FORMAT, "version": LOG_VERSION, **metadata}

@@ -389,3 +389,20 @@ def test_calibrate_does_not_write_a_file_every_reader_would_refuse(tmp_path):
     assert not out.exists()
     write_calibration(out, _calibration())
     assert out.exists()
+
+
+@pytest.mark.parametrize("how", ["symlink", "copy"])
+def test_a_holdout_log_that_is_a_fitted_one_under_another_name_is_refused(how, tmp_path, capsys):
+    """Before: ``calibrate steps.csv --holdout link.csv`` (a link, or a copy) fitted and
+    "predicted" the same samples, its holdout NRMSE a fit residual; only equal names were caught."""
+    import shutil
+
+    log = tmp_path / "steps.csv"
+    log.write_text(_log())
+    other = tmp_path / "other.csv"
+    if how == "symlink":
+        other.symlink_to(log)
+    else:
+        shutil.copy(log, other)
+    argv = ["calibrate", str(log), "--holdout", str(other), "--out", str(tmp_path / "c.json")]
+    assert "hold the same samples" in refused(capsys, argv, tmp_path)
