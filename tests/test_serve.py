@@ -18,6 +18,7 @@ from badminton_twin.twin import (
     StateFeedback,
     TwinError,
 )
+from badminton_twin.twin.sensors import Encoder
 
 
 def test_baseline_serve_intercepts_with_the_papers_motion_time(baseline_serve):
@@ -101,6 +102,21 @@ def test_same_seed_gives_identical_serves_with_sensor_noise(runner):
     assert np.array_equal(a.trace.qpos, b.trace.qpos)
     assert a.score == b.score
     assert not np.array_equal(a.trace.qpos, c.trace.qpos)
+
+
+def test_a_serve_given_no_generator_serves_as_with_default_rng_0(runner, baseline, baseline_serve):
+    """No generator: a noisy encoder draws from default_rng(0); a noise-free one draws nothing,
+    so none is made (``ServeRunner.run``), and the serve is the same either way."""
+    assert runner.run(baseline).score == baseline_serve.score
+    cfg = dataclasses.replace(runner.config, encoder=EncoderConfig(velocity_noise_std_rad_s=0.05))
+    noisy = ServeRunner(runner.twin, cfg)
+    ctrl = StateFeedback(lambda q, qd: 0.2 if qd < 5.0 else -0.2, 0.001, 0.22)
+    a, b = noisy.run(ctrl), noisy.run(ctrl, np.random.default_rng(0))
+    assert np.array_equal(a.trace.qpos, b.trace.qpos)
+    assert a.score == b.score
+    assert not np.array_equal(a.trace.qpos, noisy.run(ctrl, np.random.default_rng(1)).trace.qpos)
+    with pytest.raises(TwinError, match="noisy encoder needs"):
+        Encoder(cfg.encoder, None, 0.001)
 
 
 def test_reward_is_eq_9_sampled_every_h_from_the_start(baseline_serve):

@@ -207,6 +207,10 @@ class ServeRecording:
     def empty(cls, capacity: int, nq: int, t0_s: float) -> ServeRecording:
         return cls(np.empty((capacity, nq)), np.empty(capacity), np.zeros(capacity), np.zeros(capacity), t0_s)
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(qpos, qdot, u_cmd, u_applied)."""
+        return self.qpos, self.qdot, self.u_cmd, self.u_applied
+
 
 def _reward(
     rec: ServeRecording, times: ServeTimes, task: ServeTask, h: float, t: np.ndarray, dt: float, hq: int
@@ -222,7 +226,8 @@ def _reward(
         t_stop = min(float(t[-1]), t_start + MAX_EPISODE_S)
     n_rew = max(1, math.ceil((t_stop - t_start) / h - 1e-9))
     t_rew = t_start + h * np.arange(n_rew)
-    t_rew = t_rew[t_rew <= t[-1] + 1e-12]
+    if t_rew[-1] > t[-1] + 1e-12:  # (else every instant is kept: the same array)
+        t_rew = t_rew[t_rew <= t[-1] + 1e-12]
     # np.clip(np.round(...)) by its ufuncs (rint is round's own for decimals=0): the same indices
     idx = np.minimum(np.maximum(np.rint((t_rew - t[0]) / dt).astype(int), 0), n - 1)
     u_at = rec.u_cmd[idx]  # the command applied during [t_k, t_k + dt)
@@ -392,7 +397,7 @@ def score_serve(
         contacts=[e.to_dict() for e in twin.contacts.events()],
     )
     trace = ServeTrace(
-        time_s=t.copy(),
+        time_s=t,  # made here, held by nothing else
         qpos=qpos.copy(),
         q=q_arr.copy(),
         qdot=qd_arr.copy(),

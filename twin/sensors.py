@@ -55,11 +55,19 @@ class EncoderConfig:
             and self.velocity_estimator == "ideal"
         )
 
+    @property
+    def noisy(self) -> bool:
+        """Whether a reading draws from the generator (its angle or its velocity is noisy)."""
+        return self.angle_noise_std_rad > 0.0 or self.velocity_noise_std_rad_s > 0.0
+
 
 class Encoder:
-    """Turns the true (q, qdot) into the reading (q_meas, qdot_meas) at the control rate."""
+    """Turns the true (q, qdot) into the reading (q_meas, qdot_meas) at the control rate.
+    ``rng`` may be None for an encoder that draws nothing (:attr:`EncoderConfig.noisy` false)."""
 
-    def __init__(self, config: EncoderConfig, rng: np.random.Generator, dt_s: float) -> None:
+    def __init__(self, config: EncoderConfig, rng: np.random.Generator | None, dt_s: float) -> None:
+        if rng is None and config.noisy:
+            raise TwinError("a noisy encoder needs a numpy.random.Generator")
         self.config = config
         self.rng = rng
         self.dt_s = dt_s
@@ -69,6 +77,11 @@ class Encoder:
 
     def reset(self) -> None:
         self._last_q = None
+
+    def _rng(self) -> np.random.Generator:
+        if self.rng is None:
+            raise TwinError("a noisy encoder needs a numpy.random.Generator")
+        return self.rng
 
     @property
     def quantized(self) -> bool:
@@ -83,7 +96,7 @@ class Encoder:
         c = self.config
         draws = n * ((c.angle_noise_std_rad > 0.0) + (c.velocity_noise_std_rad_s > 0.0))
         if draws > 0:
-            self.rng.standard_normal(draws)
+            self._rng().standard_normal(draws)
 
     def read(self, q: float, qdot: float) -> tuple[float, float]:
         if self._ideal:
@@ -91,7 +104,7 @@ class Encoder:
         c = self.config
         qm = q
         if c.angle_noise_std_rad > 0.0:
-            qm += c.angle_noise_std_rad * self.rng.standard_normal()
+            qm += c.angle_noise_std_rad * self._rng().standard_normal()
         if self._resolution > 0.0:
             qm = self._resolution * math.floor(qm / self._resolution + 0.5)
         if c.velocity_estimator == "backward_difference":
@@ -99,6 +112,6 @@ class Encoder:
         else:
             vm = qdot
         if c.velocity_noise_std_rad_s > 0.0:
-            vm += c.velocity_noise_std_rad_s * self.rng.standard_normal()
+            vm += c.velocity_noise_std_rad_s * self._rng().standard_normal()
         self._last_q = qm
         return qm, vm

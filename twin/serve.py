@@ -24,6 +24,7 @@ and every serve its phase after the hit: the same loops, the same serve to the l
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -99,6 +100,12 @@ class ServeRunner:
         self.drop_time_s = measure_drop_time(twin, *self._drop)
         self._fall: Fall | None = None
         self._drop_warnings: tuple[Fall, int, dict[str, int]] | None = None  #: of the fall's start
+        #: the recording's arrays, used again by the next serve of the same capacity (the score
+        #: copies what it keeps; the C loops' struct then points to the same arrays)
+        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        #: the last schedule and what it was made from (the configuration itself, frozen; the
+        #: controller's T and period, T_drop, the twin's step): a serve like the last reuses it
+        self._schedule_of: tuple[tuple[Any, ...], Schedule] | None = None
         #: simulate a new fall only up to the serve's start, not on to the hit (where runs rarely
         #: share a fall: a study's scenarios); the serves are the same to the last bit either way
         self.fall_to_start = False
@@ -120,8 +127,9 @@ class ServeRunner:
     def run(self, controller: Controller, rng: np.random.Generator | None = None) -> ServeResult:
         """One serve with ``controller``; ``rng`` drives sensor noise (seeded by the caller)."""
         cfg = self.config
-        rng = rng if rng is not None else np.random.Generator(np.random.PCG64(_SEED_0))
         seeing = sees_camera(controller)
+        if rng is None and (seeing or cfg.encoder.noisy):  # else nothing draws: none made
+            rng = np.random.Generator(np.random.PCG64(_SEED_0))
         plan = self._schedule(controller)
         if seeing:
             plan = on_from_release(plan, self.twin.timestep_s)
@@ -130,6 +138,7 @@ class ServeRunner:
         self._wait(rec, plan)
         delay_line = [0.0] * plan.drive_delay_steps
         if seeing:
+            assert rng is not None
             camera = StereoCamera(cfg.camera, rng)
             plan = seeing_motion(
                 self.twin, controller, encoder, camera, rec, plan, delay_line, self._after_hit
@@ -161,10 +170,21 @@ class ServeRunner:
             self._drop = (cfg.release_tilt_deg, cfg.drop_height_m)
             self.drop_time_s = measure_drop_time(self.twin, *self._drop)
         T = require_positive("controller motion time", controller.motion_time_s)
-        n_ctrl = grid_steps(controller.control_dt_s, dt, "controller period")
+        key = (cfg, T, controller.control_dt_s, self.drop_time_s, dt)
+        memo = self._schedule_of
+        if memo is not None and memo[0][0] is cfg and memo[0][1:] == key[1:]:
+            return memo[1]
+        plan = self._new_schedule(T, controller.control_dt_s)
+        self._schedule_of = (key, plan)
+        return plan
+
+    def _new_schedule(self, T: float, control_dt_s: float) -> Schedule:
+        cfg = self.config
+        dt = self.twin.timestep_s
+        n_ctrl = grid_steps(control_dt_s, dt, "controller period")
         if n_ctrl < 1:
             raise TwinError(
-                f"controller period {controller.control_dt_s} s is not a multiple of the physics step {dt} s"
+                f"controller period {control_dt_s} s is not a multiple of the physics step {dt} s"
             )
         n_delay = grid_steps(cfg.drive_delay_s, dt, "drive delay")
         latency = cfg.release_sensor_latency_s
@@ -203,7 +223,14 @@ class ServeRunner:
         twin = self.twin
         controller.reset()
         t0 = float(twin.model.key_time[twin.addresses.serve_ready_key])  # mj_resetDataKeyframe's time
-        return ServeRecording.empty(plan.max_steps + 2, twin.model.nq, t0)
+        capacity, nq = plan.max_steps + 2, twin.model.nq
+        arrays = self._arrays
+        if arrays is None or arrays[0].shape != (capacity, nq):
+            arrays = self._arrays = ServeRecording.empty(capacity, nq, t0).arrays()
+        else:  # the last serve's: every state a serve reads it writes first, the commands start at 0
+            arrays[2].fill(0.0)
+            arrays[3].fill(0.0)
+        return ServeRecording(*arrays, t0)
 
     def _wait(self, rec: ServeRecording, plan: Schedule) -> None:
         """The shuttle is held, then falls; the racket rests at q0 until the start. The same

@@ -369,12 +369,17 @@ class NativeGuard:
             log.first = self._first()
         if g.closed_lost:
             raise RuntimeError(f"the C step ended more than {_MAX_CLOSED} contacts in one call")
-        rows = g.closed
-        for r in range(g.n_closed):
-            row = rows[7 * r : 7 * r + 7]
-            log.closed.append(ContactEvent(PARTS[int(row[0])], row[1], row[2], (row[4], row[5], row[6])))
-        ev = g.ev
-        log.open = [list(ev[6 * p : 6 * p + 6]) if g.ev_open[p] else None for p in (0, 1)]
+        n = g.n_closed
+        if n:
+            rows, closed = g.closed[: 7 * n], log.closed  # one list of the rows (a slice of ctypes')
+            for r in range(0, 7 * n, 7):
+                closed.append(
+                    ContactEvent(
+                        PARTS[int(rows[r])], rows[r + 1], rows[r + 2], (rows[r + 4], rows[r + 5], rows[r + 6])
+                    )
+                )
+        ev, is_open = g.ev[:], g.ev_open[:]
+        log.open = [ev[:6] if is_open[0] else None, ev[6:] if is_open[1] else None]
 
     def _first(self) -> RacketContact:
         g = self._g

@@ -19,6 +19,7 @@ the predicate (:data:`C_REFUSES`: the serve's motion then runs in Python);
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, TypeGuard
 
@@ -161,7 +162,8 @@ def _looked_back(twin: Twin, rec: ServeRecording, mo: Any, settle_steps: int, wa
         if not c.pending:
             raise RuntimeError("the C loop read the shuttle's flight where Python would not")
         c.shuttle_velocity_m_s = np.array([mo.settle_v0, mo.settle_v1, mo.settle_v2])
-        c.shuttle_spin_rad_s = float(np.linalg.norm(np.array([mo.settle_w0, mo.settle_w1, mo.settle_w2])))
+        w = np.array([mo.settle_w0, mo.settle_w1, mo.settle_w2])
+        c.shuttle_spin_rad_s = math.sqrt(float(w.dot(w)))  # np.linalg.norm's own sum, without its wrapper
         watching = c.pending
     return watching
 
