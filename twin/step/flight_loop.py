@@ -4,8 +4,11 @@ where the flight's model has the compiled aerodynamics (MuJoCo computes the wren
 the step, so the loop sets nothing between mj_step1 and mj_step2).
 
 The C loop takes no decision of the flight's: it stops after the mj_step1 of every sample
-where the Python loop's look may end the flight or note something (the first sample past the
-net's plane, a sample within the shuttle's reach of the floor), and the look is then taken
+where the Python loop's look may end the flight or note something it keeps (the first sample
+past the net's plane; the first within the shuttle's reach of the floor whose lowest point
+touches it, that z computed as :meth:`ShuttleShape.lowest_point
+<badminton_twin.twin.shape.ShuttleShape.lowest_point>` computes it: at a sample within reach
+that does not touch, the look ends nothing and keeps nothing), and the look is then taken
 by the Python loop's own code (:meth:`badminton_twin.twin.flight.FlightWatch.look`), from the
 same samples: the same flight to the last bit on either backend (the serves of
 ``tests/test_step_drift.py`` fly on both). Which backend flies is chosen once per
@@ -38,6 +41,7 @@ class FlightWatch(Protocol):
     reach: float
     floor: float
     prev_y: float
+    shape: Any  #: the ShuttleShape (its cork and rims: the lowest point's z in C)
 
     @property
     def crossed(self) -> bool: ...
@@ -54,10 +58,9 @@ class _Flight(ctypes.Structure):
     """The C ``Flight`` struct, field for field."""
 
     _fields_ = [
-        ("pos", ctypes.c_void_p),
-        ("axes", ctypes.c_void_p),
-        *((name, _I) for name in ("k", "k_end", "crossed", "reason", "error")),
-        *((name, _D) for name in ("prev_y", "sy", "cy", "ry", "reach", "floor_z", "dt")),
+        *((name, ctypes.c_void_p) for name in ("pos", "axes", "circles")),
+        *((name, _I) for name in ("k", "k_end", "crossed", "reason", "error", "n_circles")),
+        *((name, _D) for name in ("prev_y", "sy", "cy", "ry", "reach", "floor_z", "cork_c", "cork_r", "dt")),
     ]
 
 
@@ -114,7 +117,17 @@ class FlightLoop:
         self._model, self._data = model, data
         self._pos = self._axes = np.empty((0, 3))
         self._f = _Flight()
+        self._shape: tuple[Any, np.ndarray] | None = None  #: the shape set in the struct, its rims
         self._bind()
+
+    def _set_shape(self, shape: Any) -> None:
+        """The shape's cork and rims into the struct (once per shape; the rims' array is kept)."""
+        if self._shape is None or self._shape[0] is not shape:
+            circles = np.ascontiguousarray(np.array(shape.circles, dtype=float).reshape(-1, 2))
+            self._shape = (shape, circles)
+            f = self._f
+            f.circles, f.n_circles = circles.ctypes.data, circles.shape[0]
+            f.cork_c, f.cork_r = shape.cork_centre_m, shape.cork_radius_m
 
     def _bind(self) -> None:
         model, data = self._model, self._data
@@ -128,6 +141,7 @@ class FlightLoop:
         self._model, self._data = state["model"], state["data"]
         self._pos = self._axes = np.empty((0, 3))
         self._f = _Flight()
+        self._shape = None
         self._bind()
 
     def fly(self, watch: FlightWatch, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -140,6 +154,7 @@ class FlightLoop:
             f.pos, f.axes = pos.ctypes.data, axes.ctypes.data
         f.k, f.k_end, f.prev_y, f.crossed = 0, n, math.nan, 0
         f.sy, f.cy, f.ry, f.reach, f.floor_z = watch.sy, watch.cy, watch.ry, watch.reach, watch.floor
+        self._set_shape(watch.shape)
         assert _FUNCTION is not None
         fn, message = _FUNCTION
         while True:
