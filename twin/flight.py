@@ -263,7 +263,7 @@ class FlightWatch:
             position_m=pos,
             axis=axes,
             flight_time_s=None if end == "timeout" else float(self.t_end),
-            apex_height_m=float(pos[:, 2].max() - self.floor),
+            apex_height_m=float(np.maximum.reduce(pos[:, 2]) - self.floor),  # .max() without its wrapper
             net_clearance_m=None if crossing is None else float(crossing[1]),
             net_crossing_x_m=None if crossing is None else float(crossing[0]),
             under_net=self.under and crossing is not None,

@@ -416,6 +416,4 @@ class Twin:
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are non-zero (empty when all is well)."""
         counts = self.data.warning.number
-        if not counts.any():  # as nearly always: no warning
-            return {}
-        return {mujoco.mjtWarning(int(i)).name: int(counts[i]) for i in np.flatnonzero(counts)}
+        return {mujoco.mjtWarning(int(i)).name: int(counts[i]) for i in counts.nonzero()[0]}

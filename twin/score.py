@@ -202,6 +202,7 @@ class ServeRecording:
     #: MuJoCo's warnings while the shuttle fell before the start ("drop:<warning>": count)
     drop_warnings: dict[str, int] = field(default_factory=dict)
     motion_backend: str = "python"  #: "c" where the motion phase ran in C (twin.step.serve_loops)
+    after_hit_in_c: bool = False  #: the phase after the hit ran on in the motion's C call
 
     @classmethod
     def empty(cls, capacity: int, nq: int, t0_s: float) -> ServeRecording:
@@ -331,7 +332,8 @@ def _hit_fields(rec: ServeRecording, times: ServeTimes, task: ServeTask) -> dict
 
 
 def _phases(rec: ServeRecording, times: ServeTimes, n: int) -> np.ndarray:
-    phase = np.full(n, PHASE_WAITING, dtype=np.int8)
+    phase = np.empty(n, dtype=np.int8)
+    phase[:] = PHASE_WAITING
     phase[times.start_step + 1 :] = PHASE_MOTION
     if rec.after_step >= 0:
         phase[rec.after_step + 1 :] = PHASE_AFTER_HIT
@@ -374,7 +376,7 @@ def score_serve(
         motion_time_s=float(times.motion_time_s),
         q_at_hit_time_rad=float(q_arr[i_h]),
         qdot_at_hit_time_rad_s=float(qd_arr[i_h]),
-        total_reward=float(rew.sum()),
+        total_reward=float(np.add.reduce(rew)),  # rew.sum() without its wrapper
         reward_steps=int(rew.size),
         peak_abs_u_v=float(_MAX(u_motion)) if u_motion.size else 0.0,
         time_at_saturation_s=float(np.count_nonzero(u_motion >= limit * (1 - 1e-9)) * dt),

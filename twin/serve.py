@@ -145,7 +145,7 @@ class ServeRunner:
             )
         else:
             self._motion(controller, encoder, rec, plan, delay_line)
-            if rec.after_step >= 0:
+            if rec.after_step >= 0 and not rec.after_hit_in_c:
                 self._after_hit(rec, plan, delay_line)
         finish_contact(self.twin, rec)
         result = score_serve(
@@ -336,7 +336,10 @@ class ServeRunner:
         if native is not None and motion_runs_in_c(controller, self.config, twin.stepper, watching):
             rec.motion_backend = "c"
             state = (i, k, u_cmd, q_prev, qd_prev, t_prev)
-            went_on = profile_motion(twin, native, controller, rec, plan, q_hit, state, encoder, delay)
+            brake_gain = limit / BRAKE_SATURATION_RAD_S  # _after_hit's: it may run on in the same call
+            went_on = profile_motion(
+                twin, native, controller, rec, plan, q_hit, state, encoder, delay, brake_gain
+            )
             if went_on is None:  # ended in C
                 return
             (i, k, u_cmd, q_prev, qd_prev, t_prev), watching = went_on

@@ -87,6 +87,11 @@ class _Motion(ctypes.Structure):
             (name, _D)
             for name in ("settle_v0", "settle_v1", "settle_v2", "settle_w0", "settle_w1", "settle_w2")
         ),
+        *(
+            (name, _I)
+            for name in ("chain", "brake_delay_steps", "hit_step", "follow_steps", "hit_i", "hit_reason")
+        ),
+        *((name, _D) for name in ("hit_q", "hit_vel", "hit_time", "hit_q_prev", "hit_qd_prev", "hit_t_prev")),
     ]
 
 

@@ -24,7 +24,13 @@
 // reading Python must take (a non-finite angle at a quantized encoder), 5 the log's rows
 // nearly full), whether it logged something (then read the Guard), and the looks it went on
 // past (first_seen, the step of a first contact, and the C loop's first_step for it;
-// settled_at, the step the flight was read, and it: settle_v*, settle_w*; -1 for none)
+// settled_at, the step the flight was read, and it: settle_v*, settle_w*; -1 for none).
+// chain (phase 0): where the motion ends (the hit or a buffer, at step hit_i for hit_reason 1
+// or 2) and no contact look must be taken there at once, the loop goes on with phase 1 as
+// _after_hit sets it up (the brake from hit_i, or brake_delay_steps later after the hit; the
+// last step min(n_max, max(hit_i, hit_step) + follow_steps)), and keeps what Python's end of
+// the motion reads: hit_q, hit_vel, hit_time (the state at hit_i) and the loop's q_prev,
+// qd_prev, t_prev then (hit_q_prev, ...). phase then reads 1; hit_reason 0: not chained.
 #define MOTION_FIELDS(P, I, D)                                                              \
   P(u) P(r_qpos) P(r_qd) P(r_ucmd) P(r_uapp) P(delay)                                       \
   I(nu) I(i_start) I(n_ctrl) I(n_max) I(act) I(hq) I(hv) I(nq) I(logging)                   \
@@ -32,7 +38,9 @@
   I(want_first) D(q_hit) D(buffer_low) D(buffer_high) D(limit) D(brake_gain) I(i) I(k)     \
   I(delay_pos) I(in_buffer_after) I(touching) D(u_cmd) D(q_prev) D(qd_prev) D(t_prev)      \
   I(reason) I(changed) I(shuttle_body) I(spin_adr) D(grid_tol) I(first_seen) I(settled_at)   \
-  D(settle_v0) D(settle_v1) D(settle_v2) D(settle_w0) D(settle_w1) D(settle_w2)
+  D(settle_v0) D(settle_v1) D(settle_v2) D(settle_w0) D(settle_w1) D(settle_w2)              \
+  I(chain) I(brake_delay_steps) I(hit_step) I(follow_steps) I(hit_i) I(hit_reason) D(hit_q)    \
+  D(hit_vel) D(hit_time) D(hit_q_prev) D(hit_qd_prev) D(hit_t_prev)
 
 typedef struct {
   MOTION_FIELDS(AS_PTR, AS_INT, AS_DBL)
@@ -93,6 +101,7 @@ static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
   int touching = mo->touching, in_after = mo->in_buffer_after;
   int first_known = !mo->want_first, watching = mo->watching, first_step = mo->first_step;
   mo->first_seen = mo->settled_at = -1;
+  if (mo->phase == 0) mo->hit_reason = 0;
   double u_cmd = mo->u_cmd, q_prev = mo->q_prev, qd_prev = mo->qd_prev, t_prev = mo->t_prev;
   double limit = mo->limit;
   // a step closes at most two contacts per (sub)step noted
@@ -131,13 +140,15 @@ static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
     mo->r_qd[i] = vel;
     double q = d->qpos[mo->hq];
     int buffer = q <= mo->buffer_low || q >= mo->buffer_high;
+    int end = 0;  // phase 0: the motion ends here (1 the hit, 2 a buffer)
     if (mo->phase == 0) {
       if (q >= mo->q_hit && q_prev < mo->q_hit) {
-        reason = 1;
-        break;
+        end = 1;
+      } else if (buffer) {
+        end = 2;
       }
-      if (buffer) {
-        reason = 2;
+      if (end && !mo->chain) {
+        reason = end;
         break;
       }
     } else if (buffer) {
@@ -155,9 +166,27 @@ static void serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
         look = 1;
       }
     }
+    if (end && look) {  // Python looks at the contact here, then sets up the phase after the hit
+      reason = end;
+      break;
+    }
     if (!look && watching && !touching && i - 1 - first_step >= mo->settle_steps) {
       note_settled(m, d, mo, i);  // the flight read; nothing more to watch
       watching = 0;
+    }
+    if (end) {  // chained: the motion's end as Python reads it, then _after_hit's phase
+      mo->hit_i = i;
+      mo->hit_reason = end;
+      mo->hit_q = q;
+      mo->hit_vel = vel;
+      mo->hit_time = d->time;
+      mo->hit_q_prev = q_prev;
+      mo->hit_qd_prev = qd_prev;
+      mo->hit_t_prev = t_prev;
+      mo->phase = 1;
+      mo->i_brake = end == 2 ? i : i + mo->brake_delay_steps;
+      int last = (i > mo->hit_step ? i : mo->hit_step) + mo->follow_steps;
+      mo->n_max = last < mo->n_max ? last : mo->n_max;
     }
     q_prev = q;
     qd_prev = vel;

@@ -177,6 +177,20 @@ def _contact_inputs(twin: Twin, rec: ServeRecording, watching: bool, mo: Any) ->
     mo.touching = int(log.touching)
 
 
+def _motion_end(rec: ServeRecording, reason: int, q_hit: float, end: tuple[float, ...]) -> None:
+    """The end of the motion as ``ServeRunner._motion`` notes it: ``reason`` 1 q crossed the
+    hit angle, 2 a buffer; ``end``: (q, qdot, time) at the last step, and the loop's q_prev,
+    qd_prev, t_prev then (the step before)."""
+    q, vel, t, q_prev, qd_prev, t_prev = end
+    if reason == 1:  # q crossed the hit angle
+        frac = (q_hit - q_prev) / (q - q_prev)
+        rec.cross_time_s = t_prev + frac * (t - t_prev)
+        rec.cross_velocity_rad_s = qd_prev + frac * (vel - qd_prev)
+    elif reason == 2:  # a buffer
+        rec.buffer_entered = True
+        rec.buffer_time_s = t
+
+
 def profile_motion(
     twin: Twin,
     native: NativeGuard,
@@ -187,33 +201,43 @@ def profile_motion(
     state: LoopState,
     encoder: Encoder,
     delay: list[float],
+    brake_gain: float | None = None,
 ) -> tuple[LoopState, bool] | None:
     """Run the motion from ``state``: None when it ended (``rec`` then holds the hit or the
     buffer, and its steps), else the loop's state to go on from in Python (a reading only
     Python takes: a non-finite angle at a quantized encoder) and whether the contact is
-    being watched. ``delay``: the drive's delay line, updated in place."""
+    being watched. ``delay``: the drive's delay line, updated in place. ``brake_gain``
+    (``ServeRunner._after_hit``'s): the phase after the hit goes on in the same C call where
+    no contact look is due at the motion's last step (``rec.after_hit_in_c`` then set, with
+    the steps and ``buffer_entered_after_hit``), as :func:`after_hit` would run it."""
     d, a = twin.data, twin.addresses
     i, k, u_cmd, q_prev, qd_prev, t_prev = state
     watching = rec.contact.pending
     loop = {**_loop_constants(twin, plan, len(delay)), "phase": 0, "n_max": plan.max_steps, "q_hit": q_hit}
-    loop.update(quantized=int(encoder.quantized), i_brake=0, brake_gain=0.0, in_buffer_after=0)
+    chain = brake_gain is not None
+    loop.update(quantized=int(encoder.quantized), i_brake=0, brake_gain=brake_gain or 0.0, in_buffer_after=0)
     loop.update(i=i, k=k, u_cmd=u_cmd, q_prev=q_prev, qd_prev=qd_prev, t_prev=t_prev, delay_pos=0)
-    arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
+    loop.update(chain=int(chain), brake_delay_steps=plan.brake_delay_steps, hit_step=plan.hit_step)
+    loop.update(follow_steps=plan.follow_steps)
     ring = _ring(delay)
-    mo = native.serve_phase(controller.voltages_v, arrays, ring, **loop)
+    mo = native.serve_phase(controller.voltages_v, rec.arrays(), ring, **loop)
     while True:  # the loop's state stays in mo from one call to the next
         _contact_inputs(twin, rec, watching, mo)
         native.run_phase(mo, twin.contacts)
         watching = _looked_back(twin, rec, mo, plan.settle_steps, watching)
         encoder.skip(mo.k - k)  # the readings the profile did not need
-        i, k, u_cmd, pos, q, vel = mo.i, mo.k, mo.u_cmd, mo.delay_pos, d.qpos[a.hit_qpos], d.qvel[a.hit_qvel]
-        if mo.reason == 1:  # q crossed the hit angle
-            frac = (q_hit - mo.q_prev) / (q - mo.q_prev)
-            rec.cross_time_s = mo.t_prev + frac * (d.time - mo.t_prev)
-            rec.cross_velocity_rad_s = mo.qd_prev + frac * (vel - mo.qd_prev)
-        elif mo.reason == 2:  # a buffer
-            rec.buffer_entered = True
-            rec.buffer_time_s = d.time
+        if mo.hit_reason:  # the motion ended in this call, and the phase after the hit went on
+            end = (mo.hit_q, mo.hit_vel, mo.hit_time, mo.hit_q_prev, mo.hit_qd_prev, mo.hit_t_prev)
+            _motion_end(rec, mo.hit_reason, q_hit, end)
+            rec.after_step = mo.hit_i
+            watching = _watch(twin, rec, mo.i, plan.settle_steps, watching)
+            rec.buffer_entered_after_hit = _after_hit_loop(twin, native, rec, plan, mo, ring, delay, watching)
+            rec.after_hit_in_c = True
+            return None
+        i, k, u_cmd, pos = mo.i, mo.k, mo.u_cmd, mo.delay_pos
+        if mo.reason in (1, 2):
+            end = (d.qpos[a.hit_qpos], d.qvel[a.hit_qvel], d.time, mo.q_prev, mo.qd_prev, mo.t_prev)
+            _motion_end(rec, mo.reason, q_hit, end)
         if mo.reason != 4:
             watching = _watch(twin, rec, i, plan.settle_steps, watching)
         q_prev, qd_prev, t_prev = mo.q_prev, mo.qd_prev, mo.t_prev
@@ -239,19 +263,35 @@ def after_hit(
     """``ServeRunner._after_hit``'s loop from ``rec.steps`` with ``brake`` = (its gain, the
     step it starts, the last step): the steps, and whether q entered a buffer."""
     brake_gain, i_brake, i_end = brake
-    i, in_buffer_after, watching = rec.steps, 0, rec.contact.pending
     loop = {**_loop_constants(twin, plan, len(delay)), "phase": 1, "n_max": i_end, "q_hit": 0.0}
     loop.update(quantized=0, i_brake=i_brake, brake_gain=brake_gain, k=0, u_cmd=0.0)
-    loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0, i=i, delay_pos=0, in_buffer_after=in_buffer_after)
-    arrays = (rec.qpos, rec.qdot, rec.u_cmd, rec.u_applied)
+    loop.update(q_prev=0.0, qd_prev=0.0, t_prev=0.0, i=rec.steps, delay_pos=0, in_buffer_after=0)
     ring = _ring(delay)
-    mo = native.serve_phase(_NONE, arrays, ring, **loop)
+    mo = native.serve_phase(_NONE, rec.arrays(), ring, **loop)
+    return _after_hit_loop(twin, native, rec, plan, mo, ring, delay, rec.contact.pending, run=True)
+
+
+def _after_hit_loop(
+    twin: Twin,
+    native: NativeGuard,
+    rec: ServeRecording,
+    plan: Schedule,
+    mo: Any,
+    ring: np.ndarray,
+    delay: list[float],
+    watching: bool,
+    run: bool = False,
+) -> bool:
+    """The phase after the hit in ``mo`` (phase 1) from its step to its last (``mo.n_max``):
+    ``run``, from its start; else it has run to ``mo.i`` (chained to the motion, its looks
+    taken). The steps into ``rec``, the delay line into ``delay``; whether q entered a buffer."""
+    i, i_end = (rec.steps if run else mo.i), mo.n_max
     while i < i_end:  # the loop's state stays in mo from one call to the next
         _contact_inputs(twin, rec, watching, mo)
         native.run_phase(mo, twin.contacts)
         watching = _looked_back(twin, rec, mo, plan.settle_steps, watching)
-        i, in_buffer_after = mo.i, mo.in_buffer_after
+        i = mo.i
         watching = _watch(twin, rec, i, plan.settle_steps, watching)
     _unring(ring, mo.delay_pos, delay)
     rec.steps = i
-    return bool(in_buffer_after)
+    return bool(mo.in_buffer_after)
