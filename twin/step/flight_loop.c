@@ -90,3 +90,8 @@ int badminton_twin_flight_steps(mjModel* m, mjData* d, Flight* f) {
   GUARDED(f, m, flight_steps(m, d, f));
   return 0;
 }
+
+// The same for the Python module's fast call (twin/step/plugin.c), on an untyped struct address.
+int badminton_twin_flight_steps_at(mjModel* m, mjData* d, void* f) {
+  return badminton_twin_flight_steps(m, d, (Flight*)f);
+}

@@ -19,6 +19,7 @@ same samples: the same flight to the last bit on either backend (the serves of
 from __future__ import annotations
 
 import ctypes
+import importlib
 import math
 from typing import Any, Protocol
 
@@ -88,6 +89,20 @@ def _function() -> Any:
 _FUNCTION = _function()
 
 
+def _module_flight() -> Any:
+    """badminton_twin_flight_steps through the library's Python module, by addresses (model,
+    data, struct): cheaper than the ctypes call; None for a build without it."""
+    if _FUNCTION is None:
+        return None
+    try:
+        return importlib.import_module("badminton_twin.twin.step._shuttle_aero").flight_steps
+    except (ImportError, AttributeError):
+        return None
+
+
+_FAST = _module_flight()
+
+
 def flight_loop_available() -> bool:
     """Whether the installed library has the flight's C loop."""
     return _FUNCTION is not None
@@ -132,6 +147,7 @@ class FlightLoop:
     def _bind(self) -> None:
         model, data = self._model, self._data
         self._args = (ctypes.c_void_p(model._address), ctypes.c_void_p(data._address), ctypes.byref(self._f))
+        self._addresses = (int(model._address), int(data._address), ctypes.addressof(self._f))
 
     def __getstate__(self) -> dict[str, Any]:
         """Copies and pickles: the model and the data; the struct is made again."""
@@ -157,8 +173,9 @@ class FlightLoop:
         self._set_shape(watch.shape)
         assert _FUNCTION is not None
         fn, message = _FUNCTION
+        fast, args, addresses = _FAST, self._args, self._addresses
         while True:
-            if fn(*self._args) < 0:
+            if (fast(*addresses) if fast is not None else fn(*args)) < 0:
                 raise mujoco.FatalError(message().decode(errors="replace"))
             k = f.k
             if f.reason == 0:  # no look ended it: timed out

@@ -147,19 +147,22 @@ def _functions() -> tuple[Any, Any, Any, Any] | tuple[None, None, None, None]:
 _FUNCTION, _MOTION, _MESSAGE, _RECORD = _functions()
 
 
-def _module_step() -> Callable[[int, int, int, int, int], int] | None:
-    """The same step through the library's Python module (an optional compiled module, so
-    imported by name): a tenth of a ctypes call's cost; None for a build without it."""
+def _module_function(name: str) -> Any:
+    """The same C function through the library's Python module (an optional compiled module,
+    so imported by name): a tenth of a ctypes call's cost; None for a build without it."""
     try:
-        step: Callable[[int, int, int, int, int], int] = importlib.import_module(
-            "badminton_twin.twin.step._shuttle_aero"
-        ).step
-        return step
+        return getattr(importlib.import_module("badminton_twin.twin.step._shuttle_aero"), name)
     except (ImportError, AttributeError):
         return None
 
 
-_fast_step = _module_step() if _FUNCTION is not None else None
+_fast_step: Callable[[int, int, int, int, int], int] | None = (
+    _module_function("step") if _FUNCTION is not None else None
+)
+#: badminton_twin_serve_phase by addresses (model, data, guard, motion)
+_fast_phase: Callable[[int, int, int, int], int] | None = (
+    _module_function("serve_phase") if _MOTION is not None else None
+)
 
 
 def _raise_mujoco_error() -> None:
@@ -295,9 +298,14 @@ class NativeGuard:
         loop's state, the step and the reason it handed back."""
         if not 0 <= mo.i < mo.n_max or not 0 <= mo.delay_pos < max(mo.n_delay, 1):
             raise ValueError("the motion's step or its delay line's position is out of range")
-        m, d, g = self._args
         self._sync(log)
-        if self._motion(m, d, g, ctypes.byref(mo)) < 0:
+        if _fast_phase is not None:
+            m_address, d_address, g_address = self._addresses
+            out = _fast_phase(m_address, d_address, g_address, ctypes.addressof(mo))
+        else:
+            m, d, g = self._args
+            out = self._motion(m, d, g, ctypes.byref(mo))
+        if out < 0:
             _raise_mujoco_error()
         if mo.changed:
             self._read(log)

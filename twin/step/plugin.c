@@ -173,9 +173,57 @@ static PyObject* py_step(PyObject* self, PyObject* const* args, Py_ssize_t nargs
   return PyLong_FromLong(changed);
 }
 
+// The serve's phase (serve_loops.c) and the flight's loop (flight_loop.c) the same way: their
+// structs by address, called once or twice a serve (a ctypes call's conversions cost more).
+int badminton_twin_serve_phase_at(mjModel* m, mjData* d, void* g, void* mo);
+int badminton_twin_flight_steps_at(mjModel* m, mjData* d, void* f);
+
+static int addresses(PyObject* const* args, Py_ssize_t nargs, Py_ssize_t want, void** out,
+                     const char* usage) {
+  if (nargs != want) {
+    PyErr_SetString(PyExc_TypeError, usage);
+    return -1;
+  }
+  for (Py_ssize_t k = 0; k < want; k++) {
+    out[k] = PyLong_AsVoidPtr(args[k]);
+    if (PyErr_Occurred()) return -1;
+    if (!out[k]) {
+      PyErr_SetString(PyExc_ValueError, "null address");
+      return -1;
+    }
+  }
+  return 0;
+}
+
+static PyObject* py_serve_phase(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  (void)self;
+  void* a[4];
+  if (addresses(args, nargs, 4, a, "serve_phase(model, data, guard, motion addresses)") < 0) return NULL;
+  int out;
+  Py_BEGIN_ALLOW_THREADS
+  out = badminton_twin_serve_phase_at((mjModel*)a[0], (mjData*)a[1], a[2], a[3]);
+  Py_END_ALLOW_THREADS
+  return PyLong_FromLong(out);
+}
+
+static PyObject* py_flight_steps(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  (void)self;
+  void* a[3];
+  if (addresses(args, nargs, 3, a, "flight_steps(model, data, flight addresses)") < 0) return NULL;
+  int out;
+  Py_BEGIN_ALLOW_THREADS
+  out = badminton_twin_flight_steps_at((mjModel*)a[0], (mjData*)a[1], a[2]);
+  Py_END_ALLOW_THREADS
+  return PyLong_FromLong(out);
+}
+
 static PyMethodDef aero_methods[] = {
     {"step", (PyCFunction)(void (*)(void))py_step, METH_FASTCALL,
      "The guarded physics step (twin/step/stepper.c) on raw addresses: internal."},
+    {"serve_phase", (PyCFunction)(void (*)(void))py_serve_phase, METH_FASTCALL,
+     "A phase of the serve (twin/step/serve_loops.c) on raw addresses: internal."},
+    {"flight_steps", (PyCFunction)(void (*)(void))py_flight_steps, METH_FASTCALL,
+     "The flight's loop (twin/step/flight_loop.c) on raw addresses: internal."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef aero_module = {

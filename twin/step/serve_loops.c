@@ -218,6 +218,11 @@ int badminton_twin_serve_phase(mjModel* m, mjData* d, Guard* g, Motion* mo) {
   return 0;
 }
 
+// The same for the Python module's fast call (twin/step/plugin.c), on untyped struct addresses.
+int badminton_twin_serve_phase_at(mjModel* m, mjData* d, void* g, void* mo) {
+  return badminton_twin_serve_phase(m, d, (Guard*)g, (Motion*)mo);
+}
+
 // The controller-independent fall of serve_timeline.simulate_fall: for i in [first, last],
 // record state i (qpos row, the hit joint's qdot, MuJoCo's warning counters, the state of
 // `spec`), then take the guarded step if i < step_below. Keep in step with _Record in
