@@ -24,7 +24,9 @@ shared machine hits all three alike. Single thread, one core. Every rate is in C
 this process (``time.process_time``), not wall time: other processes on a loaded machine
 slow the wall clock, not the CPU a serve takes. Beside each serve rate, the raw-physics
 limit: the serve's MuJoCo steps (motion from the start, contact substeps) at the raw
-``mj_step`` rate of the same run, and the serve's share of it.
+``mj_step`` rate of the same run, and the serve's share of it: the ratio of the medians, and
+round by round (each round's serves against its own raw rate) their median and spread, which
+say how far one run's share can be trusted on a shared machine.
 
     python scripts/bench_twin.py [--repeats 7] [--json]
 """
@@ -186,6 +188,7 @@ def main() -> None:
     serves_per_s(no_flight, ctrl, 3)
     serves_per_s(python_aero, ctrl, 3)
     serves_per_s(python_step, ctrl, 3)
+    round_raw: list[float] = []  #: each round's median raw rate (its own raw-physics limit)
     for _ in range(args.repeats):
         for _ in range(20):
             rows["raw"].append(raw_steps_per_s(bare, n_env))
@@ -193,6 +196,7 @@ def main() -> None:
             rows["env_wrapped"].append(env_steps_per_s(wrapped, n_env))
             rows["raw_substeps"].append(counts.raw_substeps_per_s(n_env))
             rows["raw_flight"].append(counts.raw_flight_steps_per_s(n_env))
+        round_raw.append(statistics.median(rows["raw"][-20:]))
         rows["serves"].append(serves_per_s(runner, ctrl, 40))
         rows["no_flight"].append(serves_per_s(no_flight, ctrl, 40))
         rows["plan"].append(serves_per_s(runner, plan, 40))
@@ -215,6 +219,13 @@ def main() -> None:
         whole / med["raw"] + counts.substeps / med["raw_substeps"] + counts.flight_steps / med["raw_flight"]
     )
     plan_limit = med["raw"] / (plan_steps + plan_substeps)
+    # the shares round by round (each round's serves against its own raw rate): their median
+    # and spread say how far one run's share can be trusted on this machine
+    shares = {
+        "serve": [s * (motion_steps + substeps) / r for s, r in zip(rows["serves"], round_raw, strict=True)],
+        "plan": [s * (plan_steps + plan_substeps) / r for s, r in zip(rows["plan"], round_raw, strict=True)],
+    }
+    spread = {k: (statistics.median(v), min(v), max(v)) for k, v in shares.items()}
     out = {
         "raw_mujoco_steps_per_s": med["raw"],
         "env_steps_per_s": med["env"],
@@ -245,6 +256,10 @@ def main() -> None:
         "split_steps_per_serve": counts.split,
         "raw_contact_substeps_per_s": med["raw_substeps"],
         "raw_flight_steps_per_s": med["raw_flight"],
+        "serve_physics_share_rounds": shares["serve"],
+        "serve_physics_share_round_median": spread["serve"][0],
+        "plan_serve_physics_share_rounds": shares["plan"],
+        "plan_serve_physics_share_round_median": spread["plan"][0],
         "simulated_physics_limit_serves_per_s": 1.0 / honest_s,
         "serve_simulated_physics_share": med["serves"] * honest_s,
         "timing": "CPU time of this process (time.process_time)",
@@ -267,7 +282,9 @@ def main() -> None:
         f"{out['serve_ms']:.2f} ms each, {steps_per_serve} physics steps of which {motion_steps:.0f} "
         f"simulated (the fall is cached) and {substeps} contact substeps "
         f"({100 * out['serve_physics_share']:.0f} % of it in mj_step)  (target >= 300); "
-        f"raw-physics limit {limit:.1f} serves/s, {out['serve_physics_share']:.3f} of it"
+        f"raw-physics limit {limit:.1f} serves/s, {out['serve_physics_share']:.3f} of it "
+        f"(round by round: median {spread['serve'][0]:.3f}, {spread['serve'][1]:.3f}-{spread['serve'][2]:.3f} "
+        f"over {args.repeats} rounds)"
     )
     print(
         f"  every simulated step at its own raw rate: {whole} whole steps at the raw rate, "
@@ -300,7 +317,8 @@ def main() -> None:
     print(
         f"complete serves, default plan      {out['plan_serves_per_s']:10.1f} serves/s      "
         f"{1e3 / out['plan_serves_per_s']:.2f} ms each, {plan_substeps} contact substeps; "
-        f"raw-physics limit {plan_limit:.1f} serves/s, {out['plan_serve_physics_share']:.3f} of it"
+        f"raw-physics limit {plan_limit:.1f} serves/s, {out['plan_serve_physics_share']:.3f} of it "
+        f"(round by round: median {spread['plan'][0]:.3f}, {spread['plan'][1]:.3f}-{spread['plan'][2]:.3f})"
     )
 
 
