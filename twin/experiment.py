@@ -84,9 +84,10 @@ class HitAxis:
     rotation axes (their joints: the bodies welded, as the locks hold them) and every contact
     removed. Over a 10 s log it follows the full twin (axes locked) to about 3e-7 rad.
 
-    What no replay reads goes too, to make a physics step cheaper (about 17 %, to the last bit
+    What no replay reads goes too, to make a physics step cheaper (about 25 %, to the last bit
     the same motion): every geom, site, camera and light (each body keeps the mass and inertia
-    the twin compiles, stated explicitly), and the contact and sensor stages are disabled."""
+    the twin compiles, stated explicitly); the contact and sensor stages and the constraint
+    islands (the axis is one kinematic tree: one island) are disabled."""
 
     def __init__(self, scene_path: str | Path | None = None) -> None:
         spec = reduced_spec(scene_path)
@@ -116,7 +117,7 @@ class HitAxis:
 
 def _without_geoms(spec: mujoco.MjSpec, compiled: mujoco.MjModel) -> mujoco.MjModel:
     """``spec`` without geoms, sites, cameras and lights, each body's inertia as ``compiled``
-    has it (from its geoms, where the MJCF states none), contact and sensors disabled."""
+    has it (from its geoms, where the MJCF states none), contact, sensors and islands disabled."""
     for body in spec.bodies:
         if body.name == "world":
             continue
@@ -130,7 +131,7 @@ def _without_geoms(spec: mujoco.MjSpec, compiled: mujoco.MjModel) -> mujoco.MjMo
         spec.delete(item)
     model = spec.compile()
     off = mujoco.mjtDisableBit
-    model.opt.disableflags |= off.mjDSBL_CONTACT | off.mjDSBL_SENSOR
+    model.opt.disableflags |= off.mjDSBL_CONTACT | off.mjDSBL_SENSOR | off.mjDSBL_ISLAND  # one tree
     return model
 
 
