@@ -422,6 +422,6 @@ def config_with(config: HitEnvConfig | None, fields: dict[str, Any]) -> HitEnvCo
     if unknown:
         raise TypeError(
             f"unknown option(s) {', '.join(unknown)} of {MIN_TIME_ENV_ID if base.min_time else ENV_ID}; known: "
-            f"config, twin, calibration, sensing, render_mode, camera, width, height, {', '.join(known)}"
+            f"config, twin, calibration, render_mode, camera, width, height, {', '.join(known)} (gym.make: also sensing)"
         )
     return dataclasses.replace(base, **fields) if fields else base
