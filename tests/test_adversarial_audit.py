@@ -406,3 +406,15 @@ def test_a_holdout_log_that_is_a_fitted_one_under_another_name_is_refused(how, t
         shutil.copy(log, other)
     argv = ["calibrate", str(log), "--holdout", str(other), "--out", str(tmp_path / "c.json")]
     assert "hold the same samples" in refused(capsys, argv, tmp_path)
+
+
+@pytest.mark.parametrize("command", ["excite", "identify"])
+def test_a_noise_seed_without_noise_is_refused(command, tmp_path, capsys, monkeypatch):
+    """Before: accepted, seeding nothing (an encoder's quantization draws no number)."""
+    monkeypatch.chdir(tmp_path)
+    if command == "excite":
+        argv = ["excite", "--experiment", "steps", "--run-on-twin", "--log", "l.csv"]
+    else:
+        argv = ["identify", "--out", "m.json", "--no-friction"]
+    line = refused(capsys, [*argv, "--counts-per-rev", "4096", "--noise-seed", "3"], tmp_path)
+    assert "--noise-seed applies only with --angle-noise or --velocity-noise" in line

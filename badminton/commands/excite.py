@@ -84,6 +84,17 @@ def refuse_unused(args: argparse.Namespace, flags, why: str) -> None:  # type: i
             raise ControlError(f"{flag} {why}")
 
 
+def refuse_idle_noise_seed(args: argparse.Namespace) -> None:
+    """``--noise-seed`` seeds only the sensor noise: without --angle-noise or --velocity-noise it
+    would change nothing (quantization draws nothing)."""
+    from badminton_twin.control.errors import ControlError
+
+    if args.noise_seed != 0 and not (args.angle_noise or args.velocity_noise):
+        raise ControlError(
+            "--noise-seed applies only with --angle-noise or --velocity-noise (the noise it seeds)"
+        )
+
+
 #: The highest frequency a 1 ms sample grid carries.
 NYQUIST_HZ = 500.0
 
@@ -146,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         raise ControlError("--variation needs --run-on-twin (it varies the twin the excitation is played on)")
     if not args.run_on_twin:
         refuse_unused(args, SENSING_FLAGS, "applies only with --run-on-twin (the sensor of the twin's run)")
+    refuse_idle_noise_seed(args)
     if args.experiment != "frf":
         refuse_unused(args, MULTISINE_FLAGS, "applies only with --experiment frf (the multisine)")
     if args.experiment == "friction":

@@ -151,6 +151,10 @@ def run(args: argparse.Namespace) -> int:
             (*design, *SENSING_FLAGS),
             "does not apply with --log: the log was measured (its excitation and sensor are in it)",
         )
+    else:
+        from badminton_twin.commands.excite import refuse_idle_noise_seed
+
+        refuse_idle_noise_seed(args)
     if args.friction_log is not None and args.log is None:
         raise ControlError("--friction-log goes with --log (the frf log)")
     if args.log is not None and (args.variation or (args.no_friction and args.friction_log is not None)):
