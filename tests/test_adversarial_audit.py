@@ -418,3 +418,25 @@ def test_a_noise_seed_without_noise_is_refused(command, tmp_path, capsys, monkey
         argv = ["identify", "--out", "m.json", "--no-friction"]
     line = refused(capsys, [*argv, "--counts-per-rev", "4096", "--noise-seed", "3"], tmp_path)
     assert "--noise-seed applies only with --angle-noise or --velocity-noise" in line
+
+
+def test_compare_reports_an_mpc_serve_that_missed_the_shuttle():
+    """Before: ``compare --quick --calibration`` of a robot with a 100 ms dead time ended in an
+    internal error (exit 3, TypeError formatting a None contact offset) once every serve had run:
+    the MPC serve, aimed without the delay, missed the shuttle."""
+    from badminton_twin.reports.compare_report import differences
+
+    row = {
+        "motion_time_s": 0.21,
+        "total_reward": -800.0,
+        "peak_velocity_rad_s": 5.0,
+        "hit_velocity_error_rad_s": None,
+        "contact_offset_m": 0.01,
+    }
+    rows = {
+        "plan": row,
+        "mnac": dict(row),
+        "mpc": {**row, "hit_velocity_error_rad_s": 5.68, "contact_offset_m": None},
+    }
+    text = "\n".join(differences(rows, None, None, 0.2, 47.0))
+    assert "no contact (the racket missed the shuttle)" in text

@@ -200,12 +200,17 @@ def differences(
         )
     mp = rows.get("mpc")
     if mp is not None and mp.get("hit_velocity_error_rad_s") is not None:
+        offset = mp.get("contact_offset_m")  # None: the racket missed the shuttle
+        contact = (
+            "no contact (the racket missed the shuttle)"
+            if offset is None
+            else f"contact offset {offset:.4f} m"
+        )
         out.append(
             f"- **The MPC serve** (beyond the paper) re-solves the plan's problem every control period from a "
             f"Kalman estimate; T = {mp['motion_time_s']:.3f} s ({100 * (mp['motion_time_s'] / p['motion_time_s'] - 1):+.1f} % "
-            f"on T*), hit velocity error {mp['hit_velocity_error_rad_s']:+.3f} rad/s, contact offset "
-            f"{mp['contact_offset_m']:.4f} m on the nominal twin (its robustness is `badminton validate "
-            "--controller mpc`'s to show: this run does not validate)."
+            f"on T*), hit velocity error {mp['hit_velocity_error_rad_s']:+.3f} rad/s, {contact} on the twin "
+            "(its robustness is `badminton validate --controller mpc`'s to show: this run does not validate)."
         )
     if plan is not None and not plan.bang_bang_single_switch:
         out.append(
