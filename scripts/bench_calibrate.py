@@ -182,20 +182,25 @@ def main() -> int:
     for k in FREE_KEYS:
         e = np.abs([r["errors"][k] for r in runs])  # type: ignore[index]
         cov = np.mean([r["covered"][k] for r in runs])  # type: ignore[index]
+        cov_fit = np.mean([r["covered_fitted"][k] for r in runs])  # type: ignore[index]
         print(
-            f"  {k:24s} median {100 * np.median(e):.2f} %  max {100 * e.max():.2f} %  95 % CI coverage {100 * cov:.0f} %"
+            f"  {k:24s} median {100 * np.median(e):.2f} %  max {100 * e.max():.2f} %  "
+            f"95 % CI coverage {100 * cov:.0f} % (of the fitted truth {100 * cov_fit:.0f} %)"
         )
     print("ratios the logs determine, |error| median and max:")
     for k in runs[0]["ratios"]:  # type: ignore[attr-defined]
         e = np.abs([r["ratios"][k] for r in runs])  # type: ignore[index]
         print(f"  {k:26s} median {100 * np.median(e):.2f} %  max {100 * e.max():.2f} %")
     coverage = np.mean([c for r in runs for c in r["covered"].values()])  # type: ignore[attr-defined]
-    print(f"coverage of the 95 % intervals over all factors: {100 * coverage:.0f} % (target >= 90 %)")
-    fitted = {k: np.mean([r["covered_fitted"][k] for r in runs]) for k in FREE_KEYS}  # type: ignore[index]
+    fitted = np.mean([c for r in runs for c in r["covered_fitted"].values()])  # type: ignore[attr-defined]
     print(
-        "  against the gain-1 twin fitted to the true angle: "
-        + ", ".join(f"{k.removesuffix('_scale')} {100 * v:.0f} %" for k, v in fitted.items())
-        + f"; all {100 * np.mean(list(fitted.values())):.0f} %"
+        f"coverage of the 95 % intervals over all factors (target >= 90 %): {100 * fitted:.1f} % of the "
+        f"gain-1 twin fitted to the true angle, {100 * coverage:.1f} % of the variation over its gain"
+    )
+    z = np.array([[r["z_fitted"][k] for k in FREE_KEYS] for r in runs])  # type: ignore[index]
+    print(
+        "  error / interval sd (of the fitted truth), rms per factor: "
+        + " ".join(f"{v:.2f}" for v in np.sqrt(np.mean(z**2, axis=0)))
     )
     print(f"dead time exact: {sum(bool(r['delay_ok']) for r in runs)} / {len(runs)}")
     hold = [float(r["holdout"]) for r in runs]  # type: ignore[arg-type]
