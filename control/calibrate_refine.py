@@ -62,7 +62,8 @@ START_STEP = 1e-3
 #: least-squares optimum sits at one: there a one-sided slope over 1e-5 was 11-13 % off in
 #: the racket and flex columns, and the intervals 3.7 times too narrow along the shallow
 #: rotor/racket direction (docs/robot_data.md). The symmetric difference over 1e-4 is the
-#: slope across the kink, within 5 % of those over 1e-5 and 1e-3.
+#: slope across the kink; the intervals it gives there are within 15 % of those of central
+#: differences over 1e-5 and 1e-3.
 CENTRAL_STEP = 1e-4
 #: A Gauss-Newton step that moves no log-factor by more than this ends the refinement.
 TOL = 2e-5
