@@ -63,11 +63,13 @@ class Calibration:
         }
 
     def twin(self, scene: str | Path | None = None) -> Twin:
-        """The calibrated twin (the factors applied to the base twin of ``scene``); warns when
-        the base twin's physics is not the one the file was fitted on."""
+        """The calibrated twin (the factors applied to the base twin of ``scene``, the dead time
+        known to it: :attr:`Twin.calibrated_drive_delay_s`); warns when the base twin's physics
+        is not the one the file was fitted on."""
         base = Twin(scene_path=scene)
         base.warn_if_other_physics(self.path, self.twin_fingerprint, made="calibrated")
         self.variation.apply(base.model)
+        base.calibrated_drive_delay_s = self.drive_delay_s  # what an open-loop plan leads by
         return base
 
     def check_base(self, twin: Twin) -> None:

@@ -58,13 +58,15 @@ def plan_controller(twin: Twin, task: ServeTask, plan_file: Path | None = None) 
     """The open-loop profile of a time-optimal plan, as a serve controller (T = T*).
 
     Without ``plan_file`` it plans now on the twin's identified model (identifying first
-    when none is cached). A JSON plan made for another start or target is refused; one made
+    when none is cached), leading by the twin's calibrated dead time
+    (:attr:`Twin.calibrated_drive_delay_s`) as a plan file made with ``--calibration`` does. A JSON plan made for another start or target is refused; one made
     on a twin of other physics is served after one warning line.
     """
-    if plan_file is None:
+    if plan_file is None:  # on a calibrated twin the plan leads by its dead time, as a file made there does
         result, _ = plan_for_twin(twin, task)
+        lead = twin.calibrated_drive_delay_s
         return OpenLoopProfile(
-            result.voltages_v, result.ts_s, motion_time_s=result.motion_time_s, name="plan"
+            result.voltages_v, result.ts_s, motion_time_s=result.motion_time_s + lead, name="plan"
         )
     prof = load_profile(plan_file)
     check_for_twin(

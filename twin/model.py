@@ -133,6 +133,10 @@ class Twin:
         self.drive_limit_v: float = float(min(-lo, hi))
         lo, hi = m.jnt_range[m.joint("hit").id]
         self.hit_range_rad: tuple[float, float] = (float(lo), float(hi))
+        #: The drive's dead time (s) this twin is known to have: 0 on the base twin, a
+        #: calibration's fitted one on the calibrated twin (``Calibration.twin``). An open-loop
+        #: plan built on the twin leads by it; a serve's own dead time is its ``ServeConfig``'s.
+        self.calibrated_drive_delay_s: float = 0.0
         self._scratch = mujoco.MjData(m)
         self._hit_point: np.ndarray | None = None
         self.reset()

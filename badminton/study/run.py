@@ -130,6 +130,7 @@ def run_study(
             spec.scene,
             tuple(factories.items()),
             calibration_factors(spec),
+            0.0 if spec.calibrated is None else spec.calibrated.drive_delay_s,
         )
         preflight(ctx)
         start_folder(out, new_manifest, spec.source_text)

@@ -61,6 +61,9 @@ class RunContext:
     factories: tuple[tuple[str, ControllerFactory], ...] = ()  #: label -> factory (Python API only)
     #: the calibrated twin's factors (``--calibration``), applied to the scene's model: the base
     calibration: tuple[tuple[str, float], ...] = ()
+    #: its dead time (s), known to the twins the controllers are built on (an open-loop plan
+    #: leads by it); every serve's own dead time comes with its parameters
+    calibrated_delay_s: float = 0.0
 
 
 def one_line(exc: BaseException) -> str:
@@ -158,6 +161,7 @@ class WorkerState:
             ModelVariation(**dict(ctx.calibration)).apply(self.base_model)
         self.task = ctx.task.build()
         self.nominal = Twin(copy.deepcopy(self.base_model))
+        self.nominal.calibrated_drive_delay_s = ctx.calibrated_delay_s
         self.controllers: dict[str, Any] = {}
         self.controller_errors: dict[str, str] = {}
         if reuse is not None and reuse.ctx == ctx:  # the same controllers, a fresh twin
@@ -212,7 +216,9 @@ class WorkerState:
     def _design_twin(self, design: Any) -> Any:
         """A nominal twin with ``design`` (what its controllers are designed on)."""
         if design not in self._designed:
-            self._designed[design] = Twin(design.apply(copy.deepcopy(self.base_model)))
+            twin = Twin(design.apply(copy.deepcopy(self.base_model)))
+            twin.calibrated_drive_delay_s = self.ctx.calibrated_delay_s
+            self._designed[design] = twin
         return self._designed[design]
 
     def _vary(self, params: dict[str, Any]) -> None:

@@ -279,8 +279,9 @@ def validate_controller(
     s = settings if settings is not None else ValidationSettings()
     workers = (os.cpu_count() or 1) if workers is None else workers
     calibration = () if s.calibrated is None else s.calibrated.factors
+    delay = 0.0 if s.calibrated is None else s.calibrated.drive_delay_s
     ctx = RunContext(
-        (controller,), s.task, s.tolerances, s.scene, tuple((factories or {}).items()), calibration
+        (controller,), s.task, s.tolerances, s.scene, tuple((factories or {}).items()), calibration, delay
     )
     state = preflight(ctx)  # bad input fails here, before anything runs
     jobs, tags = _jobs(controller.label, s)
