@@ -1,13 +1,16 @@
 """The calibration's intervals and its verdict on what the logs determine (issue 22).
 
-**Intervals.** The fitted log-factors' covariance is the sandwich ``A^-1 B A^-1`` with
-``A = J^T J`` and ``B = J^T Sigma J``, ``Sigma`` each log's residual autocovariance estimated
-by Newey-West (Bartlett weights out to ``NW_BANDWIDTH_S``), the logs independent of each
-other. The residuals are far from white: the encoder's quantization error is constant while
-the axis rests within one count and a sawtooth while it moves, and the replay's weak
-correction towards the measured angle turns the sensor's noise into a slow error; treating
-them as white gives intervals several times too narrow. ``tests/test_calibrate.py`` checks
-the intervals against a parametric bootstrap, ``scripts/bench_calibrate.py`` their coverage.
+**Intervals.** The fitted log-factors' covariance is that of a parametric bootstrap of the
+sensor each log states (:func:`sensor_covariance`): the fitted trajectories read again through
+the encoder (its zero drawn within a count) and the stated angle noise, one Gauss-Newton step
+of the refinement's central-difference Jacobian per draw. Where the residual is larger than
+the sensor explains (model error: a real robot's), the excess share of it adds the residual's
+Newey-West sandwich ``A^-1 B A^-1`` (:func:`covariance`; Bartlett weights out to
+``NW_BANDWIDTH_S``, the logs independent): :func:`interval_covariance`. The residuals are far
+from white (the quantization error is constant while the axis rests within a count and a
+sawtooth while it moves), so a white-noise formula would give intervals several times too
+narrow. ``tests/test_calibrate.py`` checks the intervals against a parametric bootstrap of
+full refits, ``scripts/bench_calibrate.py`` their coverage.
 
 **Unidentifiable.** A factor whose 95 % interval is wider than ``WIDE_CI``, or that
 correlates above ``HIGH_CORRELATION`` with another while its interval is wider than

@@ -97,8 +97,9 @@ def calibration_document(
         "holdout_logs": holdout,
         "method": (
             "output error: each log's command replayed on the twin's MuJoCo physics, scipy least_squares "
-            "on log factors from an FRF start, drive delay searched on the 1 ms grid; 95 % intervals "
-            "from the Jacobian with a Newey-West residual covariance; drive_gain_scale held (docs/robot_data.md)"
+            "on log factors from an FRF start, drive delay searched on the 1 ms grid, refined by the plain "
+            "replay; 95 % intervals from a parametric bootstrap of the logs' sensor (plus the residual's "
+            "Newey-West sandwich for what the sensor does not explain); drive_gain_scale held (docs/robot_data.md)"
         ),
         "cpu_time_s": result.cpu_time_s,
         "replays": result.evaluations,
