@@ -212,8 +212,9 @@ def test_varied_arrays_are_exactly_those_a_variation_changes():
     varied = ModelVariation(**dict.fromkeys(keys, 2.0)).apply(load_model())
     a, b = _arrays(base), _arrays(varied)
     changed = {name for name in a if not np.array_equal(a[name], b[name])}
-    # derived values MuJoCo compiled from the masses are not recomputed by apply
-    assert changed == set(ModelVariation.VARIED_ARRAYS)
+    # and the constants MuJoCo derives from them (tests/test_variation_constants.py), no other
+    assert set(ModelVariation.VARIED_ARRAYS) <= changed
+    assert changed - set(ModelVariation.VARIED_ARRAYS) <= set(ModelVariation.DERIVED_ARRAYS)
 
 
 def test_variation_keys_are_its_fields_and_round_trip_through_a_mapping():

@@ -3,6 +3,13 @@
 :class:`ModelVariation` says which MJCF values it scales (:attr:`ModelVariation.VARIED_ARRAYS`)
 and by what; :class:`VariationApplier` keeps one model's base values so that variation after
 variation can be applied to the same model without reloading it.
+
+A varied model's derived constants (MuJoCo's ``dof_invweight0``, which sets the softness of the
+friction-loss constraint, ``body_invweight0``, ``body_subtreemass``, ``actuator_acc0``, ...:
+:attr:`ModelVariation.DERIVED_ARRAYS`) are recomputed by ``mujoco.mj_setConst`` after the
+scaling, as compiling an MJCF with the varied values would give them, and so are the two
+statistics MuJoCo's compiler derives from them (``stat.meaninertia``, the constraint solver's
+tolerance scale, and ``stat.meanmass``; ``mj_setConst`` leaves them).
 """
 
 from __future__ import annotations
@@ -44,6 +51,26 @@ class ModelVariation:
         "dof_frictionloss",
         "jnt_stiffness",
     )
+    #: The constants MuJoCo derives from them (``mujoco.mj_setConst``; :class:`VariationApplier`
+    #: restores them too).
+    DERIVED_ARRAYS: ClassVar[tuple[str, ...]] = (
+        "body_subtreemass",
+        "body_invweight0",
+        "dof_invweight0",
+        "dof_M0",
+        "tendon_invweight0",
+        "tendon_length0",
+        "flexedge_invweight0",
+        "flexedge_length0",
+        "actuator_acc0",
+        "actuator_length0",
+        "cam_pos0",
+        "cam_poscom0",
+        "cam_mat0",
+        "light_pos0",
+        "light_poscom0",
+        "light_dir0",
+    )
     #: The names of the factors, in field order (set below the class).
     KEYS: ClassVar[tuple[str, ...]]
 
@@ -61,9 +88,19 @@ class ModelVariation:
         """The factors in the order of :attr:`KEYS`."""
         return tuple(getattr(self, key) for key in self.KEYS)
 
-    def apply(self, model: mujoco.MjModel, where: VariedEntries | None = None) -> mujoco.MjModel:
-        """Scale the parameters of ``model`` in place and return it (``where``: the model's
-        :class:`VariedEntries`, looked up here if not given)."""
+    def apply(
+        self,
+        model: mujoco.MjModel,
+        where: VariedEntries | None = None,
+        scratch: mujoco.MjData | None = None,
+    ) -> mujoco.MjModel:
+        """Scale the parameters of ``model`` in place, recompute its derived constants
+        (:attr:`DERIVED_ARRAYS`, as compiling would) and return it. ``where``: the model's
+        :class:`VariedEntries`, looked up here if not given; ``scratch``: an MjData of
+        ``model`` that ``mj_setConst`` may overwrite (made here if not given). The nominal
+        variation leaves the model untouched."""
+        if self == NOMINAL:
+            return model
         w = where if where is not None else VariedEntries.of(model)
         for b in w.racket_bodies:
             model.body_mass[b] *= self.racket_inertia_scale
@@ -74,7 +111,22 @@ class ModelVariation:
         model.dof_frictionloss[w.hit_dof] *= self.bearing_friction_scale * self.coulomb_friction_scale
         model.jnt_stiffness[w.flex_joint] *= self.flex_stiffness_scale
         model.dof_damping[w.flex_dof] *= self.flex_damping_scale
+        mujoco.mj_setConst(model, scratch if scratch is not None else mujoco.MjData(model))
+        model.stat.meaninertia, model.stat.meanmass = _mean_statistics(model)
         return model
+
+
+def _mean_statistics(model: mujoco.MjModel) -> tuple[float, float]:
+    """(stat.meaninertia, stat.meanmass) as MuJoCo's compiler computes them: the mean of the
+    mass matrix's diagonal at qpos0 (``dof_M0``) and of the bodies' masses but the world's,
+    summed in order (to the compiler's last bit)."""
+    inertia = 0.0
+    for x in model.dof_M0.tolist():
+        inertia += x
+    mass = 0.0
+    for x in model.body_mass[1:].tolist():
+        mass += x
+    return inertia / max(model.nv, 1), mass / max(model.nbody - 1, 1)
 
 
 ModelVariation.KEYS = tuple(f.name for f in fields(ModelVariation))
@@ -107,14 +159,18 @@ class VariedEntries:
 class VariationApplier:
     """Applies variations, one after another, to one model.
 
-    The model's values of :attr:`ModelVariation.VARIED_ARRAYS` are copied when the applier
-    is made (the base); :meth:`apply` restores them and then scales, so the model ends up
-    as ``variation.apply`` would leave a fresh copy of the base model.
+    The model's values of :attr:`ModelVariation.VARIED_ARRAYS` and
+    :attr:`ModelVariation.DERIVED_ARRAYS` are copied when the applier is made (the base);
+    :meth:`apply` restores them and then scales, so the model ends up as ``variation.apply``
+    would leave a fresh copy of the base model (a scratch MjData for ``mj_setConst`` is kept).
     """
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
-        self._base = {name: getattr(model, name).copy() for name in ModelVariation.VARIED_ARRAYS}
+        names = (*ModelVariation.VARIED_ARRAYS, *ModelVariation.DERIVED_ARRAYS)
+        self._base = {name: getattr(model, name).copy() for name in names}
+        self._base_statistics = (float(model.stat.meaninertia), float(model.stat.meanmass))
+        self._scratch = mujoco.MjData(model)
         #: the model's arrays (views of its memory, kept) with their base values
         self._views = [(getattr(model, name), base) for name, base in self._base.items()]
         self._where = VariedEntries.of(model)
@@ -129,6 +185,7 @@ class VariationApplier:
         """Put the base values back."""
         for view, base in self._views:
             np.copyto(view, base)
+        self.model.stat.meaninertia, self.model.stat.meanmass = self._base_statistics
         self._current = NOMINAL
 
     def apply(self, variation: ModelVariation) -> mujoco.MjModel:
@@ -138,6 +195,6 @@ class VariationApplier:
             return self.model
         self.restore()
         self._current = None  # unknown until the scaling has gone through
-        variation.apply(self.model, self._where)
+        variation.apply(self.model, self._where, self._scratch)
         self._current = variation
         return self.model
