@@ -84,6 +84,19 @@ def test_a_varied_model_has_the_constants_its_compiled_mjcf_has(how):
     assert (m.stat.meaninertia, m.stat.meanmass) != stat
 
 
+def test_the_applier_gives_the_constants_a_fresh_model_with_the_variation_has_bit_for_bit():
+    tw, fresh = Twin(), Twin(variation=VARIED)
+    applier = VariationApplier(tw.model)
+    applier.apply(ModelVariation(racket_inertia_scale=0.5, drive_gain_scale=2.0))
+    applier.apply(VARIED)
+    for name in ModelVariation.DERIVED_ARRAYS:
+        assert np.array_equal(getattr(tw.model, name), getattr(fresh.model, name)), name
+    assert (tw.model.stat.meaninertia, tw.model.stat.meanmass) == (
+        fresh.model.stat.meaninertia,
+        fresh.model.stat.meanmass,
+    )
+
+
 def test_the_applier_restores_the_nominal_constants_bit_for_bit():
     tw = Twin()
     nominal = {n: getattr(tw.model, n).copy() for n in ModelVariation.DERIVED_ARRAYS}

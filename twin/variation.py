@@ -120,12 +120,8 @@ def _mean_statistics(model: mujoco.MjModel) -> tuple[float, float]:
     """(stat.meaninertia, stat.meanmass) as MuJoCo's compiler computes them: the mean of the
     mass matrix's diagonal at qpos0 (``dof_M0``) and of the bodies' masses but the world's,
     summed in order (to the compiler's last bit)."""
-    inertia = 0.0
-    for x in model.dof_M0.tolist():
-        inertia += x
-    mass = 0.0
-    for x in model.body_mass[1:].tolist():
-        mass += x
+    inertia = float(np.add.accumulate(model.dof_M0)[-1]) if model.nv else 0.0  # in order
+    mass = float(np.add.accumulate(model.body_mass[1:])[-1]) if model.nbody > 1 else 0.0
     return inertia / max(model.nv, 1), mass / max(model.nbody - 1, 1)
 
 
@@ -171,8 +167,11 @@ class VariationApplier:
         self._base = {name: getattr(model, name).copy() for name in names}
         self._base_statistics = (float(model.stat.meaninertia), float(model.stat.meanmass))
         self._scratch = mujoco.MjData(model)
-        #: the model's arrays (views of its memory, kept) with their base values
-        self._views = [(getattr(model, name), base) for name, base in self._base.items()]
+        #: the model's arrays (views of its memory, kept) with their base values: the scaled
+        #: ones, and the derived ones (the non-empty: what ``mj_setConst`` rewrites)
+        self._scaled_views = [(getattr(model, n), self._base[n]) for n in ModelVariation.VARIED_ARRAYS]
+        derived = ModelVariation.DERIVED_ARRAYS
+        self._derived_views = [(getattr(model, n), self._base[n]) for n in derived if self._base[n].size]
         self._where = VariedEntries.of(model)
         self._current: ModelVariation | None = NOMINAL
 
@@ -183,17 +182,25 @@ class VariationApplier:
 
     def restore(self) -> None:
         """Put the base values back."""
-        for view, base in self._views:
+        self._restore_scaled()
+        for view, base in self._derived_views:
             np.copyto(view, base)
         self.model.stat.meaninertia, self.model.stat.meanmass = self._base_statistics
         self._current = NOMINAL
+
+    def _restore_scaled(self) -> None:
+        for view, base in self._scaled_views:
+            np.copyto(view, base)
 
     def apply(self, variation: ModelVariation) -> mujoco.MjModel:
         """Restore the base values, scale them by ``variation``; a no-op when the model has
         it already. Returns the model."""
         if variation == self._current:
             return self.model
-        self.restore()
+        if variation == NOMINAL:
+            self.restore()
+            return self.model
+        self._restore_scaled()  # (the derived constants: recomputed by the scaling)
         self._current = None  # unknown until the scaling has gone through
         variation.apply(self.model, self._where, self._scratch)
         self._current = variation
