@@ -110,3 +110,18 @@ def test_a_serve_given_no_generator_draws_as_default_rng_0() -> None:
         runner.run(feedback()).score.to_dict()
         != runner.run(feedback(), np.random.default_rng(1)).score.to_dict()
     )
+
+
+def test_the_falls_physics_key_tells_twins_apart_as_their_fingerprint_does() -> None:
+    """``ServeRunner.fall_key`` holds ``Twin.physics_key`` (the fingerprint's values, exact):
+    equal for equal physics, different wherever the fingerprint differs, and it follows the
+    model's arrays when they are changed in place (as ``VariationApplier`` changes them)."""
+    twins = [Twin(variation=v) for v in VARIATIONS]
+    nominal = Twin()
+    for tw in twins:
+        same = tw.physics_fingerprint() == nominal.physics_fingerprint()
+        assert (tw.physics_key() == nominal.physics_key()) == same
+    assert len({tw.physics_key() for tw in twins}) == len({tw.physics_fingerprint() for tw in twins}) > 1
+    key = nominal.physics_key()
+    nominal.model.dof_damping[0] *= 1.0 + 1e-12
+    assert nominal.physics_key() != key

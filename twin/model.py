@@ -370,6 +370,13 @@ class Twin:
             h.update(arr.data)  # its bytes, as tobytes() gives them (C-contiguous float64)
         return h.hexdigest()[:16]
 
+    def physics_key(self) -> bytes:
+        """The values :meth:`physics_fingerprint` hashes (the time step, then its arrays), as
+        bytes: exact where the fingerprint is a short hash, and cheaper to make, for a cache
+        key taken at every serve (``ServeRunner.fall_key``)."""
+        step = np.asarray(self.model.opt.timestep, dtype=float).reshape(1)
+        return np.concatenate((step, *self._fingerprint_arrays()), axis=None).tobytes()
+
     def _fingerprint_arrays(self) -> tuple[np.ndarray, ...]:
         """The model's arrays :meth:`physics_fingerprint` hashes: views of the model's memory
         (their values read at every hash), looked up once per model (a copied twin's model

@@ -259,7 +259,8 @@ class ServeRunner:
     def fall(self, plan: Schedule, last_step: int | None = None) -> Fall:
         """The waiting phase (release at ``plan.release_step``, racket at rest at the start
         state), simulated once up to ``last_step`` (default: the hit step) and cached for the
-        runner's configuration and the twin's physics (:meth:`Twin.physics_fingerprint`):
+        runner's configuration and the twin's physics (:meth:`Twin.physics_key`, the values
+        :meth:`Twin.physics_fingerprint` hashes):
         what the fall depends on, :meth:`fall_key` (a configuration differing in its sensors,
         delays or court placement only has the same fall). A fall resets the twin to the
         start state (:func:`simulate_fall`); nothing else before a serve does (:meth:`_start`)."""
@@ -306,7 +307,7 @@ class ServeRunner:
             cfg.drop_height_m,
             cfg.drop_height_error_m,
             None if twin.stepper.aero.compiled else cfg.follow_through_s,
-            twin.physics_fingerprint(),
+            twin.physics_key(),  # the fingerprint's values, exact
             self.fall_alone,
         )
 
