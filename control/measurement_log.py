@@ -169,6 +169,8 @@ def _read_table(path: str, lines: list[str], columns: tuple[str, ...]) -> dict[s
             raise _fail(path, f"unknown column {h!r} (allowed: {', '.join(columns)})")
     if len(set(header)) != len(header):
         raise _fail(path, "a column appears twice in the header")
+    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in lines[1:]):
+        raise _fail(path, "no samples after the header")
     try:
         data = np.loadtxt(io.StringIO("\n".join(lines[1:])), delimiter=",", ndmin=2, dtype=float)
     except ValueError as exc:

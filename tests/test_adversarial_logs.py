@@ -57,6 +57,8 @@ LOGS = {
     "nan": lambda: _edit(_good_text(), 10, 2, "nan"),
     "inf": lambda: _edit(_good_text(), 20, 1, "inf"),
     "too-few-samples": lambda: "\n".join(_good_text().splitlines()[:50]) + "\n",
+    # before: numpy's "loadtxt: input contained no data: <_io.StringIO object ...>" as a second line
+    "header-only": lambda: "\n".join(_good_text().splitlines()[:2]) + "\n",
     "time-backwards": lambda: _edit(_good_text(), 30, 0, "0.001"),
     "irregular-time": lambda: _edit(_good_text(), 30, 0, "0.0304"),
     "q-in-degrees": lambda: _cols(q_rad=np.degrees(_good_columns()["q_rad"])),

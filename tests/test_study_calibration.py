@@ -119,6 +119,17 @@ def test_study_calibration_flag_refuses_a_missing_file_and_a_second_calibration(
     assert main(["study", str(study), "--calibration", str(tmp_path / "nope.json"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"badminton: error: --calibration: file not found: {tmp_path / 'nope.json'}"]
+    assert main(["study", str(study), "--calibration", str(tmp_path), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"badminton: error: --calibration: {tmp_path} is a folder, not a calibration file"
+    ]
+    for key in (".", ""):  # before: "file not found: <the study's folder>"
+        folder = _study(tmp_path, f'calibration = "{key}"\n')
+        assert main(["study", str(folder), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [
+            f"badminton: error: calibration: {key!r} names the folder {tmp_path}, not a calibration file"
+        ]
     keyed = _study(tmp_path, 'calibration = "c.json"\n')
     assert main(["study", str(keyed), "--calibration", str(other), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()

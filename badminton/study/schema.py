@@ -126,6 +126,8 @@ def _calibration(data: dict[str, Any], base_dir: Path) -> tuple[str | None, Any]
     from badminton_twin.control.calibration_file import CalibrationFileError, load_calibration
 
     path = (base_dir / str(raw)).resolve()
+    if path.is_dir():
+        raise StudyError(f"calibration: {raw!r} names the folder {path}, not a calibration file")
     if not path.is_file():
         raise StudyError(f"calibration: file not found: {path}")
     try:
@@ -302,6 +304,8 @@ def load_study(path: str | Path, calibration: str | Path | None = None) -> Study
         raise StudyError(f"{path}: not valid TOML: {exc}") from None
     if calibration is not None:
         given = Path(calibration).resolve()
+        if given.is_dir():
+            raise StudyError(f"--calibration: {calibration} is a folder, not a calibration file")
         if not given.is_file():
             raise StudyError(f"--calibration: file not found: {calibration}")
         own = data.get("calibration")
