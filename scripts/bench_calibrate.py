@@ -10,14 +10,14 @@ counts is not known, and the calibration's intervals must not rely on it.
 
 The drive gain is held at nominal (control/calibrate.py), so the truth the fitted factors are
 compared with is the variation divided by its gain, the rotor absorbing the unscaled hub:
-``rotor_eq = (s_r R + hub (1 - g)) / (g R)``. That equivalence is not exact in MuJoCo: the
-softness of the friction constraint comes from the inverse inertia of the model as compiled
-(``dof_invweight0``), which a variation applied at run time does not rescale, so the gain-1
-twin of the same q(t) has Coulomb and viscous factors about 0.01 % off ``equivalent`` (a
-standard deviation of theirs). The coverage is therefore also printed against the gain-1
-factors fitted to the robot's noise-free angle under the very commands it logged (the
-plain-replay refinement from ``equivalent``, with an ideal sensor): the factors a calibration
-could recover with a perfect encoder. Printed per run and summarised: the recovery
+``rotor_eq = (s_r R + hub (1 - g)) / (g R)``. That equivalence is exact in MuJoCo (to about
+1e-16 rad, tests/test_variation_constants.py) because a variation recomputes the constants
+MuJoCo derives from the inertias (``dof_invweight0``, which sets the friction constraint's
+softness, and the rest: twin/variation.py); before it did, the gain-1 twin of the same q(t) had
+Coulomb and viscous factors about 0.01 % off ``equivalent``. The coverage is also printed
+against the gain-1 factors fitted to the robot's noise-free angle under the very commands it
+logged (the plain-replay refinement from ``equivalent``, with an ideal sensor): the factors a
+calibration could recover with a perfect encoder. Printed per run and summarised: the recovery
 error of every fitted factor, the ratios the logs determine (acceleration per volt, friction
 per inertia, flex per racket inertia), whether each 95 % interval holds the truth, the dead
 time, the held-out NRMSE and the CPU time of the calibration (time.process_time).
