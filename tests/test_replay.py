@@ -153,3 +153,43 @@ def test_the_replay_backend_follows_the_step_switch(monkeypatch: pytest.MonkeyPa
     assert choose_replay(True) == "c"
     with pytest.raises(TwinError, match="compiled replay loop is not installed"):
         choose_replay(False)
+
+
+@pytest.mark.skipif(compiled_replay() is None, reason="the compiled replay loop is not running here")
+def test_the_compiled_loop_puts_mujocos_clock_back():
+    """replay_loop.c swaps MuJoCo's process-global profiling clock (mjcb_time, which the Python
+    bindings install) for a zero clock while it runs: after a replay, and after a refused call,
+    the bindings' clock is back, and an axis stepped from Python times its steps again."""
+    import ctypes
+    from pathlib import Path
+
+    lib_path = Path(mujoco.__file__).parent / f"libmujoco.so.{mujoco.__version__}"
+    if not lib_path.is_file():
+        pytest.skip("MuJoCo's library is not where this test looks for it")
+    clock = ctypes.c_void_p.in_dll(ctypes.CDLL(lib_path), "mjcb_time")
+    before = clock.value
+    assert before is not None  # the bindings' clock: otherwise this test would prove nothing
+    axis = HitAxis()
+    u = np.repeat(np.random.default_rng(3).uniform(-0.3, 0.3, 10), 50)
+    replay_input(axis, u, np.full(u.size, -0.4), 0.001, gains=(0.015, 0.011))
+    assert clock.value == before
+    with pytest.raises(ValueError, match="out must match q_meas"):
+        compiled_replay().corrected(
+            axis.model._address,
+            axis.data._address,
+            0,
+            0,
+            np.zeros(3),
+            np.zeros(4),
+            np.empty(4),
+            1,
+            0.1,
+            0,
+            0,
+            1e-3,
+        )
+    assert clock.value == before
+    timer = axis.data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+    spent = timer.duration
+    mujoco.mj_step(axis.model, axis.data, nstep=20)
+    assert timer.duration > spent

@@ -7,9 +7,10 @@
 // then, every physics step of the sample, ctrl = applied[i] + corr and mj_step.
 // tests/test_replay.py holds it to the Python loop to the last bit.
 //
-// While it runs, MuJoCo's profiling clock (mjcb_time, which MuJoCo reads twice per pipeline
-// stage, about 30 times a step, when none is set) is a function returning 0: on the bench's
-// machine that clock was a third of a step's cost. Only d->timer, a diagnostic, sees it (its
+// While it runs, MuJoCo's profiling clock (mjcb_time: MuJoCo's Python bindings install one when
+// imported, even with no Python callback set, and MuJoCo reads it twice per pipeline stage,
+// about 30 times a step) is a function returning 0: on the bench's machine that clock was a
+// third of a step's cost. Only d->timer, a diagnostic, sees it (its
 // durations do not grow during a replay); the previous callback is put back on return.
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
