@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ from badminton_twin.control.planner import PlanResult, PlanSpec, plan_paper, pla
 from badminton_twin.control.planner_spec import Method, Smoothing
 from badminton_twin.control.robot_file import check_for_twin
 from badminton_twin.twin.controllers import OpenLoopProfile
+from badminton_twin.twin.errors import TwinWarning
 from badminton_twin.twin.model import Twin
 from badminton_twin.twin.rewards import ServeTask
 from badminton_twin.twin.step.serve_loops import backends_of
@@ -73,10 +75,32 @@ def plan_controller(twin: Twin, task: ServeTask, plan_file: Path | None = None) 
         f"plan file {plan_file}", twin, task, start=prof.start, target=prof.target, voltages_v=prof.voltages_v
     )
     twin.warn_if_other_physics(plan_file, prof.twin_fingerprint)
+    _warn_if_other_lead(plan_file, prof.lead_s, twin.calibrated_drive_delay_s)
     # a plan made on a calibrated twin leads by the drive's dead time: started lead_s earlier,
     # its voltages reach the drive on the plan's clock and the motion the hit on time
     return OpenLoopProfile(
         prof.voltages_v, prof.ts_s, motion_time_s=prof.motion_time_s + prof.lead_s, name="plan"
+    )
+
+
+_WARNED_LEADS: set[tuple[str, float, float]] = set()
+
+
+def _warn_if_other_lead(plan_file: str | Path, lead_s: float, delay_s: float) -> None:
+    """One warning line (per file and dead time, per process) when the plan file's lead (the
+    dead time of the calibration it was planned on, 0 without one) is not the serving twin's
+    calibrated dead time: its hit would be off by the difference."""
+    key = (str(plan_file), lead_s, delay_s)
+    if abs(lead_s - delay_s) <= 1e-9 or key in _WARNED_LEADS:
+        return
+    _WARNED_LEADS.add(key)
+    when = "early" if lead_s > delay_s else "late"
+    warnings.warn(
+        f"plan file {plan_file} leads by {lead_s * 1e3:g} ms, the twin's calibrated dead time is "
+        f"{delay_s * 1e3:g} ms: its hit will be about {abs(lead_s - delay_s) * 1e3:g} ms {when} "
+        "(plan it again on this twin: plan --calibration)",
+        TwinWarning,
+        stacklevel=3,
     )
 
 

@@ -68,3 +68,28 @@ def test_a_study_plans_on_the_calibrated_twin_with_its_lead(served, capsys, tmp_
     assert float(row["drive_delay_s"]) == DELAY_S
     assert abs(float(row["hit_time_error_s"])) < 1e-3
     assert float(row["hit_time_error_s"]) == pytest.approx(inline["hit_time_error_s"], abs=1e-6)
+
+
+def _serve_err(capsys, *args: str) -> tuple[dict, str]:
+    assert main(["serve", "--controller", "plan", "--json", *args]) == 0
+    out, err = capsys.readouterr()
+    return json.loads(out.splitlines()[-1]), err
+
+
+def test_a_plan_file_led_for_another_dead_time_warns(served, capsys):
+    """A plan made without the calibration, served with it, is late by the dead time (and one
+    made with it, served without, early by it): one warning line says so; the matching pair
+    serves silently."""
+    nominal_plan = served["dir"] / "nominal-plan.json"
+    assert main(["plan", "--out", str(nominal_plan)]) == 0
+    capsys.readouterr()
+    late, err = _serve_err(capsys, "--calibration", str(served["delayed"]), "--plan", str(nominal_plan))
+    assert "leads by 0 ms, the twin's calibrated dead time is 5 ms" in err
+    assert "5 ms late" in err
+    assert late["hit_time_error_s"] == pytest.approx(DELAY_S, abs=1e-3)
+    delayed_plan = served["dir"] / "delayed-plan.json"
+    assert main(["plan", "--calibration", str(served["delayed"]), "--out", str(delayed_plan)]) == 0
+    capsys.readouterr()
+    assert "5 ms early" in _serve_err(capsys, "--plan", str(delayed_plan))[1]
+    _, err = _serve_err(capsys, "--calibration", str(served["delayed"]), "--plan", str(delayed_plan))
+    assert "warning" not in err
