@@ -157,3 +157,43 @@ def test_scaling_every_torque_and_inertia_by_one_factor_leaves_the_motion_unchan
     for name in ModelVariation.DERIVED_ARRAYS:
         np.copyto(getattr(b.model, name), applier._base[name])
     assert np.max(np.abs(qa - _motion(b, volts))) > 1e-7
+
+
+def _designed_spec(gear_scale: float, face_deg: float) -> mujoco.MjModel:
+    """The serve scene compiled with its drive's gear scaled and its racket face turned."""
+    spec = mujoco.MjSpec.from_file(str(default_scene_path()))
+    spec.actuator("hit_motor").gear[0] *= gear_scale
+    q = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q, np.array([1.0, 0.0, 0.0]), math.radians(face_deg))
+    head = spec.body("racket_head")
+    head.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT  # the MJCF states it by Euler angles
+    head.quat = q
+    return spec.compile()
+
+
+def test_a_robot_design_has_the_constants_its_compiled_mjcf_has():
+    """A design's gear and turned face (a study's design parameters) change the constants
+    the compiler derives, the racket head's inverse weight among them; applied to a model,
+    or by a study's worker over a varied serve before it, they are the compiled ones."""
+    from pathlib import Path
+
+    from badminton_twin.study import load_study
+    from badminton_twin.study.parameters import nominal_parameters
+    from badminton_twin.study.worker import RunContext, WorkerState
+    from badminton_twin.twin.design import RobotDesign
+
+    compiled = _designed_spec(1.2, 30.0)
+    designed = RobotDesign(drive_authority_scale=1.2, face_angle_deg=30.0).apply(Twin().model)
+    spec = load_study(Path(__file__).resolve().parents[1] / "studies" / "hardware_mismatch.toml")
+    state = WorkerState(RunContext(spec.controllers, spec.task, spec.tolerances, spec.scene))
+    base = nominal_parameters()
+    state.runner({**base, "racket_inertia_scale": 1.3, "drive_gain_scale": 0.9})  # a varied serve first
+    state.runner({**base, "drive_authority_scale": 1.2, "face_angle_deg": 30.0})
+    nominal = Twin().model
+    for m in (designed, state.twin.model):
+        assert not np.array_equal(m.body_invweight0, nominal.body_invweight0)  # not vacuous
+        for name in ModelVariation.DERIVED_ARRAYS:
+            np.testing.assert_allclose(
+                getattr(m, name), getattr(compiled, name), rtol=1e-12, atol=1e-15, err_msg=name
+            )
+        assert m.stat.meaninertia == pytest.approx(compiled.stat.meaninertia, rel=1e-14)

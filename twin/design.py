@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from badminton_twin.twin.errors import TwinError, require_finite, require_positive
+from badminton_twin.twin.variation import recompute_constants
 
 __all__ = ["PRESENTATIONS", "SCENE_FACE_ANGLE_DEG", "RobotDesign"]
 
@@ -69,12 +70,15 @@ class RobotDesign:
 
     def apply(self, model: mujoco.MjModel, base_gear: float | None = None) -> mujoco.MjModel:
         """Give ``model`` this design in place (the gear from ``base_gear`` when given, else
-        from the model's own: apply once to a fresh model); returns it."""
+        from the model's own: apply once to a fresh model), its derived constants recomputed
+        as compiling would (:func:`.variation.recompute_constants`); returns it."""
         act = model.actuator("hit_motor").id
         gear = float(model.actuator_gear[act, 0]) if base_gear is None else base_gear
         model.actuator_gear[act, 0] = gear * self.drive_authority_scale
         if self.face_angle_deg != SCENE_FACE_ANGLE_DEG:  # the scene's own quaternion otherwise
             self.apply_face(model)
+        if not self.nominal:
+            recompute_constants(model)
         return model
 
     def apply_face(self, model: mujoco.MjModel) -> None:

@@ -111,9 +111,18 @@ class ModelVariation:
         model.dof_frictionloss[w.hit_dof] *= self.bearing_friction_scale * self.coulomb_friction_scale
         model.jnt_stiffness[w.flex_joint] *= self.flex_stiffness_scale
         model.dof_damping[w.flex_dof] *= self.flex_damping_scale
-        mujoco.mj_setConst(model, scratch if scratch is not None else mujoco.MjData(model))
-        model.stat.meaninertia, model.stat.meanmass = _mean_statistics(model)
-        return model
+        return recompute_constants(model, scratch)
+
+
+def recompute_constants(model: mujoco.MjModel, scratch: mujoco.MjData | None = None) -> mujoco.MjModel:
+    """Recompute in place what MuJoCo's compiler derives from a model's masses, inertias,
+    gains and body frames (:attr:`ModelVariation.DERIVED_ARRAYS` by ``mj_setConst``, and the
+    two statistics it leaves), after they were changed at run time: by a variation, or by a
+    robot design (its gear, its turned racket face). ``scratch``: an MjData of ``model`` that
+    may be overwritten (made here if not given). Returns ``model``."""
+    mujoco.mj_setConst(model, scratch if scratch is not None else mujoco.MjData(model))
+    model.stat.meaninertia, model.stat.meanmass = _mean_statistics(model)
+    return model
 
 
 def _mean_statistics(model: mujoco.MjModel) -> tuple[float, float]:
@@ -187,6 +196,12 @@ class VariationApplier:
             np.copyto(view, base)
         self.model.stat.meaninertia, self.model.stat.meanmass = self._base_statistics
         self._current = NOMINAL
+
+    def recompute(self) -> None:
+        """Recompute the derived constants after a further edit of the model on top of the
+        applied variation (a robot design's gear and face: :mod:`.design`); :meth:`restore`
+        puts the base back."""
+        recompute_constants(self.model, self._scratch)
 
     def _restore_scaled(self) -> None:
         for view, base in self._scaled_views:

@@ -241,6 +241,7 @@ class WorkerState:
             model.actuator_gear[act, 0] *= design.drive_authority_scale
             if design.face_angle_deg != SCENE_FACE_ANGLE_DEG:
                 design.apply_face(model)
+            self._variations.recompute()  # the constants of this gear and face, as compiled
             tilt, shift, drop = design.release(model, config.drop_height_m)
             offset = tuple(float(a + b) for a, b in zip(config.release_offset_m, shift, strict=True))
             config = dataclasses.replace(
