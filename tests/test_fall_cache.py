@@ -75,8 +75,11 @@ def test_cached_falls_give_bit_identical_serves(feedback: bool, alone: bool) -> 
             reference.config, reference._fall = config, None
             _same(cached, reference.run(ctrl, np.random.default_rng(7)))
     # per physics: the nominal release's fall, again for the later start of the slower
-    # sensor (recorded to the start only), and the offset release's; not one per serve
-    assert falls == 3 * len(variations) < len(variations) * len(CONFIGS)
+    # sensor (recorded to the start only), and the offset release's; not one per serve. The
+    # Python aerodynamics (BADMINTON_TWIN_STEP=python) records a fall to the hit, never only
+    # to the start (ServeRunner.fall): no second fall for the later start there
+    per_physics = 3 if twin.stepper.aero.compiled else 2
+    assert falls == per_physics * len(variations) < len(variations) * len(CONFIGS)
 
 
 def test_a_fall_recorded_to_the_start_is_extended_for_a_later_start() -> None:
