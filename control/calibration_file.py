@@ -9,8 +9,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from badminton_twin.atomic import JsonFileError, read_json, write_text_atomic
 from badminton_twin.control.errors import ControlError
 from badminton_twin.twin.calibration_doc import (
@@ -18,6 +16,7 @@ from badminton_twin.twin.calibration_doc import (
     CALIBRATION_VERSION,
     FACTOR_RANGE,
     MAX_DELAY_S,
+    CheckedCalibration,
     check_calibration,
 )
 from badminton_twin.twin.errors import TwinError
@@ -42,14 +41,10 @@ class CalibrationFileError(ControlError):
 
 
 @dataclass(frozen=True)
-class Calibration:
-    """What a calibration file holds (the parts other commands use)."""
+class Calibration(CheckedCalibration):
+    """What a calibration file holds (the parts other commands use): the checked values, the
+    file and its document."""
 
-    variation: ModelVariation
-    drive_delay_s: float
-    free_keys: tuple[str, ...]
-    covariance: np.ndarray  #: of the free keys' natural logarithms
-    twin_fingerprint: str | None
     path: str = ""
     document: dict[str, Any] | None = None
 

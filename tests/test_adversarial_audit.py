@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_adversarial_logs import edited
 
 from badminton_twin.cli import main
 from badminton_twin.control.measurement_log import load_log, log_text
@@ -233,16 +234,7 @@ def _calibration(**change: object) -> dict:
         "parameters": params,
         "covariance": {"keys": list(sd), "log_factors": [[1e-4, 5e-5], [5e-5, 4e-4]]},
     }
-    for path, value in change.items():
-        node = doc
-        *head, last = path.split(".")
-        for h in head:
-            node = node[h]
-        if value is None:
-            del node[last]
-        else:
-            node[last] = value
-    return doc
+    return edited(doc, change)
 
 
 CALIBRATION_CASES = {

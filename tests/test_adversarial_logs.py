@@ -106,16 +106,8 @@ def test_a_holdout_log_that_is_also_fitted_is_refused(tmp_path: Path, capsys):
     assert not (tmp_path / "c.json").exists()
 
 
-def _calibration(**change) -> dict:
-    params = {k: {"value": 1.0, "ci_low": 1.0, "ci_high": 1.0} for k in ModelVariation.KEYS}
-    params["drive_delay_s"] = {"value": 0.001, "ci_low": 0.001, "ci_high": 0.001}
-    doc = {
-        "format": "badminton-twin/calibration",
-        "version": 1,
-        "twin_fingerprint": "x",
-        "parameters": params,
-        "covariance": {"keys": ["rotor_inertia_scale"], "log_factors": [[1e-4]]},
-    }
+def edited(doc: dict, change: dict) -> dict:
+    """``doc`` with each dotted ``path`` of ``change`` set to its value (None: deleted)."""
     for path, value in change.items():
         node = doc
         *head, last = path.split(".")
@@ -126,6 +118,19 @@ def _calibration(**change) -> dict:
         else:
             node[last] = value
     return doc
+
+
+def _calibration(**change) -> dict:
+    params = {k: {"value": 1.0, "ci_low": 1.0, "ci_high": 1.0} for k in ModelVariation.KEYS}
+    params["drive_delay_s"] = {"value": 0.001, "ci_low": 0.001, "ci_high": 0.001}
+    doc = {
+        "format": "badminton-twin/calibration",
+        "version": 1,
+        "twin_fingerprint": "x",
+        "parameters": params,
+        "covariance": {"keys": ["rotor_inertia_scale"], "log_factors": [[1e-4]]},
+    }
+    return edited(doc, change)
 
 
 CALIBRATIONS = {
